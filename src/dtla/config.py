@@ -1,0 +1,285 @@
+"""Typed, validated params: the only reader of ``params.yaml``.
+
+Every stage calls :func:`load_params` first, which validates the *whole* file, so a bad
+value anywhere stops the first stage that runs, before any work (issue: reliability).
+Each section is a pydantic model with ``extra="forbid"`` and strict types: an unknown key,
+a wrong type or an out-of-range value raises :class:`ParamsError`, whose one-line message
+names the key, the value and what is allowed.
+
+Paths of the DVC outputs live here too (:class:`Paths`), so stages and tests agree on them.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+# GoToDoorRandom's task count: 6*5*4*3 door colourings x 4 target doors (paper A.3).
+N_RANDOM_TASKS = 1440
+# GoToDoorNew: 4 positions of the pink target door x 6*5*4 colourings of the other three.
+N_NEW_TASKS = 480
+
+
+class ParamsError(ValueError):
+    """A params value is missing, unknown, of the wrong type or out of range."""
+
+
+class Section(BaseModel):
+    """Base of every params section: unknown keys and loose types are errors."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+
+
+PositiveInt = Annotated[int, Field(ge=1)]
+Seed = Annotated[int, Field(ge=0, le=2**31 - 1)]
+LearningRate = Annotated[float, Field(gt=0.0, le=1.0)]
+
+
+class EnvConfig(Section):
+    """The GoToDoor tasks (paper A.3) and the split of tasks into training and held-out."""
+
+    max_steps: Annotated[int, Field(ge=1, le=1000)] = 30
+    # Paper A.2 evaluates "on a holdout set of tasks separate from the training data".
+    heldout_tasks: Annotated[int, Field(ge=1, le=N_RANDOM_TASKS - 1)] = 190
+    split_seed: Seed = 0
+
+
+class ExpertConfig(Section):
+    """Goal-conditioned PPO oracle (paper section 4), CleanRL-style hyperparameters."""
+
+    seed: Seed = 0
+    total_env_steps: PositiveInt = 500_000
+    num_envs: Annotated[int, Field(ge=1, le=256)] = 32
+    rollout_steps: PositiveInt = 64
+    update_epochs: PositiveInt = 4
+    minibatches: PositiveInt = 4
+    learning_rate: LearningRate = 2.5e-3
+    anneal_learning_rate: bool = True
+    gamma: Annotated[float, Field(gt=0.0, le=1.0)] = 0.99
+    gae_lambda: Annotated[float, Field(ge=0.0, le=1.0)] = 0.95
+    clip_coef: Annotated[float, Field(gt=0.0, le=1.0)] = 0.2
+    entropy_coef: Annotated[float, Field(ge=0.0)] = 0.01
+    value_coef: Annotated[float, Field(ge=0.0)] = 0.5
+    max_grad_norm: Annotated[float, Field(gt=0.0)] = 0.5
+    hidden_sizes: Annotated[list[PositiveInt], Field(min_length=1)] = [64, 64]
+    # Issue bar: at least 200 greedy episodes per environment on held-out tasks.
+    eval_episodes: PositiveInt = 200
+
+    @model_validator(mode="after")
+    def _minibatch_divides_batch(self) -> ExpertConfig:
+        batch = self.num_envs * self.rollout_steps
+        if batch % self.minibatches:
+            raise ValueError(
+                f"expert.minibatches = {self.minibatches} must divide "
+                f"num_envs * rollout_steps = {batch}"
+            )
+        return self
+
+
+class DatasetConfig(Section):
+    """The 10k expert trajectories (paper section 4), grouped by task."""
+
+    seed: Seed = 0
+    n_trajectories: PositiveInt = 10_000
+    # Prompt-DTLA stitches K = 2 trajectories of one task (Table 2), so >= 2.
+    trajectories_per_task: Annotated[int, Field(ge=2)] = 8
+    # One-shot prompts for every held-out task of both environments.
+    prompts_per_task: PositiveInt = 4
+    new_tasks: Annotated[int, Field(ge=1, le=N_NEW_TASKS)] = 480
+    rollout_batch: Annotated[int, Field(ge=1, le=4096)] = 256
+
+
+class EncoderConfig(Section):
+    """The image encoder / decoder of paper Table 2 (shared by the LAM and the VPT IDM)."""
+
+    channels: Annotated[list[PositiveInt], Field(min_length=1, max_length=4)] = [16, 32, 32, 64]
+    kernel_sizes: Annotated[list[Annotated[int, Field(ge=1, le=3)]], Field(min_length=1, max_length=4)] = [3, 3, 2, 2]
+
+    @model_validator(mode="after")
+    def _fits_9x9(self) -> EncoderConfig:
+        if len(self.channels) != len(self.kernel_sizes):
+            raise ValueError(
+                f"channels {self.channels} and kernel_sizes {self.kernel_sizes} must have the same length"
+            )
+        if sum(k - 1 for k in self.kernel_sizes) > 8:
+            raise ValueError(f"kernel_sizes {self.kernel_sizes} shrink a 9x9 grid below 1x1")
+        return self
+
+
+class LAMConfig(Section):
+    """The latent action model: IDM f(z | o_t, o_t+1) and FDM g(o_t+1 | o_t, z) (paper section 3, Table 2)."""
+
+    encoder: EncoderConfig = EncoderConfig()
+    embedding_dim: PositiveInt = 256
+    hidden_sizes: Annotated[list[PositiveInt], Field(min_length=1)] = [128, 128]
+    num_codes: Annotated[int, Field(ge=1, le=4096)] = 60
+    code_dim: Annotated[int, Field(ge=1, le=1024)] = 64
+    beta: Annotated[float, Field(ge=0.0)] = 0.05
+    commitment_weight: Annotated[float, Field(ge=0.0)] = 1.0
+    ema_decay: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.999
+    # The IDM's view of a transition: "difference" o_t+1 - o_t (the authors' code) or "pair".
+    idm_input: Literal["difference", "pair"] = "difference"
+    # Pool the IDM's features over the grid and over the four 90-degree turns of the room,
+    # so a latent cannot say where the agent is or which way it faces (README, deviations).
+    invariant_idm: bool = True
+    learning_rate: LearningRate = 3.0e-4
+    warmup_steps: Annotated[int, Field(ge=0)] = 500
+    train_steps: PositiveInt = 2000
+    batch_size: Annotated[int, Field(ge=2, le=8192)] = 128
+    max_grad_norm: Annotated[float, Field(gt=0.0)] = 2.0
+    log_every: PositiveInt = 50
+    num_threads: Annotated[int, Field(ge=1, le=64)] = 1
+
+
+class LabelledConfig(Section):
+    """The few action-labelled trajectories of Table 1, and the training rule that the action
+    decoder and the VPT IDM share (same split, same checkpoint choice: never a handicap)."""
+
+    n_trajectories: Annotated[list[PositiveInt], Field(min_length=1)] = [10, 15, 20, 50, 75]
+    # Of the n labelled trajectories, this share (at least one) is held out for validation.
+    validation_fraction: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.2
+    max_steps: PositiveInt = 2000
+    eval_every: PositiveInt = 50
+    patience: PositiveInt = 10
+    batch_size: Annotated[int, Field(ge=1, le=8192)] = 128
+    num_threads: Annotated[int, Field(ge=1, le=64)] = 1
+
+    @model_validator(mode="after")
+    def _distinct_sizes(self) -> LabelledConfig:
+        if any(n < 2 for n in self.n_trajectories):
+            raise ValueError(
+                f"n_trajectories = {self.n_trajectories}: each needs >= 2 (one to train, one to validate)"
+            )
+        if len(set(self.n_trajectories)) != len(self.n_trajectories):
+            raise ValueError(f"n_trajectories = {self.n_trajectories} must not repeat a value")
+        return self
+
+
+class DecoderConfig(Section):
+    """The action decoder p(a | z) (paper Table 2): an MLP on the LAM's latent."""
+
+    hidden_sizes: Annotated[list[PositiveInt], Field(min_length=1)] = [128, 128]
+    learning_rate: LearningRate = 3.0e-4
+    # "quantised": the code z_t of Algorithm 1; "continuous": the latent before quantisation.
+    latent: Literal["quantised", "continuous"] = "quantised"
+
+
+class IDMConfig(Section):
+    """The VPT inverse dynamics model (Baker et al. 2022): the LAM's IDM network, trained on labels."""
+
+    encoder: EncoderConfig = EncoderConfig()
+    embedding_dim: PositiveInt = 256
+    hidden_sizes: Annotated[list[PositiveInt], Field(min_length=1)] = [128, 128]
+    idm_input: Literal["difference", "pair"] = "difference"
+    invariant_idm: bool = True
+    learning_rate: LearningRate = 3.0e-4
+
+
+class Params(Section):
+    """The whole of ``params.yaml``."""
+
+    seeds: Annotated[list[Seed], Field(min_length=1)] = [0, 1, 2]
+    device: Literal["auto", "cpu", "cuda"] = "auto"
+    env: EnvConfig = EnvConfig()
+    expert: ExpertConfig = ExpertConfig()
+    dataset: DatasetConfig = DatasetConfig()
+    lam: LAMConfig = LAMConfig()
+    labelled: LabelledConfig = LabelledConfig()
+    decoder: DecoderConfig = DecoderConfig()
+    idm: IDMConfig = IDMConfig()
+
+    @model_validator(mode="after")
+    def _dataset_fits_training_tasks(self) -> Params:
+        ds = self.dataset
+        if ds.n_trajectories % ds.trajectories_per_task:
+            raise ValueError(
+                f"dataset.n_trajectories = {ds.n_trajectories} must be a multiple of "
+                f"dataset.trajectories_per_task = {ds.trajectories_per_task}"
+            )
+        needed = ds.n_trajectories // ds.trajectories_per_task
+        available = N_RANDOM_TASKS - self.env.heldout_tasks
+        if needed > available:
+            raise ValueError(
+                f"dataset.n_trajectories / dataset.trajectories_per_task = {needed} tasks, "
+                f"but only {available} training tasks exist (1440 - env.heldout_tasks); "
+                f"allowed: n_trajectories <= {available * ds.trajectories_per_task}"
+            )
+        largest = max(self.labelled.n_trajectories)
+        if largest > ds.n_trajectories:
+            raise ValueError(
+                f"labelled.n_trajectories = {self.labelled.n_trajectories} asks for {largest} labelled "
+                f"trajectories, but the dataset holds dataset.n_trajectories = {ds.n_trajectories}; "
+                f"allowed: each value in 2..{ds.n_trajectories}"
+            )
+        if len(set(self.seeds)) != len(self.seeds):
+            raise ValueError(f"seeds = {self.seeds} must not repeat a seed")
+        return self
+
+
+def _format_error(error: ValidationError) -> str:
+    """One line per problem: ``key = value: what is allowed``."""
+    lines = []
+    for item in error.errors():
+        key = ".".join(str(part) for part in item["loc"])
+        message = item["msg"].removeprefix("Value error, ")
+        if item["type"] == "extra_forbidden":
+            lines.append(f"unknown key {key!r} (a typo, or a param this code does not read)")
+        elif key:
+            lines.append(f"{key} = {item['input']!r}: {message}")
+        else:
+            lines.append(message)
+    return "; ".join(lines)
+
+
+def parse_params(raw: object) -> Params:
+    """Validate an already-parsed params mapping."""
+    if not isinstance(raw, dict):
+        raise ParamsError(f"params.yaml must be a mapping of sections, got {type(raw).__name__}")
+    try:
+        return Params.model_validate(raw)
+    except ValidationError as error:
+        raise ParamsError(f"invalid params.yaml: {_format_error(error)}") from None
+
+
+def load_params(path: str | Path = "params.yaml") -> Params:
+    """Read and validate the whole params file; raise :class:`ParamsError` on any problem."""
+    path = Path(path)
+    if not path.is_file():
+        raise ParamsError(f"{path} not found: run from the repository root")
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as error:
+        mark = getattr(error, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise ParamsError(f"{path} is not valid YAML{where}: {getattr(error, 'problem', error)}") from None
+    return parse_params(raw)
+
+
+def resolve_device(device: str) -> str:
+    """``auto`` picks CUDA when present (kept device-agnostic for bigger hardware)."""
+    import torch  # local: the config floor must stay importable without torch
+
+    if device == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if device == "cuda" and not torch.cuda.is_available():
+        raise ParamsError("device = 'cuda' but no CUDA device is available; allowed: auto, cpu")
+    return device
+
+
+class Paths:
+    """Where each stage writes; relative to the repository root, as in ``dvc.yaml``."""
+
+    data = Path("data")
+    expert_model = data / "expert" / "model.pt"
+    dataset_dir = data / "dataset"
+    train_trajectories = dataset_dir / "train.npz"
+    reports = Path("reports")
+    metrics = reports / "metrics"
+    figures = reports / "figures"
+
+    @staticmethod
+    def prompt_trajectories(env_name: str) -> Path:
+        return Paths.dataset_dir / f"prompts_{env_name}.npz"
