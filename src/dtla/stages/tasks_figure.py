@@ -31,7 +31,7 @@ def main() -> None:
     fig.tight_layout()
     path = Paths.figures / "tasks.png"
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=100, metadata={"Software": None})
+        fig.savefig(tmp, format="png", dpi=100, bbox_inches="tight", metadata={"Software": None})
     print(f"tasks_figure: wrote {path}")
 
 

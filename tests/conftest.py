@@ -1,0 +1,87 @@
+"""Shared fixtures: tiny params and throwaway DVC repositories that run the real stages."""
+
+from __future__ import annotations
+
+import copy
+import os
+import shutil
+import subprocess
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+
+# Small enough that the expert + dataset stages run in seconds, large enough to exercise
+# every code path (several PPO updates, several tasks per file, batched rollouts).
+TINY_OVERRIDES: dict[str, Any] = {
+    "env": {"heldout_tasks": 10},
+    "expert": {"total_env_steps": 2048, "num_envs": 4, "rollout_steps": 64, "eval_episodes": 8},
+    "dataset": {"n_trajectories": 48, "trajectories_per_task": 4, "prompts_per_task": 2,
+                "new_tasks": 6, "rollout_batch": 16},
+}
+
+
+def deep_update(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    """A copy of ``base`` with ``overrides`` merged in, section by section."""
+    merged = copy.deepcopy(base)
+    for key, value in overrides.items():
+        if isinstance(value, dict) and isinstance(merged.get(key), dict):
+            merged[key] = deep_update(merged[key], value)
+        else:
+            merged[key] = value
+    return merged
+
+
+def default_params() -> dict[str, Any]:
+    return yaml.safe_load((REPO_ROOT / "params.yaml").read_text())
+
+
+def tiny_params(extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    params = deep_update(default_params(), TINY_OVERRIDES)
+    return deep_update(params, extra or {})
+
+
+def run(cmd: list[str], cwd: Path, check: bool = True, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
+    """Run a command, returning its output; on failure show what it printed."""
+    result = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, env=env)
+    if check and result.returncode != 0:
+        raise AssertionError(f"{' '.join(cmd)} failed ({result.returncode}):\n{result.stdout}\n{result.stderr}")
+    return result
+
+
+def make_dvc_repo(root: Path, params: dict[str, Any]) -> Path:
+    """A fresh git + DVC repository holding this repo's pipeline and the given params."""
+    root.mkdir(parents=True, exist_ok=True)
+    for name in ("dvc.yaml", "pyproject.toml"):
+        shutil.copy(REPO_ROOT / name, root / name)
+    shutil.copytree(REPO_ROOT / "src", root / "src", ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
+    (root / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    (root / ".gitignore").write_text("/data/\n__pycache__/\n")
+    run(["git", "init", "-q"], root)
+    run(["git", "config", "user.email", "test@example.com"], root)
+    run(["git", "config", "user.name", "test"], root)
+    run(["dvc", "init", "-q"], root)
+    run(["dvc", "config", "core.analytics", "false"], root)
+    run(["dvc", "config", "core.check_update", "false"], root)
+    run(["git", "add", "-A"], root)
+    run(["git", "commit", "-qm", "tiny pipeline"], root)  # DVCLive needs a commit to exist
+    return root
+
+
+@pytest.fixture
+def tiny_repo(tmp_path: Path) -> Path:
+    """A throwaway DVC repo with tiny params (no stage run yet)."""
+    return make_dvc_repo(tmp_path / "repo", tiny_params())
+
+
+@pytest.fixture
+def in_tmp_dir(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """Run a test from an empty directory (stages resolve data/ and reports/ from the cwd)."""
+    monkeypatch.chdir(tmp_path)
+    return tmp_path
+
+
+os.environ.setdefault("DVC_NO_ANALYTICS", "1")
