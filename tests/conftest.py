@@ -21,6 +21,7 @@ TINY_OVERRIDES: dict[str, Any] = {
     "expert": {"total_env_steps": 2048, "num_envs": 4, "rollout_steps": 64, "eval_episodes": 8},
     "dataset": {"n_trajectories": 48, "trajectories_per_task": 4, "prompts_per_task": 2,
                 "new_tasks": 6, "rollout_batch": 16},
+    "labelled": {"n_trajectories": [2, 4]},
 }
 
 

@@ -8,8 +8,10 @@ keeps the Table 1 baseline's network identical to the LAM's.
 Two choices beyond the paper's text (README, deviations):
 - ``idm_input="difference"``: the encoder sees o_t+1 - o_t of the one-hot planes, as the
   authors' code does; ``"pair"`` stacks [o_t, o_t+1] as LAPO does.
-- ``invariant=True``: the encoder's 3x3 bottleneck is averaged over the grid, and over the
-  four 90-degree turns of the room (cells and heading turned together), so the output
+- ``invariant=True``: the difference is shifted so that the changed cells sit at the
+  middle of the grid (:func:`centre_change`), the encoder's 3x3 bottleneck is averaged over
+  the grid, and over the four 90-degree turns of the room (cells and heading turned
+  together), so the output
   depends on how the agent moved *relative to itself*, not on where it is or which way it
   faces. Without it, the LAM's codes name the new position or heading (reference notes),
   and codes missing from a few labelled trajectories become decoding errors.
@@ -24,7 +26,7 @@ from torch import nn
 
 from dtla.models.encoder import Encoder, output_size
 from dtla.models.mlp import MLP
-from dtla.models.observation import N_PLANES, one_hot_planes, rotate_clockwise
+from dtla.models.observation import N_PLANES, centre_change, one_hot_planes, rotate_clockwise
 
 GRID = 9
 
@@ -52,7 +54,8 @@ class TransitionEncoder(nn.Module):
     def _planes(self, obs: torch.Tensor, next_obs: torch.Tensor) -> torch.Tensor:
         before, after = one_hot_planes(obs), one_hot_planes(next_obs)  # (B, 23, 9, 9) each
         if self.idm_input == "difference":
-            return after - before  # (B, 23, 9, 9), entries in {-1, 0, 1}
+            change = after - before  # (B, 23, 9, 9), entries in {-1, 0, 1}
+            return centre_change(change) if self.invariant else change
         return torch.cat([before, after], dim=1)  # (B, 46, 9, 9)
 
     def forward(self, obs: torch.Tensor, next_obs: torch.Tensor) -> torch.Tensor:

@@ -31,6 +31,29 @@ def one_hot_planes(observations: torch.Tensor) -> torch.Tensor:
     return torch.cat(planes, dim=-1).permute(0, 3, 1, 2).contiguous()  # (B, 23, 9, 9)
 
 
+def centre_change(planes: torch.Tensor) -> torch.Tensor:
+    """Shift each (C, 9, 9) difference map cyclically so that the centre of its changed cells
+    (weighted by |change|) lands on the middle cell (4, 4); an all-zero map stays as it is.
+
+    A transition changes at most the agent's old and new cells, so the shift moves the change
+    without wrapping it, and the result no longer depends on where in the room it happened.
+    """
+    b, _, h, w = planes.shape
+    weight = planes.abs().sum(dim=1)  # (B, 9, 9)
+    total = weight.sum(dim=(1, 2)).clamp_min(1e-12)  # (B,)
+    xs = torch.arange(h, dtype=planes.dtype, device=planes.device)
+    ys = torch.arange(w, dtype=planes.dtype, device=planes.device)
+    cx = torch.floor((weight.sum(dim=2) * xs).sum(dim=1) / total + 0.5).long()  # (B,)
+    cy = torch.floor((weight.sum(dim=1) * ys).sum(dim=1) / total + 0.5).long()
+    cx = torch.where(weight.sum(dim=(1, 2)) > 0, cx, torch.full_like(cx, h // 2))
+    cy = torch.where(weight.sum(dim=(1, 2)) > 0, cy, torch.full_like(cy, w // 2))
+    rows = (torch.arange(h, device=planes.device)[None, :] + cx[:, None] - h // 2) % h  # (B, 9)
+    cols = (torch.arange(w, device=planes.device)[None, :] + cy[:, None] - w // 2) % w  # (B, 9)
+    batch = torch.arange(b, device=planes.device)[:, None, None]
+    shifted = planes.permute(0, 2, 3, 1)[batch, rows[:, :, None], cols[:, None, :]]  # (B, 9, 9, C)
+    return shifted.permute(0, 3, 1, 2).contiguous()
+
+
 def rotate_clockwise(observations: torch.Tensor, k: int) -> torch.Tensor:
     """Turn (B, 9, 9, 3) observations k quarter turns clockwise: cells and the agent's heading."""
     k %= 4

@@ -63,7 +63,7 @@ def main() -> None:
         Paths.prompt_trajectories("GoToDoorNew"): (
             new_eval_tasks(config.new_tasks, env.split_seed), config.prompts_per_task, NEW_PROMPT_STREAM),
     }
-    summary: dict[str, object] = {}
+    summary: dict[str, dict[str, float | int]] = {}
     for path, (tasks, per_task, stream) in plans.items():
         specs = episode_specs(tasks, per_task, seed=config.seed * 1000 + stream)
         store = TrajectoryStore.from_trajectories(
@@ -71,11 +71,10 @@ def main() -> None:
         )
         store.save(path)
         summary[path.stem] = summarise(store)
-    summary["collection_seconds"] = round(time.perf_counter() - started, 1)
     write_json(Paths.metrics / "dataset.json", summary)
     train = summary["train"]
     print(
-        f"dataset: {train['trajectories']} trajectories on {train['tasks']} tasks, "
+        f"dataset: {time.perf_counter() - started:.0f} s, {train['trajectories']} trajectories on {train['tasks']} tasks, "
         f"mean length {train['mean_length']:.2f}, mean return {train['mean_return']:.3f} "
         f"({train['mean_fraction_of_optimal']:.3f} of optimal); prompts for "
         f"{len(split.heldout)} + {config.new_tasks} held-out tasks"

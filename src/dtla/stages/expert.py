@@ -48,7 +48,6 @@ def main() -> None:
     for env_name, tasks in (("GoToDoorRandom", split.heldout), ("GoToDoorNew", new_eval_tasks(480, env.split_seed))):
         specs = cycled_specs(tasks, config.eval_episodes, config.seed + EVAL_SEED_OFFSET)
         metrics[env_name] = score_episodes(run_episodes(policy, specs, max_steps=env.max_steps)).as_dict()
-    metrics["train_seconds"] = round(train_seconds, 1)
 
     save_checkpoint(
         Paths.expert_model,

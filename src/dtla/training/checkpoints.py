@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 from typing import Any
 
@@ -21,8 +22,12 @@ def save_checkpoint(path: str | Path, kind: str, config: dict[str, Any], state_d
         "config": config,
         "state_dict": state_dict,
     }
+    # Serialise to memory first: torch.save names the archive's root folder after the file,
+    # and the temporary file's random name would make reruns differ byte for byte.
+    buffer = io.BytesIO()
+    torch.save(payload, buffer)
     with atomic_path(path) as tmp:
-        torch.save(payload, tmp)
+        tmp.write_bytes(buffer.getvalue())
 
 
 def load_checkpoint(path: str | Path, kind: str) -> dict[str, Any]:

@@ -1,0 +1,115 @@
+"""Supervised action models of Table 1: the action decoder p(a | z) and the VPT IDM.
+
+Both learn from the same n labelled trajectories with the same rule, so that the
+comparison is fair (issue 3: the baseline gets the same care):
+- the labelled trajectories are the first n of a seeded permutation of the dataset
+  (nested: the 10 of seed s are among its 15), and the last ``validation_fraction`` of
+  them (at least one) are held out for validation;
+- cross-entropy, Adam, minibatches of ``batch_size`` sampled with replacement, at most
+  ``max_steps`` updates; validation accuracy every ``eval_every`` steps, the best
+  checkpoint kept (the authors' code chooses it by accuracy), stopping after ``patience``
+  evaluations without a better one.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+import torch
+from torch import nn
+
+from dtla.config import LabelledConfig
+
+
+@dataclass(frozen=True)
+class LabelledSplit:
+    train: np.ndarray  # trajectory indices to fit on
+    validation: np.ndarray  # trajectory indices to choose the checkpoint with
+
+
+def labelled_split(n_dataset: int, n_labelled: int, validation_fraction: float, seed: int) -> LabelledSplit:
+    """The seed's n labelled trajectories of a dataset of ``n_dataset``, split train / validation."""
+    if not 2 <= n_labelled <= n_dataset:
+        raise ValueError(f"n_labelled = {n_labelled} must be in 2..{n_dataset}")
+    chosen = np.random.default_rng(seed).permutation(n_dataset)[:n_labelled]
+    n_validation = min(n_labelled - 1, max(1, round(validation_fraction * n_labelled)))
+    return LabelledSplit(train=chosen[: n_labelled - n_validation], validation=chosen[n_labelled - n_validation :])
+
+
+@dataclass
+class FitResult:
+    model: nn.Module
+    best_step: int
+    steps_run: int
+    validation_accuracy: float
+    curve: list[dict[str, float]]
+
+
+@torch.no_grad()
+def predict(model: nn.Module, inputs: Sequence[torch.Tensor], batch_size: int = 4096) -> torch.Tensor:
+    """Predicted actions (N,) for inputs of N rows each, in eval mode."""
+    model.eval()
+    n = len(inputs[0])
+    parts = [model(*(x[i : i + batch_size] for x in inputs)).argmax(dim=1) for i in range(0, n, batch_size)]
+    return torch.cat(parts) if parts else torch.zeros(0, dtype=torch.long)
+
+
+def accuracy(model: nn.Module, inputs: Sequence[torch.Tensor], actions: torch.Tensor) -> float:
+    if len(actions) == 0:
+        raise ValueError("no transitions to score")
+    return float((predict(model, inputs) == actions).float().mean())
+
+
+@torch.no_grad()
+def _evaluate(model: nn.Module, inputs: Sequence[torch.Tensor], actions: torch.Tensor) -> tuple[float, float]:
+    model.eval()
+    logits = model(*inputs)
+    loss = float(nn.functional.cross_entropy(logits, actions))
+    return float((logits.argmax(dim=1) == actions).float().mean()), loss
+
+
+def fit_classifier(
+    model: nn.Module,
+    train_inputs: Sequence[torch.Tensor],
+    train_actions: torch.Tensor,
+    validation_inputs: Sequence[torch.Tensor],
+    validation_actions: torch.Tensor,
+    config: LabelledConfig,
+    learning_rate: float,
+    seed: int,
+) -> FitResult:
+    """Train ``model`` (inputs -> action logits) by the shared rule of this module."""
+    torch.manual_seed(seed)
+    generator = torch.Generator().manual_seed(seed)
+    optimiser = torch.optim.Adam(model.parameters(), lr=learning_rate)
+    loss_fn = nn.CrossEntropyLoss()
+    best_score, best_accuracy, best_step = (-1.0, 0.0), -1.0, 0
+    best_state = copy.deepcopy(model.state_dict())
+    evaluations_since_best, curve, step = 0, [], 0
+    n = len(train_actions)
+    for step in range(1, config.max_steps + 1):
+        model.train()
+        rows = torch.randint(n, (min(config.batch_size, n) if n > 1 else 2,), generator=generator)
+        loss = loss_fn(model(*(x[rows] for x in train_inputs)), train_actions[rows])
+        optimiser.zero_grad(set_to_none=True)
+        loss.backward()
+        optimiser.step()
+        if step % config.eval_every == 0 or step == config.max_steps:
+            val, val_loss = _evaluate(model, validation_inputs, validation_actions)
+            curve.append({"step": step, "train_loss": float(loss.detach()), "validation_accuracy": val,
+                          "validation_loss": val_loss})
+            # Best = highest validation accuracy, ties broken by the lower validation loss.
+            if (val, -val_loss) > best_score:
+                best_score, best_accuracy, best_step = (val, -val_loss), val, step
+                best_state = copy.deepcopy(model.state_dict())
+                evaluations_since_best = 0
+            else:
+                evaluations_since_best += 1
+                if evaluations_since_best >= config.patience:
+                    break
+    model.load_state_dict(best_state)
+    model.eval()
+    return FitResult(model, best_step, step, best_accuracy, curve)

@@ -1,0 +1,136 @@
+"""The dataset: schema, the unlabelled view, no held-out task among training data, determinism.
+
+The first test runs the real ``expert`` and ``dataset`` stages end to end under ``dvc repro``
+in a throwaway repository with tiny params; the rest read what it made.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from dtla.config import parse_params
+from dtla.data.trajectories import FORMAT_VERSION, DataError, ObservationTrajectories, TrajectoryStore
+from dtla.envs import Task, all_tasks, new_eval_tasks, split_tasks
+from dtla.envs.oracle import optimal_return
+
+from conftest import make_dvc_repo, run, tiny_params
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def built_repo(tmp_path_factory) -> Path:
+    repo = make_dvc_repo(tmp_path_factory.mktemp("dataset") / "repo", tiny_params())
+    run(["dvc", "repro", "dataset", "tasks_figure"], repo)
+    return repo
+
+
+def md5(path: Path) -> str:
+    return hashlib.md5(path.read_bytes()).hexdigest()
+
+
+def test_repro_makes_every_declared_output(built_repo):
+    for path in ("data/expert/model.pt", "data/dataset/train.npz", "data/dataset/prompts_GoToDoorRandom.npz",
+                 "data/dataset/prompts_GoToDoorNew.npz", "reports/metrics/expert.json",
+                 "reports/metrics/dataset.json", "reports/figures/tasks.png"):
+        assert (built_repo / path).is_file(), path
+    lock = yaml.safe_load((built_repo / "dvc.lock").read_text())
+    assert {"expert", "dataset", "tasks_figure"} <= set(lock["stages"])
+    expert = json.loads((built_repo / "reports/metrics/expert.json").read_text())
+    for env_name in ("GoToDoorRandom", "GoToDoorNew"):
+        assert set(expert[env_name]) >= {"episodes", "success_rate", "return_mean", "optimal_return_mean",
+                                         "fraction_of_optimal"}
+        assert expert[env_name]["episodes"] == 8
+    # A second repro with nothing changed runs nothing.
+    assert "Running stage" not in run(["dvc", "repro", "dataset"], built_repo).stdout
+
+
+def test_schema_and_grouping(built_repo):
+    params = parse_params(tiny_params())
+    store = TrajectoryStore.load(built_repo / "data/dataset/train.npz")
+    per_task = params.dataset.trajectories_per_task
+    assert len(store) == params.dataset.n_trajectories == 48
+    assert store.observations.shape == (store.lengths.sum() + len(store), 9, 9, 3)
+    assert store.observations.dtype == np.uint8 and store.actions.dtype == np.int8
+    assert len(store.actions) == len(store.rewards) == store.lengths.sum()
+    # Grouped by task: trajectories_per_task in a row share a task, from different starts.
+    tasks = store.task_index.reshape(-1, per_task)
+    assert (tasks == tasks[:, :1]).all() and len(np.unique(tasks[:, 0])) == len(tasks)
+    for n in range(len(store)):
+        trajectory = store.trajectory(n)
+        task = all_tasks("GoToDoorRandom")[trajectory.task_index]
+        assert task == Task.from_indices(trajectory.door_colours, trajectory.target_door)
+        assert trajectory.optimal_return == pytest.approx(optimal_return(trajectory.observations[0], task.target_door))
+        # A reward only on the last step, when the episode succeeded.
+        assert (trajectory.rewards[:-1] == 0).all()
+
+
+def test_no_heldout_task_among_training_trajectories(built_repo):
+    params = parse_params(tiny_params())
+    split = split_tasks(params.env.heldout_tasks, params.env.split_seed)
+    heldout = {all_tasks("GoToDoorRandom").index(task) for task in split.heldout}
+    store = TrajectoryStore.load(built_repo / "data/dataset/train.npz")
+    assert not heldout & set(store.task_index.tolist())
+    prompts = TrajectoryStore.load(built_repo / "data/dataset/prompts_GoToDoorRandom.npz")
+    assert set(prompts.task_index.tolist()) == heldout
+    new = TrajectoryStore.load(built_repo / "data/dataset/prompts_GoToDoorNew.npz")
+    new_tasks = {all_tasks("GoToDoorNew").index(t) for t in new_eval_tasks(params.dataset.new_tasks, 0)}
+    assert set(new.task_index.tolist()) == new_tasks
+    assert (new.door_colours[np.arange(len(new)), new.target_door] == 7).all()  # pink target
+    assert not (store.door_colours == 7).any() and not (store.observations[..., 1] == 7).any()
+
+
+def test_unlabelled_view_holds_no_actions(built_repo):
+    view = TrajectoryStore.load(built_repo / "data/dataset/train.npz").observations_only()
+    assert isinstance(view, ObservationTrajectories)
+    for forbidden in ("actions", "rewards", "optimal_return"):
+        assert not hasattr(view, forbidden)
+    first, second = view.transition_indices()
+    assert len(first) == view.lengths.sum() and (second == first + 1).all()
+    assert view.trajectory_observations(0).shape == (view.lengths[0] + 1, 9, 9, 3)
+
+
+def test_rerun_gives_identical_bytes(built_repo):
+    files = ["data/expert/model.pt", "data/dataset/train.npz", "reports/metrics/dataset.json"]
+    before = {name: md5(built_repo / name) for name in files}
+    run(["dvc", "repro", "--force", "dataset"], built_repo)
+    assert {name: md5(built_repo / name) for name in files} == before
+
+
+def test_loader_refuses_bad_files(tmp_path, built_repo):
+    with pytest.raises(DataError, match="missing"):
+        TrajectoryStore.load(tmp_path / "absent.npz")
+    truncated = tmp_path / "truncated.npz"
+    truncated.write_bytes((built_repo / "data/dataset/train.npz").read_bytes()[:5000])
+    with pytest.raises(DataError, match="truncated or corrupt"):
+        TrajectoryStore.load(truncated)
+    store = TrajectoryStore.load(built_repo / "data/dataset/train.npz")
+    stale = tmp_path / "stale.npz"
+    np.savez(stale, **{**store._arrays(), "format_version": np.int64(FORMAT_VERSION + 1)})
+    with pytest.raises(DataError, match="format version"):
+        TrajectoryStore.load(stale)
+
+
+def test_ten_thousand_trajectories_load_fast(tmp_path):
+    # The default size (10k trajectories, ~71k transitions) built from one repeated trajectory.
+    rng = np.random.default_rng(0)
+    lengths = np.full(10_000, 7, dtype=np.int32)
+    store = TrajectoryStore(
+        observations=rng.integers(0, 11, size=(80_000, 9, 9, 3), dtype=np.uint8),
+        actions=np.zeros(70_000, np.int8), rewards=np.zeros(70_000, np.float32), lengths=lengths,
+        door_colours=np.zeros((10_000, 4), np.int8), target_door=np.zeros(10_000, np.int8),
+        task_index=np.zeros(10_000, np.int32), optimal_return=np.zeros(10_000, np.float32),
+        reset_seed=np.arange(10_000, dtype=np.int64),
+    )
+    store.save(tmp_path / "big.npz")
+    started = time.perf_counter()
+    loaded = TrajectoryStore.load(tmp_path / "big.npz")
+    assert time.perf_counter() - started < 2.0
+    assert np.array_equal(loaded.observations, store.observations)
