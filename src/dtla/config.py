@@ -226,12 +226,24 @@ def _format_error(error: ValidationError) -> str:
         key = ".".join(str(part) for part in item["loc"])
         message = item["msg"].removeprefix("Value error, ")
         if item["type"] == "extra_forbidden":
-            lines.append(f"unknown key {key!r} (a typo, or a param this code does not read)")
+            section = ".".join(str(part) for part in item["loc"][:-1]) or "params.yaml"
+            lines.append(
+                f"unknown key {key!r} = {item['input']!r} (a typo, or a param this code does not read); "
+                f"allowed in {section}: {', '.join(_allowed_keys(item['loc'][:-1]))}"
+            )
         elif key:
             lines.append(f"{key} = {item['input']!r}: {message}")
         else:
             lines.append(message)
     return "; ".join(lines)
+
+
+def _allowed_keys(section: tuple) -> list[str]:
+    """The keys that the section at ``section`` (a path into :class:`Params`) accepts."""
+    model: type[BaseModel] = Params
+    for part in section:
+        model = model.model_fields[str(part)].annotation
+    return list(model.model_fields)
 
 
 def parse_params(raw: object) -> Params:
