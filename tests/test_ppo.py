@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 
 from dtla.config import ExpertConfig
@@ -23,7 +24,7 @@ def test_expert_features_by_hand():
     obs[0, 4, 5] = torch.tensor([10, 0, 3])  # agent at (4, 5) facing north
     features = expert_features(obs, torch.tensor([0]))  # target: the top door, approach (4, 1)
     assert features.shape == (1, EXPERT_FEATURES) == (1, 92)
-    assert features[0, :2].tolist() == [0.0, 4 / 6]  # (dx, dy) = (4 - 4, 5 - 1) / 6
+    assert features[0, :2].tolist() == pytest.approx([0.0, 4 / 6])  # (dx, dy) = (4 - 4, 5 - 1) / 6
     assert features[0, 2] == 1.0  # the ball blocks the cell ahead
     assert features[0, 3 + 4 * 9 + 5] == 1.0  # one-hot cell x * 9 + y
     assert features[0, 3 + 81 + 3] == 1.0 and features[0, 3 + 81 + 4] == 1.0  # north, top door
