@@ -35,3 +35,48 @@ dataset:                  # 10k expert trajectories, grouped by task (paper sect
   prompts_per_task: 4
   new_tasks: 480
   rollout_batch: 256
+
+lam:                      # latent action model (paper section 3, Table 2; README deviations)
+  encoder:                # Table 2 image encoder / decoder
+    channels: [16, 32, 32, 64]
+    kernel_sizes: [3, 3, 2, 2]
+  embedding_dim: 256
+  hidden_sizes: [128, 128]
+  num_codes: 60
+  code_dim: 64
+  beta: 0.05              # commitment cost
+  commitment_weight: 1.0
+  ema_decay: 0.999
+  idm_input: difference   # the IDM sees o_t+1 - o_t (authors' code); or "pair"
+  invariant_idm: true     # agent's frame, change centred, bottleneck pooled (deviation)
+  learning_rate: 3.0e-4
+  warmup_steps: 100       # linear warm-up, then constant (paper: 10k of 50k steps)
+  train_steps: 400        # paper: 50k on a GPU; the codes are pure after ~300 here
+  batch_size: 128
+  max_grad_norm: 2.0      # LAPO
+  log_every: 20
+  num_threads: 1
+
+labelled:                 # Table 1's labelled subsets and the rule decoder and IDM share
+  n_trajectories: [10, 15, 20, 50, 75]
+  validation_fraction: 0.2
+  max_steps: 600
+  eval_every: 50
+  patience: 4
+  batch_size: 128
+  num_threads: 1
+
+decoder:                  # action decoder p(a | z) (Table 2)
+  hidden_sizes: [128, 128]
+  learning_rate: 3.0e-4
+  latent: quantised       # the code z_t of Algorithm 1; or "continuous"
+
+idm:                      # VPT inverse dynamics model: the LAM's IDM network on labels
+  encoder:
+    channels: [16, 32, 32, 64]
+    kernel_sizes: [3, 3, 2, 2]
+  embedding_dim: 256
+  hidden_sizes: [128, 128]
+  idm_input: difference
+  invariant_idm: true
+  learning_rate: 3.0e-4

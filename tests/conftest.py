@@ -21,7 +21,8 @@ TINY_OVERRIDES: dict[str, Any] = {
     "expert": {"total_env_steps": 2048, "num_envs": 4, "rollout_steps": 64, "eval_episodes": 8},
     "dataset": {"n_trajectories": 48, "trajectories_per_task": 4, "prompts_per_task": 2,
                 "new_tasks": 6, "rollout_batch": 16},
-    "labelled": {"n_trajectories": [2, 4]},
+    "lam": {"train_steps": 30, "warmup_steps": 5, "log_every": 10, "batch_size": 32},
+    "labelled": {"n_trajectories": [2, 4], "max_steps": 50, "eval_every": 25, "patience": 2},
 }
 
 

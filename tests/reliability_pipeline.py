@@ -3,13 +3,18 @@
 Several test modules need a repository in which every stage has already run (to check that a
 bad input leaves its outputs untouched, to compare a rerun's hashes, to push to a remote).
 :func:`built_pipeline` runs it once and hands out the path; tests that change anything work
-on a :func:`copy_repo` of it.
+on a :func:`copy_repo` of it. :func:`pipeline_stages` lists the stages as DVC resolves them
+(``matrix`` stages expanded to ``lam@0`` and so on), so a stage added to ``dvc.yaml`` joins
+every parametrised test by itself.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import shutil
+import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -17,33 +22,83 @@ import yaml
 
 from conftest import REPO_ROOT, make_dvc_repo, run, tiny_params
 
-# The tiny params, with an expert that trains for about 10 s so that the interruption test
-# can kill it mid-run. ``labelled`` is set because its defaults (up to 75 labelled
-# trajectories) do not fit the tiny dataset of 48 and would fail validation.
+# The tiny params with one seed, an expert that trains for several seconds (so that the
+# interruption test can kill it mid-run) and short LAM / labelled-model budgets.
 PIPELINE_PARAMS: dict[str, Any] = tiny_params({
-    "expert": {"total_env_steps": 12288},
-    "labelled": {"n_trajectories": [4, 8]},
+    "seeds": [0],
+    "expert": {"total_env_steps": 8192},
+    "lam": {"train_steps": 30, "warmup_steps": 5, "log_every": 10, "batch_size": 32},
+    "labelled": {"max_steps": 50, "eval_every": 25, "patience": 2},
 })
-PPO_UPDATES = 12288 // (4 * 64)  # total_env_steps // (num_envs * rollout_steps)
+PPO_UPDATES = 8192 // (4 * 64)  # total_env_steps // (num_envs * rollout_steps)
 
-# DVCLive logs whose values are wall-clock rates, not results: they differ between runs.
-TIMING_LOGS = {"SPS.tsv"}
+# Outputs that record wall-clock time, not results: they differ between any two runs.
+TIMING_LOGS = {"SPS.tsv"}  # DVCLive's steps-per-second curve, inside a plots folder
+TIMING_FOLDER = "reports/timings/"
 
-_built: dict[str, Path] = {}
+
+@dataclass(frozen=True)
+class StageSpec:
+    """One stage of ``dvc.yaml`` as DVC resolves it."""
+
+    name: str  # e.g. "expert", "lam@0"
+    cmd: str
+    deps: tuple[str, ...]  # paths, params.yaml included
+    outs: tuple[str, ...]  # outs, metrics and plots
+    plots: tuple[str, ...]
+
+    @property
+    def group(self) -> str:
+        """The ``dvc.yaml`` entry: ``lam`` for ``lam@0``."""
+        return self.name.split("@")[0]
 
 
-def dvc_stages() -> dict[str, dict[str, Any]]:
-    """The stages of this repository's ``dvc.yaml``, by name."""
-    return yaml.safe_load((REPO_ROOT / "dvc.yaml").read_text())["stages"]
+@functools.cache
+def pipeline_stages() -> tuple[StageSpec, ...]:
+    """This repository's stages, resolved with :data:`PIPELINE_PARAMS` in a scratch directory."""
+    from dvc.repo import Repo
+
+    scratch = Path(tempfile.mkdtemp(prefix="dtla-stages-"))
+    try:
+        shutil.copy(REPO_ROOT / "dvc.yaml", scratch / "dvc.yaml")
+        (scratch / "params.yaml").write_text(yaml.safe_dump(PIPELINE_PARAMS))
+        repo = Repo.init(scratch, no_scm=True)
+        return tuple(
+            StageSpec(
+                name=stage.name,
+                cmd=stage.cmd,
+                deps=tuple(str(dep.def_path) for dep in stage.deps),
+                outs=tuple(str(out.def_path) for out in stage.outs),
+                plots=tuple(str(out.def_path) for out in stage.outs if out.plot),
+            )
+            for stage in repo.index.stages
+        )
+    finally:
+        shutil.rmtree(scratch)
+
+
+def stage(name: str) -> StageSpec:
+    return next(spec for spec in pipeline_stages() if spec.name == name)
+
+
+def one_stage_per_group() -> list[StageSpec]:
+    """The first resolved stage of each ``dvc.yaml`` entry (``lam@0`` stands for every seed)."""
+    firsts: dict[str, StageSpec] = {}
+    for spec in pipeline_stages():
+        firsts.setdefault(spec.group, spec)
+    return list(firsts.values())
+
+
+_BUILT: dict[str, Path] = {}
 
 
 def built_pipeline(factory) -> Path:
     """A tiny repository in which ``dvc repro`` has run every stage (built once per session)."""
-    if "repo" not in _built:
+    if "root" not in _BUILT:
         root = make_dvc_repo(factory.mktemp("pipeline") / "repo", PIPELINE_PARAMS)
         run(["dvc", "repro"], root)
-        _built["repo"] = root
-    return _built["repo"]
+        _BUILT["root"] = root
+    return _BUILT["root"]
 
 
 def copy_repo(source: Path, destination: Path) -> Path:
@@ -62,21 +117,25 @@ def file_hashes(root: Path, *folders: str) -> dict[str, str]:
     return hashes
 
 
-def output_hashes(root: Path) -> dict[str, str]:
+def output_hashes(root: Path, stages: set[str] | None = None) -> dict[str, str]:
     """What must be byte-identical between two runs of the same params.
 
-    Every out's md5 as ``dvc.lock`` records it, except plots folders (DVCLive training logs):
-    those are compared file by file, leaving out the logs of wall-clock rates.
+    Every out's md5 as ``dvc.lock`` records it (of the named ``stages``, else of all), except
+    wall-clock records: the timing files, and inside plots folders (DVCLive training logs,
+    compared file by file) the steps-per-second curve.
     """
-    plots = {next(iter(p)) if isinstance(p, dict) else p
-             for stage in dvc_stages().values() for p in stage.get("plots", [])}
+    plots = {path for spec in pipeline_stages() for path in spec.plots}
     lock = yaml.safe_load((root / "dvc.lock").read_text())
     hashes = {}
-    for name, stage in lock["stages"].items():
-        for out in stage.get("outs", []):
+    for name, locked in lock["stages"].items():
+        if stages is not None and name not in stages:
+            continue
+        for out in locked.get("outs", []):
+            if out["path"].startswith(TIMING_FOLDER):
+                continue
             if out["path"] in plots:
                 logs = file_hashes(root, out["path"])
                 hashes.update({path: md5 for path, md5 in logs.items() if Path(path).name not in TIMING_LOGS})
             else:
-                hashes[f"{name}: {out['path']}"] = out["md5"]
+                hashes[out["path"]] = out["md5"]
     return hashes

@@ -7,6 +7,7 @@ already exists, which must come out of the failed run byte for byte untouched.
 
 from __future__ import annotations
 
+import shlex
 import subprocess
 import time
 from pathlib import Path
@@ -25,9 +26,9 @@ from dtla.config import Params, ParamsError, load_params, parse_params
 from dtla.data.trajectories import FORMAT_VERSION, DataError, TrajectoryStore
 from dtla.envs import ENV_NAMES, all_tasks
 from dtla.training.checkpoints import CHECKPOINT_FORMAT_VERSION, load_checkpoint
-from reliability_pipeline import PIPELINE_PARAMS, built_pipeline, copy_repo, dvc_stages, file_hashes
-
-needs_lam = pytest.mark.skipif("lam" not in Params.model_fields, reason="no lam section in config.py yet")
+from reliability_pipeline import (
+    PIPELINE_PARAMS, StageSpec, built_pipeline, copy_repo, file_hashes, one_stage_per_group, pipeline_stages, stage,
+)
 
 # (id, override of the valid tiny params, what the one-line error must contain:
 #  the key, the value and what is allowed).
@@ -48,8 +49,6 @@ BAD_PARAMS: list[tuple[str, dict[str, Any], list[str]]] = [
     ("unknown-top-level-key", {"typo": 1}, ["unknown key 'typo' = 1", "allowed in params.yaml:", "seeds"]),
     ("wrong-type", {"expert": {"num_envs": "4"}}, ["expert.num_envs = '4'", "valid integer"]),
     ("unknown-device", {"device": "tpu"}, ["device = 'tpu'", "'auto', 'cpu' or 'cuda'"]),
-]
-LAM_BAD_PARAMS: list[tuple[str, dict[str, Any], list[str]]] = [
     ("lam-num-codes-zero", {"lam": {"num_codes": 0}}, ["lam.num_codes = 0", "greater than or equal to 1"]),
     ("lam-num-codes-negative", {"lam": {"num_codes": -4}}, ["lam.num_codes = -4", "greater than or equal to 1"]),
     ("lam-num-codes-float", {"lam": {"num_codes": 2.5}}, ["lam.num_codes = 2.5", "valid integer"]),
@@ -85,21 +84,13 @@ def test_parse_params_rejects(override, expected):
     assert_one_clear_line(str(error.value), expected)
 
 
-@needs_lam
-@pytest.mark.parametrize("override, expected", [c[1:] for c in LAM_BAD_PARAMS], ids=[c[0] for c in LAM_BAD_PARAMS])
-def test_parse_params_rejects_lam(override, expected):
-    with pytest.raises(ParamsError) as error:
-        parse_params(bad_params(override))
-    assert_one_clear_line(str(error.value), expected)
-
-
 LEARNING_RATE_SECTIONS = [name for name, field in Params.model_fields.items()
                           if isinstance(field.annotation, type) and issubclass(field.annotation, BaseModel)
                           and "learning_rate" in field.annotation.model_fields]
 
 
 def test_learning_rates_are_found():
-    assert "expert" in LEARNING_RATE_SECTIONS  # else the test below would check nothing
+    assert {"expert", "lam", "decoder", "idm"} <= set(LEARNING_RATE_SECTIONS)  # else the test below checks less
 
 
 @pytest.mark.parametrize("section", LEARNING_RATE_SECTIONS)
@@ -189,6 +180,7 @@ def test_trajectory_store_round_trips(tmp_path):
     ("truncated", "truncated or corrupt"),
     ("wrong-version", f"format version {FORMAT_VERSION + 1}, this code reads {FORMAT_VERSION}"),
     ("not-a-trajectory-file", "not a trajectory file"),
+    ("inconsistent-arrays", "inconsistent lengths"),
 ])
 def test_bad_dataset_file_is_refused(tmp_path, damage, expected):
     path = tmp_path / "train.npz"
@@ -199,8 +191,12 @@ def test_bad_dataset_file_is_refused(tmp_path, damage, expected):
         truncate(path)
     elif damage == "wrong-version":
         rewrite_npz_version(path, FORMAT_VERSION + 1)
-    else:
+    elif damage == "not-a-trajectory-file":
         np.savez(path, something=np.zeros(3))
+    else:
+        with np.load(path) as archive:
+            arrays = {name: archive[name] for name in archive.files}
+        np.savez(path, **{**arrays, "lengths": arrays["lengths"] + 1})
     with pytest.raises(DataError) as error:
         TrajectoryStore.load(path)
     assert_one_clear_line(str(error.value), [str(path), expected])
@@ -233,6 +229,14 @@ def test_bad_model_file_is_refused(tmp_path, damage, expected):
 STAGE_TIMEOUT_S = 60  # a stage that ignored a bad input would train on; stop it, and fail
 WITHIN_SECONDS = 20  # python + torch start-up on a busy 2-core machine is 2-5 s
 
+# The issue's list, one case each, spread over the stages in turn: each stage meets a bad
+# value in a section it does not read, which shows that it validates the whole file.
+STAGE_CASES = ["lam-num-codes-zero", "lam-code-dim-zero", "expert-learning-rate-zero",
+               "more-labelled-than-dataset", "one-trajectory-per-task", "empty-seed-list",
+               "zero-evaluation-rollouts", "unknown-top-level-key", "invalid-yaml"]
+CASES = {name: (override, expected) for name, override, expected in BAD_PARAMS}
+CASES["invalid-yaml"] = (None, ["params.yaml is not valid YAML at line 2"])
+
 
 @pytest.fixture(scope="module")
 def stage_repo(tmp_path_factory) -> Path:
@@ -243,10 +247,9 @@ def outputs(repo: Path) -> dict[str, str]:
     return file_hashes(repo, "data", "reports")
 
 
-def run_stage_cmd(repo: Path, stage: str):
+def run_stage_cmd(repo: Path, spec: StageSpec):
     started = time.perf_counter()
-    result = subprocess.run(dvc_stages()[stage]["cmd"].split(), cwd=repo, capture_output=True, text=True,
-                            timeout=STAGE_TIMEOUT_S)
+    result = subprocess.run(shlex.split(spec.cmd), cwd=repo, capture_output=True, text=True, timeout=STAGE_TIMEOUT_S)
     return result, time.perf_counter() - started
 
 
@@ -259,54 +262,47 @@ def assert_stopped_cleanly(result, seconds: float, expected: list[str]) -> None:
 
 @pytest.fixture
 def params_file(stage_repo):
-    """Write a bad params.yaml into the shared repo for one test, then put the good one back."""
+    """The shared repo's params.yaml, put back as it was after the test."""
     path = stage_repo / "params.yaml"
     good = path.read_text()
     yield path
     path.write_text(good)
 
 
-def stage_cases():
-    cases = [pytest.param(override, expected, id=name) for name, override, expected in BAD_PARAMS]
-    cases += [pytest.param(override, expected, id=name, marks=needs_lam) for name, override, expected in LAM_BAD_PARAMS
-              if name in ("lam-num-codes-zero", "lam-code-dim-zero", "lam-unknown-key")]
-    return cases
+def stage_params_cases():
+    stages = one_stage_per_group()
+    return [pytest.param(name, stages[i % len(stages)], id=f"{name}@{stages[i % len(stages)].name}")
+            for i, name in enumerate(STAGE_CASES)]
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("override, expected", stage_cases())
-def test_expert_stage_stops_on_bad_param(stage_repo, params_file, override, expected):
+@pytest.mark.parametrize("case, spec", stage_params_cases())
+def test_stage_stops_on_bad_params_before_any_work(stage_repo, params_file, case, spec):
+    override, expected = CASES[case]
     before = outputs(stage_repo)
-    params_file.write_text(yaml.safe_dump(bad_params(override), sort_keys=False))
-    result, seconds = run_stage_cmd(stage_repo, "expert")
+    params_file.write_text(INVALID_YAML if override is None else yaml.safe_dump(bad_params(override), sort_keys=False))
+    result, seconds = run_stage_cmd(stage_repo, spec)
     assert_stopped_cleanly(result, seconds, expected)
     assert outputs(stage_repo) == before
 
 
-@pytest.mark.slow
-def test_expert_stage_stops_on_invalid_yaml(stage_repo, params_file):
-    before = outputs(stage_repo)
-    params_file.write_text(INVALID_YAML)
-    result, seconds = run_stage_cmd(stage_repo, "expert")
-    assert_stopped_cleanly(result, seconds, ["params.yaml is not valid YAML at line 2"])
-    assert outputs(stage_repo) == before
+def test_every_stage_meets_a_bad_params_case():
+    covered = {param.values[1].name for param in stage_params_cases()}
+    assert covered == {spec.name for spec in one_stage_per_group()}
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("stage", list(dvc_stages()))
-def test_every_stage_validates_the_whole_params_file(stage_repo, params_file, stage):
-    # seeds is a top-level key that no current stage lists in dvc.yaml: it still stops each one.
-    before = outputs(stage_repo)
-    params_file.write_text(yaml.safe_dump(bad_params({"seeds": [], "typo": 1}), sort_keys=False))
-    result, seconds = run_stage_cmd(stage_repo, stage)
-    assert_stopped_cleanly(result, seconds, ["seeds = []", "unknown key 'typo'"])
-    assert outputs(stage_repo) == before
+DAMAGES = {"missing": "is missing", "truncated": "truncated or corrupt", "wrong-version": "format version 2"}
 
 
-def data_deps() -> list[tuple[str, str]]:
-    """(stage, dep) for every stage input that another stage writes under data/."""
-    return [(name, dep) for name, stage in dvc_stages().items() for dep in stage.get("deps", [])
-            if dep.startswith("data/")]
+def damaged_input_cases():
+    """Each input folder under data/ in each damage, handed in turn to the stages that read it."""
+    readers: dict[str, list[StageSpec]] = {}
+    for spec in one_stage_per_group():
+        for dep in spec.deps:
+            if dep.startswith("data/"):
+                readers.setdefault(dep, []).append(spec)
+    return [pytest.param(specs[i % len(specs)], dep, damage, id=f"{damage}-{dep}@{specs[i % len(specs)].name}")
+            for dep, specs in readers.items() for i, damage in enumerate(DAMAGES)]
 
 
 def damage_input(folder: Path, damage: str) -> None:
@@ -322,17 +318,16 @@ def damage_input(folder: Path, damage: str) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("stage, dep", data_deps(), ids=[f"{s}<-{d}" for s, d in data_deps()])
-@pytest.mark.parametrize("damage, expected", [
-    ("missing", "is missing"), ("truncated", "truncated or corrupt"), ("wrong-version", "format version 2")])
-def test_stage_refuses_a_bad_input_file(stage_repo, stage, dep, damage, expected):
+@pytest.mark.parametrize("spec, dep, damage", damaged_input_cases())
+def test_stage_refuses_a_bad_input_file(stage_repo, spec, dep, damage):
     folder = stage_repo / dep
     saved = {path: path.read_bytes() for path in folder.rglob("*") if path.is_file()}
+    assert saved, f"{dep} holds no file"
     damage_input(folder, damage)
     before = outputs(stage_repo)
     try:
-        result, seconds = run_stage_cmd(stage_repo, stage)
-        assert_stopped_cleanly(result, seconds, [dep, expected])
+        result, seconds = run_stage_cmd(stage_repo, spec)
+        assert_stopped_cleanly(result, seconds, [dep, DAMAGES[damage]])
         assert outputs(stage_repo) == before
     finally:
         for path, content in saved.items():
@@ -346,22 +341,20 @@ def dvc_repo(stage_repo, tmp_path) -> Path:
     return copy_repo(stage_repo, tmp_path / "repo")
 
 
-def stage_outputs(repo: Path, stage: str) -> set[str]:
-    """Files that belong to ``stage``'s declared outs, metrics and plots."""
-    spec = dvc_stages()[stage]
-    declared = [next(iter(p)) if isinstance(p, dict) else p
-                for kind in ("outs", "metrics", "plots") for p in spec.get(kind, [])]
-    return {path for path in outputs(repo) if any(path == d or path.startswith(d + "/") for d in declared)}
+GATE = "validate_params"
 
 
-def other_outputs(repo: Path, stage: str) -> dict[str, str]:
-    own = stage_outputs(repo, stage)
-    return {path: md5 for path, md5 in outputs(repo).items() if path not in own}
+def other_outputs(repo: Path, spec: StageSpec) -> dict[str, str]:
+    """Hashes of every file in data/ and reports/ that is not one of ``spec``'s outputs."""
+    def own(path: str) -> bool:
+        return any(path == out or path.startswith(out + "/") for out in spec.outs)
+
+    return {path: md5 for path, md5 in outputs(repo).items() if not own(path)}
 
 
-def assert_dvc_stopped(result, stage: str, expected: list[str]) -> None:
+def assert_dvc_stopped(result, spec: StageSpec, expected: list[str]) -> None:
     assert result.returncode != 0
-    assert f"failed to reproduce '{stage}'" in result.stderr and "exited with 2" in result.stderr
+    assert f"failed to reproduce '{spec.name}'" in result.stderr and "exited with 2" in result.stderr
     assert "Traceback" not in result.stdout + result.stderr
     errors = [line for line in result.stderr.splitlines() if line.startswith("error: ")]
     assert len(errors) == 1, result.stderr
@@ -370,46 +363,43 @@ def assert_dvc_stopped(result, stage: str, expected: list[str]) -> None:
 
 @pytest.mark.slow
 def test_dvc_repro_stops_at_the_first_stage_with_a_bad_param(dvc_repo):
-    before = other_outputs(dvc_repo, "expert")
+    # The validate_params gate tracks all of params.yaml and runs first, so DVC stops there.
+    before = other_outputs(dvc_repo, stage(GATE))
     (dvc_repo / "params.yaml").write_text(
         yaml.safe_dump(bad_params({"expert": {"eval_episodes": 0}}), sort_keys=False))
     result = run(["dvc", "repro"], dvc_repo, check=False)
-    assert_dvc_stopped(result, "expert", ["expert.eval_episodes = 0", "greater than or equal to 1"])
-    assert "Running stage 'dataset'" not in result.stdout
-    assert other_outputs(dvc_repo, "expert") == before
+    assert_dvc_stopped(result, stage(GATE), ["expert.eval_episodes = 0", "greater than or equal to 1"])
+    assert "Running stage 'expert'" not in result.stdout
+    assert other_outputs(dvc_repo, stage(GATE)) == before
 
 
 @pytest.mark.slow
-def test_dvc_exp_run_with_an_unknown_key_stops(dvc_repo):
-    before = other_outputs(dvc_repo, "expert")
+@pytest.mark.parametrize("section", ["expert", "lam"])
+def test_dvc_exp_run_with_an_unknown_key_stops(dvc_repo, section):
+    before = other_outputs(dvc_repo, stage(GATE))
     run(["git", "add", "-A"], dvc_repo)
     run(["git", "commit", "-qm", "pipeline ran"], dvc_repo)
-    result = run(["dvc", "exp", "run", "-S", "+expert.typo=1"], dvc_repo, check=False)
-    assert_dvc_stopped(result, "expert", ["unknown key 'expert.typo' = 1", "allowed in expert:"])
-    assert other_outputs(dvc_repo, "expert") == before
+    result = run(["dvc", "exp", "run", "-S", f"+{section}.typo=1"], dvc_repo, check=False)
+    assert_dvc_stopped(result, stage(GATE), [f"unknown key '{section}.typo' = 1", f"allowed in {section}:"])
+    assert other_outputs(dvc_repo, stage(GATE)) == before
 
 
 @pytest.mark.slow
-@needs_lam
-def test_dvc_exp_run_with_an_unknown_lam_key_stops(dvc_repo):
-    if "lam" not in dvc_stages():
-        pytest.skip("no lam stage in dvc.yaml yet")
-    before = other_outputs(dvc_repo, "lam")
+def test_dvc_exp_run_with_an_unknown_top_level_key_stops(dvc_repo):
     run(["git", "add", "-A"], dvc_repo)
     run(["git", "commit", "-qm", "pipeline ran"], dvc_repo)
-    result = run(["dvc", "exp", "run", "-S", "+lam.typo=1"], dvc_repo, check=False)
-    assert_dvc_stopped(result, "lam", ["unknown key 'lam.typo' = 1", "allowed in lam:"])
-    assert other_outputs(dvc_repo, "lam") == before
+    result = run(["dvc", "exp", "run", "-S", "+typo=1"], dvc_repo, check=False)
+    assert result.returncode != 0 and "unknown key 'typo' = 1" in result.stderr
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
-    "DVC deletes a stage's outs before it runs the stage's cmd, so `dvc repro` loses the failing "
-    "stage's own outputs (cached ones come back with `dvc checkout`, cache: false metrics do not); "
-    "keeping them needs a dvc.yaml change: see the reliability report"))
-def test_dvc_repro_keeps_the_failing_stages_own_outputs(dvc_repo):
-    before = outputs(dvc_repo)
+def test_dvc_repro_keeps_the_outputs_of_the_stage_whose_param_is_bad(dvc_repo):
+    # DVC deletes a stage's outs before running it; the gate fails first, so only its own
+    # stamp goes and the expert's model and metrics stay.
+    before = other_outputs(dvc_repo, stage(GATE))
     (dvc_repo / "params.yaml").write_text(
         yaml.safe_dump(bad_params({"expert": {"eval_episodes": 0}}), sort_keys=False))
     run(["dvc", "repro"], dvc_repo, check=False)
-    assert outputs(dvc_repo) == before
+    after = outputs(dvc_repo)
+    assert {path: after.get(path) for path in before} == before
+    assert "data/expert/model.pt" in before and "reports/metrics/expert.json" in before

@@ -122,15 +122,15 @@ class LAMConfig(Section):
     ema_decay: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.999
     # The IDM's view of a transition: "difference" o_t+1 - o_t (the authors' code) or "pair".
     idm_input: Literal["difference", "pair"] = "difference"
-    # Pool the IDM's features over the grid and over the four 90-degree turns of the room,
-    # so a latent cannot say where the agent is or which way it faces (README, deviations).
+    # See each transition in the agent's frame, centre the change, pool the bottleneck over
+    # the grid: a latent cannot say where the agent is or which way it faces (README, deviations).
     invariant_idm: bool = True
     learning_rate: LearningRate = 3.0e-4
-    warmup_steps: Annotated[int, Field(ge=0)] = 500
-    train_steps: PositiveInt = 2000
+    warmup_steps: Annotated[int, Field(ge=0)] = 100
+    train_steps: PositiveInt = 400
     batch_size: Annotated[int, Field(ge=2, le=8192)] = 128
     max_grad_norm: Annotated[float, Field(gt=0.0)] = 2.0
-    log_every: PositiveInt = 50
+    log_every: PositiveInt = 20
     num_threads: Annotated[int, Field(ge=1, le=64)] = 1
 
 
@@ -141,9 +141,9 @@ class LabelledConfig(Section):
     n_trajectories: Annotated[list[PositiveInt], Field(min_length=1)] = [10, 15, 20, 50, 75]
     # Of the n labelled trajectories, this share (at least one) is held out for validation.
     validation_fraction: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.2
-    max_steps: PositiveInt = 2000
+    max_steps: PositiveInt = 600
     eval_every: PositiveInt = 50
-    patience: PositiveInt = 10
+    patience: PositiveInt = 4
     batch_size: Annotated[int, Field(ge=1, le=8192)] = 128
     num_threads: Annotated[int, Field(ge=1, le=64)] = 1
 
@@ -251,9 +251,29 @@ def parse_params(raw: object) -> Params:
     if not isinstance(raw, dict):
         raise ParamsError(f"params.yaml must be a mapping of sections, got {type(raw).__name__}")
     try:
-        return Params.model_validate(raw)
+        params = Params.model_validate(raw)
     except ValidationError as error:
         raise ParamsError(f"invalid params.yaml: {_format_error(error)}") from None
+    missing = _missing_keys(Params, raw)
+    if missing:
+        # The defaults above are for building configs in code; a run's params all come from
+        # the file, so that dvc.lock records every value the code used.
+        raise ParamsError(
+            f"invalid params.yaml: missing key(s) {', '.join(missing)}; every param must be set "
+            "in params.yaml (the committed params.yaml has them all)"
+        )
+    return params
+
+
+def _missing_keys(section: type[BaseModel], raw: dict, prefix: str = "") -> list[str]:
+    """Dotted names of the fields of ``section`` (recursively) that ``raw`` does not set."""
+    missing = []
+    for name, field in section.model_fields.items():
+        if name not in raw:
+            missing.append(prefix + name)
+        elif isinstance(field.annotation, type) and issubclass(field.annotation, Section) and isinstance(raw[name], dict):
+            missing += _missing_keys(field.annotation, raw[name], f"{prefix}{name}.")
+    return missing
 
 
 def load_params(path: str | Path = "params.yaml") -> Params:
@@ -285,6 +305,7 @@ class Paths:
     """Where each stage writes; relative to the repository root, as in ``dvc.yaml``."""
 
     data = Path("data")
+    params_stamp = data / "params_valid.txt"
     expert_model = data / "expert" / "model.pt"
     dataset_dir = data / "dataset"
     train_trajectories = dataset_dir / "train.npz"

@@ -188,7 +188,10 @@ class TrajectoryStore:
             if isinstance(error, DataError):
                 raise
             raise DataError(f"{path} is truncated or corrupt ({error}): rerun `dvc repro dataset`") from None
-        return TrajectoryStore(**arrays)
+        try:
+            return TrajectoryStore(**arrays)
+        except DataError as error:
+            raise DataError(f"{path}: {error}: rerun `dvc repro dataset`") from None
 
     # --- reading ------------------------------------------------------------------------
     def trajectory(self, n: int) -> Trajectory:

@@ -8,10 +8,10 @@ keeps the Table 1 baseline's network identical to the LAM's.
 Two choices beyond the paper's text (README, deviations):
 - ``idm_input="difference"``: the encoder sees o_t+1 - o_t of the one-hot planes, as the
   authors' code does; ``"pair"`` stacks [o_t, o_t+1] as LAPO does.
-- ``invariant=True``: the difference is shifted so that the changed cells sit at the
-  middle of the grid (:func:`centre_change`), the encoder's 3x3 bottleneck is averaged over
-  the grid, and over the four 90-degree turns of the room (cells and heading turned
-  together), so the output
+- ``invariant=True``: the transition is turned into the agent's frame (the room rotated so
+  that the agent faces east in o_t, :func:`to_agent_frame`), the difference is shifted so
+  that the changed cells sit at the middle of the grid (:func:`centre_change`), and the
+  encoder's 3x3 bottleneck is averaged over the grid instead of flattened, so the output
   depends on how the agent moved *relative to itself*, not on where it is or which way it
   faces. Without it, the LAM's codes name the new position or heading (reference notes),
   and codes missing from a few labelled trajectories become decoding errors.
@@ -26,7 +26,7 @@ from torch import nn
 
 from dtla.models.encoder import Encoder, output_size
 from dtla.models.mlp import MLP
-from dtla.models.observation import N_PLANES, centre_change, one_hot_planes, rotate_clockwise
+from dtla.models.observation import N_PLANES, centre_change, one_hot_planes, to_agent_frame
 
 GRID = 9
 
@@ -60,10 +60,24 @@ class TransitionEncoder(nn.Module):
 
     def forward(self, obs: torch.Tensor, next_obs: torch.Tensor) -> torch.Tensor:
         """(B, 9, 9, 3) integer observations o_t and o_t+1 -> (B, out_features)."""
+        if self.invariant and self.idm_input == "difference" and not self.training:
+            return self._forward_distinct(obs, next_obs)
+        return self._forward(obs, next_obs)
+
+    def _forward_distinct(self, obs: torch.Tensor, next_obs: torch.Tensor) -> torch.Tensor:
+        """The same outputs, computed once per distinct centred change (exact in eval mode:
+        two transitions whose changes are translates of each other get the same output)."""
+        keys = self._planes(*to_agent_frame(obs, next_obs)).flatten(1).to(torch.int8)  # (B, 23 * 81)
+        _, inverse = torch.unique(keys, dim=0, return_inverse=True)  # (B,)
+        n_distinct = int(inverse.max()) + 1 if len(inverse) else 0
+        first = torch.full((n_distinct,), len(inverse), dtype=torch.long, device=obs.device)
+        first = first.scatter_reduce(0, inverse, torch.arange(len(inverse), device=obs.device), "amin")
+        return self._forward(obs[first], next_obs[first])[inverse]
+
+    def _forward(self, obs: torch.Tensor, next_obs: torch.Tensor) -> torch.Tensor:
         if self.invariant:
-            turns = [self._planes(rotate_clockwise(obs, k), rotate_clockwise(next_obs, k)) for k in range(4)]
-            bottleneck = self.encoder(torch.cat(turns))[-1]  # (4B, C, 3, 3)
-            pooled = bottleneck.mean(dim=(2, 3)).view(4, obs.shape[0], -1).mean(dim=0)  # (B, C)
+            planes = self._planes(*to_agent_frame(obs, next_obs))  # (B, 23 or 46, 9, 9)
+            pooled = self.encoder(planes)[-1].mean(dim=(2, 3))  # (B, C)
         else:
             pooled = self.encoder(self._planes(obs, next_obs))[-1].flatten(1)  # (B, C * 3 * 3)
         return self.head(self.embed(pooled))

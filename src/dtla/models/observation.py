@@ -6,7 +6,8 @@ The (9, 9, 3) uint8 observation is categorical (tile, colour, state: see
 
 Rotation: turning the room 90 degrees clockwise (as drawn, y pointing down) maps cell
 (x, y) to (8 - y, x) and heading h to h + 1 (east -> south): the doors sit at the middle of
-the walls, so the room maps onto itself. It is used by the rotation-invariant IDM.
+the walls, so the room maps onto itself. The invariant IDM uses it to see each transition in
+the agent's own frame.
 """
 
 from __future__ import annotations
@@ -54,13 +55,36 @@ def centre_change(planes: torch.Tensor) -> torch.Tensor:
     return shifted.permute(0, 3, 1, 2).contiguous()
 
 
+def agent_heading(observations: torch.Tensor) -> torch.Tensor:
+    """(B, 9, 9, 3) -> (B,) the agent's heading (0 if no agent is on the grid)."""
+    tile, _, state = observations.long().unbind(-1)
+    return ((tile == AGENT_TILE) * state).flatten(1).sum(dim=1) % 4
+
+
+def to_agent_frame(obs: torch.Tensor, next_obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Turn each transition's room so that the agent faces east (heading 0) in o_t.
+
+    The same turn is applied to o_t and o_t+1, so the transition is seen as the agent sees it
+    (MiniGrid's usual observation is egocentric too): a step forward always goes east, a
+    clockwise turn always ends facing south.
+    """
+    turns = (-agent_heading(obs)) % 4  # (B,) quarter turns clockwise
+    out_obs, out_next = obs.clone(), next_obs.clone()
+    for k in range(1, 4):
+        rows = turns == k
+        if rows.any():
+            out_obs[rows] = rotate_clockwise(obs[rows], k)
+            out_next[rows] = rotate_clockwise(next_obs[rows], k)
+    return out_obs, out_next
+
+
 def rotate_clockwise(observations: torch.Tensor, k: int) -> torch.Tensor:
     """Turn (B, 9, 9, 3) observations k quarter turns clockwise: cells and the agent's heading."""
     k %= 4
     if k == 0:
         return observations
-    # new[x', y'] = old[y', 8 - x'] for one turn, i.e. torch.rot90 over (x, y) by -1.
-    rotated = torch.rot90(observations, k=-k, dims=(1, 2))
+    # new[x', y'] = old[y', 8 - x'] for one turn: torch.rot90 over (x, y) by +1.
+    rotated = torch.rot90(observations, k=k, dims=(1, 2))
     tile, colour, state = rotated.unbind(-1)
     heading = torch.where(tile == AGENT_TILE, (state.long() + k) % 4, state.long()).to(state.dtype)
     return torch.stack([tile, colour, heading], dim=-1)

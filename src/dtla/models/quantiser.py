@@ -36,21 +36,23 @@ class EMAVectorQuantiser(nn.Module):
         self.register_buffer("codebook", torch.randn(num_codes, code_dim))  # (K, D)
         self.register_buffer("ema_count", torch.ones(num_codes))  # (K,)
         self.register_buffer("ema_sum", self.codebook.clone())  # (K, D)
-        self.register_buffer("initialised", torch.tensor(False))
 
     @torch.no_grad()
     def initialise_from(self, latents: torch.Tensor, generator: torch.Generator | None = None) -> None:
-        """Data-dependent start: each code is one of the given latents, drawn without replacement
-        (with replacement when there are fewer latents than codes)."""
-        k, n = self.codebook.shape[0], latents.shape[0]
-        if n >= k:
-            pick = torch.randperm(n, generator=generator)[:k]
-        else:
-            pick = torch.randint(n, (k,), generator=generator)
-        self.codebook.copy_(latents[pick])
+        """Data-dependent start (as SoundStream / EnCodec start from k-means of the first batch):
+        farthest-point sampling of the given latents. The first code is a random latent, each
+        next one the latent farthest from the codes so far, so every distinct kind of latent
+        gets its own code before any kind gets two; once all are covered, the rest repeat
+        latents (ties go to the lower index, so the repeats stay unused)."""
+        k = self.codebook.shape[0]
+        chosen = [int(torch.randint(len(latents), (1,), generator=generator))]
+        distance = (latents - latents[chosen[0]]).pow(2).sum(dim=1)  # (N,) to the nearest chosen
+        for _ in range(k - 1):
+            chosen.append(int(distance.argmax()))
+            distance = torch.minimum(distance, (latents - latents[chosen[-1]]).pow(2).sum(dim=1))
+        self.codebook.copy_(latents[chosen])
         self.ema_sum.copy_(self.codebook)
         self.ema_count.fill_(1.0)
-        self.initialised.fill_(True)
 
     def nearest(self, latents: torch.Tensor) -> torch.Tensor:
         """(B, D) -> (B,) index of the nearest code (squared Euclidean distance)."""

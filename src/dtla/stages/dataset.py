@@ -18,7 +18,7 @@ import time
 import numpy as np
 import torch
 
-from dtla.atomic import write_json
+from dtla.atomic import atomic_dir, write_json
 from dtla.config import Paths, load_params
 from dtla.data.trajectories import TrajectoryStore
 from dtla.envs import new_eval_tasks, split_tasks
@@ -64,13 +64,15 @@ def main() -> None:
             new_eval_tasks(config.new_tasks, env.split_seed), config.prompts_per_task, NEW_PROMPT_STREAM),
     }
     summary: dict[str, dict[str, float | int]] = {}
-    for path, (tasks, per_task, stream) in plans.items():
-        specs = episode_specs(tasks, per_task, seed=config.seed * 1000 + stream)
-        store = TrajectoryStore.from_trajectories(
-            run_episodes(expert, specs, batch_size=config.rollout_batch, max_steps=env.max_steps, progress=True)
-        )
-        store.save(path)
-        summary[path.stem] = summarise(store)
+    # The three files appear in data/dataset together, or not at all (issue 4: interruption).
+    with atomic_dir(Paths.dataset_dir) as folder:
+        for path, (tasks, per_task, stream) in plans.items():
+            specs = episode_specs(tasks, per_task, seed=config.seed * 1000 + stream)
+            store = TrajectoryStore.from_trajectories(
+                run_episodes(expert, specs, batch_size=config.rollout_batch, max_steps=env.max_steps, progress=True)
+            )
+            store.save(folder / path.relative_to(Paths.dataset_dir))
+            summary[path.stem] = summarise(store)
     write_json(Paths.metrics / "dataset.json", summary)
     train = summary["train"]
     print(

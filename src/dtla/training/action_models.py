@@ -7,8 +7,8 @@ comparison is fair (issue 3: the baseline gets the same care):
   them (at least one) are held out for validation;
 - cross-entropy, Adam, minibatches of ``batch_size`` sampled with replacement, at most
   ``max_steps`` updates; validation accuracy every ``eval_every`` steps, the best
-  checkpoint kept (the authors' code chooses it by accuracy), stopping after ``patience``
-  evaluations without a better one.
+  checkpoint kept (the authors' code chooses it by accuracy; ties go to the lower validation
+  loss), stopping after ``patience`` evaluations without a higher accuracy.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ import torch
 from torch import nn
 
 from dtla.config import LabelledConfig
+from dtla.data.trajectories import TrajectoryStore
 
 
 @dataclass(frozen=True)
@@ -101,15 +102,48 @@ def fit_classifier(
             val, val_loss = _evaluate(model, validation_inputs, validation_actions)
             curve.append({"step": step, "train_loss": float(loss.detach()), "validation_accuracy": val,
                           "validation_loss": val_loss})
-            # Best = highest validation accuracy, ties broken by the lower validation loss.
-            if (val, -val_loss) > best_score:
-                best_score, best_accuracy, best_step = (val, -val_loss), val, step
-                best_state = copy.deepcopy(model.state_dict())
+            # Best = highest validation accuracy, ties broken by the lower validation loss;
+            # stop after `patience` evaluations without a higher accuracy.
+            if val > best_accuracy:
                 evaluations_since_best = 0
             else:
                 evaluations_since_best += 1
-                if evaluations_since_best >= config.patience:
-                    break
+            if (val, -val_loss) > best_score:
+                best_score, best_accuracy, best_step = (val, -val_loss), val, step
+                best_state = copy.deepcopy(model.state_dict())
+            if evaluations_since_best >= config.patience:
+                break
     model.load_state_dict(best_state)
     model.eval()
     return FitResult(model, best_step, step, best_accuracy, curve)
+
+
+@dataclass
+class TransitionSet:
+    """Labelled transitions as tensors: o_t, o_t+1 and the true action."""
+
+    obs: torch.Tensor  # (N, 9, 9, 3) uint8
+    next_obs: torch.Tensor  # (N, 9, 9, 3) uint8
+    actions: torch.Tensor  # (N,) int64
+
+    @staticmethod
+    def from_store(store: TrajectoryStore) -> TransitionSet:
+        starts, nexts = store.observations_only().transition_indices()
+        observations = torch.from_numpy(store.observations)
+        return TransitionSet(
+            observations[torch.from_numpy(starts)],
+            observations[torch.from_numpy(nexts)],
+            torch.from_numpy(store.actions.astype(np.int64)),
+        )
+
+    def __len__(self) -> int:
+        return len(self.actions)
+
+
+def code_action_counts(codes: np.ndarray, actions: np.ndarray, n_actions: int) -> dict[str, list[int]]:
+    """How often each latent code co-occurs with each true action: {code: [count per action]}."""
+    counts: dict[str, list[int]] = {}
+    for code in np.unique(codes):
+        chosen = actions[codes == code]
+        counts[str(int(code))] = np.bincount(chosen.astype(np.int64), minlength=n_actions).tolist()
+    return counts

@@ -14,7 +14,6 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
-import numpy as np
 import torch
 
 from dtla.config import LAMConfig
@@ -111,17 +110,16 @@ def train_lam(
 
 @torch.no_grad()
 def encode_transitions(
-    model: LatentActionModel, transitions: TransitionTensors, batch_size: int = 4096
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Label every transition: continuous latents (N, D), quantised latents (N, D), codes (N,)."""
+    model: LatentActionModel, obs: torch.Tensor, next_obs: torch.Tensor, batch_size: int = 4096
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Label transitions in batches: continuous latents (N, D), quantised latents (N, D), codes (N,)."""
     device = next(model.parameters()).device
-    parts = []
-    for begin in range(0, len(transitions), batch_size):
-        rows = torch.arange(begin, min(begin + batch_size, len(transitions)))
-        obs, next_obs = (x.to(device) for x in transitions.pair(rows))
-        parts.append([t.cpu() for t in model.encode(obs, next_obs)])
+    parts = [
+        [t.cpu() for t in model.encode(obs[i : i + batch_size].to(device), next_obs[i : i + batch_size].to(device))]
+        for i in range(0, len(obs), batch_size)
+    ]
     if not parts:
         d = model.config.code_dim
-        return np.zeros((0, d), np.float32), np.zeros((0, d), np.float32), np.zeros(0, np.int64)
-    latents, codes, indices = (torch.cat(p).numpy() for p in zip(*parts))
+        return torch.zeros(0, d), torch.zeros(0, d), torch.zeros(0, dtype=torch.long)
+    latents, codes, indices = (torch.cat(p) for p in zip(*parts))
     return latents, codes, indices

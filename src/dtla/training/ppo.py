@@ -9,7 +9,6 @@ input carries no clock.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 from typing import Callable
 
@@ -69,7 +68,6 @@ def train_ppo(
     next_target = torch.as_tensor(info["target_door"], device=device)
     episode_returns: list[float] = []
     running_return = np.zeros(n_envs)
-    started = time.perf_counter()
 
     for update in range(1, n_updates + 1):
         if config.anneal_learning_rate:
@@ -111,7 +109,6 @@ def train_ppo(
             recent = episode_returns[-200:]
             losses["charts/episode_return"] = float(np.mean(recent)) if recent else 0.0
             losses["charts/learning_rate"] = optimiser.param_groups[0]["lr"]
-            losses["charts/SPS"] = update * batch_size / (time.perf_counter() - started)
             log(PPOUpdateLog(step=update * batch_size, values=losses))
     envs.close()
     return agent

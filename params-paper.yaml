@@ -1,0 +1,82 @@
+# The paper's own budgets (Table 2, reference notes) for bigger hardware:
+#   cp params-paper.yaml params.yaml && dvc repro        (device: auto picks CUDA when present)
+# Only the step counts differ from params.yaml; every other value is the same.
+
+seeds: [0, 1, 2]          # one run of each learned stage per seed (paper: three seeds)
+device: auto              # auto | cpu | cuda
+
+env:                      # paper A.3
+  max_steps: 30
+  heldout_tasks: 190      # GoToDoorRandom tasks held out for evaluation (of 1440)
+  split_seed: 0
+
+expert:                   # goal-conditioned PPO oracle (paper section 4)
+  seed: 0
+  total_env_steps: 20000000   # authors: 20M frames
+  num_envs: 32
+  rollout_steps: 64
+  update_epochs: 4
+  minibatches: 4
+  learning_rate: 2.5e-3
+  anneal_learning_rate: true
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_coef: 0.2
+  entropy_coef: 0.01
+  value_coef: 0.5
+  max_grad_norm: 0.5
+  hidden_sizes: [64, 64]
+  eval_episodes: 200
+
+dataset:                  # 10k expert trajectories, grouped by task (paper section 4)
+  seed: 0
+  n_trajectories: 10000
+  trajectories_per_task: 8
+  prompts_per_task: 4
+  new_tasks: 480
+  rollout_batch: 256
+
+lam:                      # latent action model (paper section 3, Table 2; README deviations)
+  encoder:                # Table 2 image encoder / decoder
+    channels: [16, 32, 32, 64]
+    kernel_sizes: [3, 3, 2, 2]
+  embedding_dim: 256
+  hidden_sizes: [128, 128]
+  num_codes: 60
+  code_dim: 64
+  beta: 0.05              # commitment cost
+  commitment_weight: 1.0
+  ema_decay: 0.999
+  idm_input: difference   # the IDM sees o_t+1 - o_t (authors' code); or "pair"
+  invariant_idm: true     # agent's frame, change centred, bottleneck pooled (deviation)
+  learning_rate: 3.0e-4
+  warmup_steps: 10000     # Table 2
+  train_steps: 50000      # Table 2
+  batch_size: 128
+  max_grad_norm: 2.0      # LAPO
+  log_every: 20
+  num_threads: 1
+
+labelled:                 # Table 1's labelled subsets and the rule decoder and IDM share
+  n_trajectories: [10, 15, 20, 50, 75]
+  validation_fraction: 0.2
+  max_steps: 10000        # Table 2: 10k decoder updates
+  eval_every: 50
+  patience: 40
+  batch_size: 128
+  num_threads: 1
+
+decoder:                  # action decoder p(a | z) (Table 2)
+  hidden_sizes: [128, 128]
+  learning_rate: 3.0e-4
+  latent: quantised       # the code z_t of Algorithm 1; or "continuous"
+
+idm:                      # VPT inverse dynamics model: the LAM's IDM network on labels
+  encoder:
+    channels: [16, 32, 32, 64]
+    kernel_sizes: [3, 3, 2, 2]
+  embedding_dim: 256
+  hidden_sizes: [128, 128]
+  idm_input: difference
+  invariant_idm: true
+  learning_rate: 3.0e-4

@@ -1,0 +1,47 @@
+"""Stage ``idm@<seed>-<n>``: the VPT inverse dynamics model (Baker et al. 2022), Table 1's baseline.
+
+The same network as the LAM's IDM (:class:`dtla.models.inverse_dynamics.TransitionEncoder`,
+the Table 2 encoder with the same input and invariances), ending in 6 action logits instead
+of a latent, trained on (o_t, o_t+1) -> a_t of the same n labelled trajectories, with the same
+split and checkpoint rule as the decoder, and scored on the same held-out transitions.
+"""
+
+from __future__ import annotations
+
+import time
+
+import torch
+
+from dtla.config import resolve_device
+from dtla.envs import N_ACTIONS
+from dtla.models.inverse_dynamics import TransitionEncoder
+from dtla.stages import run_stage
+from dtla.stages.action_stage import finish, load_table1_data, parse_grid_point
+from dtla.training.action_models import fit_classifier
+
+
+@run_stage
+def main() -> None:
+    params, seed, n_labelled = parse_grid_point(__doc__.splitlines()[0])
+    config, labelled = params.idm, params.labelled
+    device = resolve_device(params.device)
+    train, validation, tests, _ = load_table1_data(n_labelled, labelled, seed)
+    torch.set_num_threads(labelled.num_threads)
+    started = time.perf_counter()
+
+    torch.manual_seed(seed)
+    model = TransitionEncoder(
+        config.encoder.channels, config.encoder.kernel_sizes, config.embedding_dim, config.hidden_sizes,
+        N_ACTIONS, config.idm_input, config.invariant_idm,
+    ).to(device)
+    fit = fit_classifier(model, [train.obs.to(device), train.next_obs.to(device)], train.actions.to(device),
+                         [validation.obs.to(device), validation.next_obs.to(device)], validation.actions.to(device),
+                         labelled, config.learning_rate, seed)
+    fit.model.cpu()
+    test_inputs = {env: [t.obs, t.next_obs] for env, t in tests.items()}
+    finish("idm", seed, n_labelled, fit, config.model_dump(), test_inputs, tests,
+           len(train), len(validation), started)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,107 @@
+"""The LAM, decoder, IDM and report stages end to end in a throwaway DVC repository.
+
+One tiny `dvc repro` through `report` (the upstream expert and dataset stages at their tiny
+size), then which stages a params change would rerun (`dvc status` and the DAG).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import re
+from pathlib import Path
+
+import pytest
+import yaml
+
+from conftest import make_dvc_repo, run, tiny_params
+
+pytestmark = pytest.mark.slow
+
+LAM_TINY = {
+    "seeds": [0],
+    "lam": {"train_steps": 6, "warmup_steps": 2, "log_every": 3, "batch_size": 16, "num_codes": 8,
+            "code_dim": 8, "embedding_dim": 16, "hidden_sizes": [16]},
+    "labelled": {"n_trajectories": [2, 4], "max_steps": 10, "eval_every": 5, "patience": 2},
+    "idm": {"embedding_dim": 16, "hidden_sizes": [16]},
+    "decoder": {"hidden_sizes": [16]},
+}
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory) -> Path:
+    repo = make_dvc_repo(tmp_path_factory.mktemp("lam") / "repo", tiny_params(LAM_TINY))
+    run(["dvc", "repro", "report"], repo)
+    return repo
+
+
+# The params gate (if the pipeline has one) reruns on any params change, but its output is
+# a constant stamp, so nothing reruns because of it.
+GATE = "validate_params"
+
+
+def would_run(repo: Path) -> set[str]:
+    """The stages `dvc repro report` would run: those whose own deps or params changed
+    (`dvc status`), and everything downstream of them in the DAG."""
+    status = run(["dvc", "status", "--json", "--with-deps", "report"], repo).stdout
+    changed = set(json.loads(status)) - {GATE}
+    edges = re.findall(r'"([^"]+)" -> "([^"]+)"', run(["dvc", "dag", "--dot", "report"], repo).stdout)
+    reached, frontier = set(changed), list(changed)
+    while frontier:
+        stage = frontier.pop()
+        for source, target in edges:
+            if source == stage and target not in reached:
+                reached.add(target)
+                frontier.append(target)
+    return reached
+
+
+def set_param(repo: Path, section: str, key: str, value) -> None:
+    params = yaml.safe_load((repo / "params.yaml").read_text())
+    params[section][key] = value
+    (repo / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+
+
+def test_repro_through_report_writes_table1(built):
+    with open(built / "reports" / "results.csv") as handle:
+        rows = list(csv.DictReader(handle))
+    # 2 methods x 2 envs x 2 labelled sizes x 1 seed.
+    assert len(rows) == 8
+    assert {r["method"] for r in rows} == {"lam_decoder", "vpt_idm"}
+    assert {(r["table"], r["metric"], r["seed"]) for r in rows} == {("1", "accuracy", "0")}
+    assert all(0.0 <= float(r["value"]) <= 1.0 for r in rows)
+    assert {r["n_unlabelled"] for r in rows if r["method"] == "vpt_idm"} == {""}
+    assert {r["n_unlabelled"] for r in rows if r["method"] == "lam_decoder"} == {"48"}
+    tables = (built / "reports" / "tables.md").read_text()
+    assert "## Table 1" in tables and "### GoToDoorNew" in tables and "Claim (Insight #1" in tables
+    for figure in ("latent_actions.png", "lam_curves.png"):
+        assert (built / "reports" / "figures" / figure).stat().st_size > 1000
+    assert (built / "data" / "lam" / "seed_0" / "model.pt").is_file()
+    assert would_run(built) == set()  # everything up to date
+
+
+def test_lam_param_change_reruns_the_lam_and_downstream_only(built):
+    set_param(built, "lam", "num_codes", 6)
+    try:
+        assert would_run(built) == {"lam@0", "decoder@0-2", "decoder@0-4", "report"}
+    finally:
+        set_param(built, "lam", "num_codes", 8)
+
+
+def test_decoder_param_change_reruns_no_lam(built):
+    set_param(built, "decoder", "learning_rate", 1.0e-3)
+    try:
+        assert would_run(built) == {"decoder@0-2", "decoder@0-4", "report"}
+    finally:
+        set_param(built, "decoder", "learning_rate", 3.0e-4)
+
+
+def test_decoder_without_its_lam_stops_with_one_line(tmp_path):
+    """A missing LAM model is refused before any work: one line, exit code 2."""
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(tiny_params(LAM_TINY), sort_keys=False))
+    result = run(["python", "-m", "dtla.stages.decoder", "--seed", "0", "--n-labelled", "2"], tmp_path, check=False)
+    assert result.returncode == 2
+    assert result.stderr.strip() == ("error: model file data/lam/seed_0/model.pt is missing: "
+                                     "run the stage that makes it (`dvc repro`)")
+    bad_grid = run(["python", "-m", "dtla.stages.idm", "--seed", "0", "--n-labelled", "3"], tmp_path, check=False)
+    assert bad_grid.returncode == 2 and "--n-labelled 3 is not in params.yaml's list [2, 4]" in bad_grid.stderr
