@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 import pytest
+import yaml
 
 from conftest import make_dvc_repo, run
 from dtla.data.trajectories import DataError, TrajectoryStore
@@ -160,7 +161,9 @@ def test_dvc_repro_killed_mid_stage_then_rerun_gives_the_uninterrupted_outputs(t
     # Nothing under a final name that the dataset stage, DVC or a user could take for the output.
     assert not (repo / "data/expert/model.pt").exists()
     assert not (repo / "reports/metrics/expert.json").exists()
-    assert not (repo / "dvc.lock").exists()
+    # dvc.lock records the validate_params gate, which ran first, and nothing of the expert.
+    lock = repo / "dvc.lock"
+    assert not lock.exists() or "expert" not in (yaml.safe_load(lock.read_text()) or {}).get("stages", {})
     status = run(["dvc", "status", "expert"], repo).stdout
     assert "expert:" in status and "up to date" not in status, status
 

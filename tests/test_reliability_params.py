@@ -22,7 +22,7 @@ from pydantic import BaseModel
 
 import dtla  # noqa: F401  (registers the env ids)
 from conftest import deep_update, run
-from dtla.config import Params, ParamsError, load_params, parse_params
+from dtla.config import Params, ParamsError, Paths, load_params, parse_params
 from dtla.data.trajectories import FORMAT_VERSION, DataError, TrajectoryStore
 from dtla.envs import ENV_NAMES, all_tasks
 from dtla.training.checkpoints import CHECKPOINT_FORMAT_VERSION, load_checkpoint
@@ -299,7 +299,8 @@ def damaged_input_cases():
     readers: dict[str, list[StageSpec]] = {}
     for spec in one_stage_per_group():
         for dep in spec.deps:
-            if dep.startswith("data/"):
+            # The gate's stamp orders the stages but no stage reads it.
+            if dep.startswith("data/") and dep != str(Paths.params_stamp):
                 readers.setdefault(dep, []).append(spec)
     return [pytest.param(specs[i % len(specs)], dep, damage, id=f"{damage}-{dep}@{specs[i % len(specs)].name}")
             for dep, specs in readers.items() for i, damage in enumerate(DAMAGES)]
