@@ -42,6 +42,8 @@ stages:
     metrics:
       - reports/metrics/expert.json:
           cache: false
+      - reports/expert/metrics.json:     # DVCLive's summary of the last PPO update
+          cache: false
     plots:
       - reports/expert/plots/metrics:
           cache: false
