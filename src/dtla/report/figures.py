@@ -12,8 +12,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from dtla.atomic import atomic_path  # noqa: E402
+from dtla.envs import ACTION_NAMES  # noqa: E402
 
-ACTION_NAMES = ("forward", "turn_cw", "turn_ccw", "pick_up", "put_down", "toggle")
 # Written with fixed metadata so that reruns give the same bytes.
 _PNG_METADATA = {"Software": None}
 

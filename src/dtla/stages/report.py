@@ -5,8 +5,8 @@ the LAM's curves, the decoders' code x action counts), never a model. Writes
 - ``reports/results.csv`` (tidy: one row per seed, see :mod:`dtla.report.results`);
 - ``reports/tables.md`` (each paper table with the paper's values and a verdict);
 - ``reports/figures/latent_actions.png`` and ``reports/figures/lam_curves.png``.
-All are deterministic; the stages' wall-clock (``reports/timings/``) is rendered by
-:func:`dtla.report.timings.render_timings` for the benchmark, not here.
+All are deterministic; the stages' wall-clock (``reports/timings/``) stays out of them, and
+``scripts/benchmark.py`` measures every stage for ``reports/benchmarks.md``.
 """
 
 from __future__ import annotations
