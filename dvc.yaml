@@ -39,10 +39,10 @@ stages:
       - expert
     outs:
       - data/expert
+      - reports/expert/metrics.json:     # DVCLive's summary of the last PPO update: not a result
+          cache: false
     metrics:
       - reports/metrics/expert.json:
-          cache: false
-      - reports/expert/metrics.json:     # DVCLive's summary of the last PPO update
           cache: false
     plots:
       - reports/expert/plots/metrics:
@@ -83,15 +83,13 @@ stages:
       - src/dtla/models/quantiser.py
       - src/dtla/training/lam.py
       - src/dtla/training/checkpoints.py
-      - src/dtla/stages/table1_outputs.py
+      - src/dtla/stages/outputs.py
       - src/dtla/stages/lam.py
     params:
       - device
       - lam
     outs:
       - data/lam/seed_${item.seed}
-      - reports/timings/lam_seed${item.seed}.json:
-          cache: false
     metrics:
       - reports/metrics/lam/seed_${item.seed}.json:
           cache: false
@@ -118,7 +116,7 @@ stages:
       - src/dtla/training/action_models.py
       - src/dtla/training/checkpoints.py
       - src/dtla/training/lam.py
-      - src/dtla/stages/table1_outputs.py
+      - src/dtla/stages/outputs.py
       - src/dtla/stages/action_stage.py
       - src/dtla/stages/decoder.py
     params:
@@ -127,8 +125,6 @@ stages:
       - decoder
     outs:
       - data/decoder/seed_${item.seed}_n${item.n}
-      - reports/timings/decoder_seed${item.seed}_n${item.n}.json:
-          cache: false
     metrics:
       - reports/metrics/table1/decoder_seed${item.seed}_n${item.n}.json:
           cache: false
@@ -147,7 +143,7 @@ stages:
       - src/dtla/models/observation.py
       - src/dtla/training/action_models.py
       - src/dtla/training/checkpoints.py
-      - src/dtla/stages/table1_outputs.py
+      - src/dtla/stages/outputs.py
       - src/dtla/stages/action_stage.py
       - src/dtla/stages/idm.py
     params:
@@ -156,23 +152,232 @@ stages:
       - idm
     outs:
       - data/idm/seed_${item.seed}_n${item.n}
-      - reports/timings/idm_seed${item.seed}_n${item.n}.json:
-          cache: false
     metrics:
       - reports/metrics/table1/idm_seed${item.seed}_n${item.n}.json:
           cache: false
 
+  # --- the policy half (Tables 3-5, Figure 2): one stage per grid point, every seed inside ---
+  control_prompts:
+    # Same-room, wrong-target demonstrations for the Prompt-DTLA controls.
+    cmd: python -m dtla.stages.control_prompts
+    deps:
+      - data/params_valid.txt
+      - data/expert
+      - src/dtla/envs
+      - src/dtla/data
+      - src/dtla/models/expert.py
+      - src/dtla/training/ppo.py
+      - src/dtla/training/rollout.py
+      - src/dtla/training/evaluation.py
+      - src/dtla/stages/outputs.py
+      - src/dtla/stages/control_prompts.py
+    params:
+      - env
+      - dataset.new_tasks
+      - dataset.rollout_batch
+      - policies.eval_seed
+    outs:
+      - data/control_prompts
+
+  bc:
+    matrix:
+      n: ${policies.n_unlabelled}
+    cmd: python -m dtla.stages.bc --n-unlabelled ${item.n}
+    deps:
+      - data/params_valid.txt
+      - data/dataset
+      - src/dtla/envs
+      - src/dtla/data
+      - src/dtla/models/mlp.py
+      - src/dtla/models/observation.py
+      - src/dtla/models/policy.py
+      - src/dtla/training/augmentation.py
+      - src/dtla/training/evaluation.py
+      - src/dtla/training/parallel.py
+      - src/dtla/training/policies.py
+      - src/dtla/training/rollout.py
+      - src/dtla/stages/outputs.py
+      - src/dtla/stages/policy_stage.py
+      - src/dtla/stages/bc.py
+    params:
+      - seeds
+      - env
+      - dataset.new_tasks
+      - policies.min_trajectories_per_task
+      - policies.eval_checkpoints
+      - policies.eval_episodes
+      - policies.final_eval_episodes
+      - policies.eval_seed
+      - policies.num_workers
+      - policy_mlp
+    outs:
+      - data/policies/bc_n${item.n}
+    metrics:
+      - reports/metrics/policies/bc_n${item.n}.json:
+          cache: false
+
+  vpt_bc:
+    matrix:
+      l: ${policies.n_labelled}
+      n: ${policies.n_unlabelled}
+    cmd: python -m dtla.stages.vpt_bc --n-labelled ${item.l} --n-unlabelled ${item.n}
+    deps:
+      - data/params_valid.txt
+      - data/dataset
+      - data/idm
+      - src/dtla/envs
+      - src/dtla/data
+      - src/dtla/models/encoder.py
+      - src/dtla/models/inverse_dynamics.py
+      - src/dtla/models/mlp.py
+      - src/dtla/models/observation.py
+      - src/dtla/models/policy.py
+      - src/dtla/training/action_models.py
+      - src/dtla/training/augmentation.py
+      - src/dtla/training/evaluation.py
+      - src/dtla/training/parallel.py
+      - src/dtla/training/policies.py
+      - src/dtla/training/rollout.py
+      - src/dtla/stages/outputs.py
+      - src/dtla/stages/policy_stage.py
+      - src/dtla/stages/vpt_bc.py
+    params:
+      - seeds
+      - env
+      - dataset.new_tasks
+      - policies.min_trajectories_per_task
+      - policies.eval_checkpoints
+      - policies.eval_episodes
+      - policies.final_eval_episodes
+      - policies.eval_seed
+      - policies.num_workers
+      - policy_mlp
+    outs:
+      - data/policies/vpt_bc_l${item.l}_n${item.n}
+    metrics:
+      - reports/metrics/policies/vpt_bc_l${item.l}_n${item.n}.json:
+          cache: false
+
+  la_policy:
+    matrix:
+      n: ${policies.n_unlabelled}
+    cmd: python -m dtla.stages.la_policy --n-unlabelled ${item.n}
+    deps:
+      - data/params_valid.txt
+      - data/dataset
+      - data/lam
+      - data/decoder
+      - src/dtla/envs
+      - src/dtla/data
+      - src/dtla/models
+      - src/dtla/training/action_models.py
+      - src/dtla/training/augmentation.py
+      - src/dtla/training/evaluation.py
+      - src/dtla/training/lam.py
+      - src/dtla/training/parallel.py
+      - src/dtla/training/policies.py
+      - src/dtla/training/rollout.py
+      - src/dtla/stages/outputs.py
+      - src/dtla/stages/decoder.py
+      - src/dtla/stages/policy_stage.py
+      - src/dtla/stages/la_policy.py
+    params:
+      - seeds
+      - env
+      - dataset.new_tasks
+      - decoder.latent
+      - policies.n_labelled
+      - policies.min_trajectories_per_task
+      - policies.eval_checkpoints
+      - policies.eval_episodes
+      - policies.final_eval_episodes
+      - policies.eval_seed
+      - policies.num_workers
+      - policy_mlp
+    outs:
+      - data/policies/la_policy_n${item.n}
+    metrics:
+      - reports/metrics/policies/la_policy_n${item.n}.json:
+          cache: false
+
+  prompt_dtla:
+    matrix:
+      n: ${policies.n_unlabelled}
+    cmd: python -m dtla.stages.prompt_dtla --n-unlabelled ${item.n}
+    deps: &prompt_dtla_deps
+      - data/params_valid.txt
+      - data/dataset
+      - data/lam
+      - data/decoder
+      - data/control_prompts
+      - src/dtla/envs
+      - src/dtla/data
+      - src/dtla/models
+      - src/dtla/training/action_models.py
+      - src/dtla/training/augmentation.py
+      - src/dtla/training/evaluation.py
+      - src/dtla/training/lam.py
+      - src/dtla/training/parallel.py
+      - src/dtla/training/policies.py
+      - src/dtla/training/prompt_dtla.py
+      - src/dtla/training/rollout.py
+      - src/dtla/stages/outputs.py
+      - src/dtla/stages/decoder.py
+      - src/dtla/stages/policy_stage.py
+      - src/dtla/stages/prompt_dtla.py
+    params: &prompt_dtla_params
+      - seeds
+      - env
+      - dataset.new_tasks
+      - decoder.latent
+      - policies.table5_n_labelled
+      - policies.min_trajectories_per_task
+      - policies.eval_checkpoints
+      - policies.eval_episodes
+      - policies.final_eval_episodes
+      - policies.eval_seed
+      - policies.num_workers
+      - prompt_dtla
+    outs:
+      - data/policies/prompt_dtla_n${item.n}
+    metrics:
+      - reports/metrics/policies/prompt_dtla_n${item.n}.json:
+          cache: false
+
+  prompt_dtla_paper:
+    # The paper's recipe (no augmentation), the row beside ours in Table 5.
+    matrix:
+      n: ${prompt_dtla.paper_recipe_n_unlabelled}
+    cmd: python -m dtla.stages.prompt_dtla --recipe paper --n-unlabelled ${item.n}
+    deps: *prompt_dtla_deps
+    params: *prompt_dtla_params
+    outs:
+      - data/policies/prompt_dtla_paper_n${item.n}
+    metrics:
+      - reports/metrics/policies/prompt_dtla_paper_n${item.n}.json:
+          cache: false
+
   report:
+    # Reads exactly the metrics files of the current grid (derived from the params below,
+    # never a folder's listing); the folders are its deps because dvc.yaml cannot list them.
     cmd: python -m dtla.stages.report
     deps:
       - data/params_valid.txt
       - reports/metrics/table1
       - reports/metrics/lam
+      - reports/metrics/policies
       - src/dtla/report
-      - src/dtla/stages/table1_outputs.py
+      - src/dtla/stages/outputs.py
       - src/dtla/stages/report.py
-    params:
+    params:             # the grid (which files to read) and Table 2's values
       - seeds
+      - labelled
+      - policies
+      - lam
+      - decoder
+      - idm
+      - prompt_dtla
+      - policy_mlp
     outs:
       - reports/results.csv:
           cache: false
@@ -182,3 +387,14 @@ stages:
           cache: false
       - reports/figures/lam_curves.png:
           cache: false
+      - reports/figures/figure2.png:
+          cache: false
+    metrics:
+      - reports/metrics/headline.json:
+          cache: false
+    plots:
+      - reports/plots/figure2.csv:    # Figure 2's points: one row per method, env, N and metric
+          cache: false
+          x: n_unlabelled
+          y: return_mean
+          template: linear

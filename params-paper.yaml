@@ -1,6 +1,7 @@
-# The paper's own budgets (Table 2, reference notes) for bigger hardware:
+# The paper's own budgets (Table 2, appendix A.2; reference notes) for bigger hardware:
 #   cp params-paper.yaml params.yaml && dvc repro        (device: auto picks CUDA when present)
-# Only the step counts differ from params.yaml; every other value is the same.
+# Only step counts, the evaluation schedule and the paper's recipe (no augmentation) differ from
+# params.yaml; tests/test_params_paper.py checks that every other value is the same.
 
 seeds: [0, 1, 2]          # one run of each learned stage per seed (paper: three seeds)
 device: auto              # auto | cpu | cuda
@@ -62,7 +63,7 @@ labelled:                 # Table 1's labelled subsets and the rule decoder and 
   validation_fraction: 0.2
   max_steps: 10000        # Table 2: 10k decoder updates
   eval_every: 50
-  patience: 40
+  patience: 200          # = max_steps / eval_every: all 10k updates run, the best checkpoint is kept
   batch_size: 128
   num_threads: 1
 
@@ -80,3 +81,45 @@ idm:                      # VPT inverse dynamics model: the LAM's IDM network on
   idm_input: difference
   invariant_idm: true
   learning_rate: 3.0e-4
+
+policies:                 # shared by BC, VPT-BC, LA policy and Prompt-DTLA (Tables 3-5, paper A.2)
+  n_unlabelled: [50, 100, 500, 1000]   # N
+  n_labelled: [10, 20]    # L of the VPT IDM / action decoder (Tables 3-4)
+  table5_n_labelled: 20   # L of Table 5 and of Prompt-DTLA's decoder
+  min_trajectories_per_task: 2   # a subset spreads over as many tasks as it can (README)
+  eval_checkpoints: 20    # paper A.2: 20 evaluations x 50 rollouts
+  eval_episodes: 50
+  final_eval_episodes: 500   # the final checkpoint, per env: the numbers the README quotes
+  eval_seed: 0
+  num_workers: 1          # one process per grid point (one GPU)
+
+policy_mlp:               # BC, VPT-BC and LA policy share this recipe (README, deviations)
+  hidden_sizes: [128, 128]
+  dropout: 0.0
+  learning_rate: 3.0e-3
+  weight_decay: 0.05
+  batch_size: 128
+  train_steps: 25000      # paper A.2: 25k policy updates for every N
+  min_train_steps: 25000
+  steps_per_trajectory: 1000.0   # large: every N reaches train_steps
+  augmentation:           # off: the paper trains without it
+    colour_permutation: false
+    rotation: false
+
+prompt_dtla:              # the causal transformer (paper section 3, Table 2)
+  stitched_trajectories: 2   # K
+  n_layers: 1
+  n_heads: 4              # paper: 3, which does not divide embedding_dim 128
+  embedding_dim: 128
+  feedforward_dim: 128
+  dropout: 0.1
+  learning_rate: 3.0e-4
+  weight_decay: 0.0
+  batch_size: 128
+  train_steps: 50000      # paper A.2: 50k transformer updates for every N
+  min_train_steps: 50000
+  steps_per_trajectory: 1000.0   # large: every N reaches train_steps
+  augmentation:           # off: the paper trains without it
+    colour_permutation: false
+    rotation: false
+  paper_recipe_n_unlabelled: [1000]   # here the same recipe as prompt_dtla (augmentation off in both)

@@ -80,3 +80,45 @@ idm:                      # VPT inverse dynamics model: the LAM's IDM network on
   idm_input: difference
   invariant_idm: true
   learning_rate: 3.0e-4
+
+policies:                 # shared by BC, VPT-BC, LA policy and Prompt-DTLA (Tables 3-5, paper A.2)
+  n_unlabelled: [50, 100, 500, 1000]   # N
+  n_labelled: [10, 20]    # L of the VPT IDM / action decoder (Tables 3-4)
+  table5_n_labelled: 20   # L of Table 5 and of Prompt-DTLA's decoder
+  min_trajectories_per_task: 2   # a subset spreads over as many tasks as it can (README)
+  eval_checkpoints: 20    # paper A.2: 20 evaluations x 50 rollouts
+  eval_episodes: 50
+  final_eval_episodes: 500   # the final checkpoint, per env: the numbers the README quotes
+  eval_seed: 0
+  num_workers: 2          # seeds of one grid point train side by side
+
+policy_mlp:               # BC, VPT-BC and LA policy share this recipe (README, deviations)
+  hidden_sizes: [128, 128]
+  dropout: 0.0
+  learning_rate: 3.0e-3
+  weight_decay: 0.05
+  batch_size: 128
+  train_steps: 6000       # steps = clip(steps_per_trajectory * N, min_train_steps, train_steps); paper: 25k
+  min_train_steps: 2000
+  steps_per_trajectory: 6.0
+  augmentation:
+    colour_permutation: true
+    rotation: false
+
+prompt_dtla:              # the causal transformer (paper section 3, Table 2)
+  stitched_trajectories: 2   # K
+  n_layers: 1
+  n_heads: 4              # paper: 3, which does not divide 128
+  embedding_dim: 128
+  feedforward_dim: 128
+  dropout: 0.1
+  learning_rate: 3.0e-4
+  weight_decay: 0.0
+  batch_size: 128
+  train_steps: 6000       # steps = clip(steps_per_trajectory * N, min_train_steps, train_steps); paper: 50k
+  min_train_steps: 1500
+  steps_per_trajectory: 6.0
+  augmentation:
+    colour_permutation: true
+    rotation: true
+  paper_recipe_n_unlabelled: [1000]   # the paper's recipe (no augmentation) beside ours

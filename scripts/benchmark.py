@@ -1,43 +1,162 @@
-"""Benchmark: environment throughput, and the wall-clock and peak memory of each DVC stage.
+"""Benchmark: one whole ``dvc repro`` from scratch, each stage's wall-clock, CPU and peak memory,
+and the throughput of the environment and of each model's training step.
 
-Run from the repository root after ``dvc repro`` (it reads each stage's exact command and
-dependencies from ``dvc.lock``)::
+Run from anywhere; it measures the committed state of a repository (default: this one)::
 
-    python scripts/benchmark.py                      # every locked stage
-    python scripts/benchmark.py --stages expert dataset
+    python scripts/benchmark.py                          # the whole DAG on the committed params.yaml
+    python scripts/benchmark.py --params params-paper.yaml
+    python scripts/benchmark.py --stages lam@0           # dvc repro of these targets (and their upstream)
 
-Each stage's locked command reruns in a scratch copy of the repository (its ``data/`` deps
-copied in), so the repository's own outputs are never touched. Results go to
-``reports/benchmarks.md``. This is a measurement, not a test: numbers depend on the machine.
+The repository is ``git clone``d into a scratch folder, whose DVC cache and run-cache are
+empty, so ``dvc repro`` runs every stage; the clone imports its own ``src/`` (``PYTHONPATH``).
+While it runs, the process tree under ``dvc`` is sampled every 0.2 s (peak resident memory per
+stage), and DVC's progress lines ("Running stage 'x':", "Updating lock file") time each stage.
+A stage's CPU time is the growth of ``dvc``'s reaped-children CPU over the stage (exact: DVC
+waits for each stage's processes); ``mean_busy_cores`` is the whole tree's CPU time over the
+wall-clock. Then small timed loops of the real training functions run on the clone's data.
+
+Writes ``reports/benchmarks.md`` and ``reports/metrics/benchmark.json`` of the measured
+repository (or ``--output-dir``). This is a measurement, not a test: numbers depend on the machine.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
+import re
 import shutil
 import subprocess
 import sys
 import tempfile
+import threading
 import time
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-import gymnasium as gym
-import numpy as np
+import psutil
 import yaml
 
-import dtla  # noqa: F401  (registers the environments)
-from dtla.atomic import write_text
-from dtla.data.trajectories import TrajectoryStore
-from dtla.envs import ENV_IDS, split_tasks
-from dtla.training.ppo import make_vector_env
-from dtla.training.rollout import OraclePolicy, cycled_specs, run_episodes
-
 REPO = Path(__file__).resolve().parents[1]
+SAMPLE_EVERY_S = 0.2
+STAGE_START = re.compile(r"^Running stage '([^']+)':")
+STAGE_END = re.compile(r"^Updating lock file")
 
 
+@dataclass
+class StageRecord:
+    """One stage of the measured ``dvc repro``."""
+
+    name: str
+    cmd: str = ""
+    started: float = 0.0  # seconds since dvc repro started
+    wall_s: float = 0.0
+    cpu_s: float = 0.0
+    peak_rss_mib: float = 0.0
+    training_steps: int | None = None  # gradient updates (env steps for the expert), if known
+    steps_per_s: float | None = None  # training_steps / wall_s: start-up and evaluation included
+
+
+@dataclass
+class ReproRecord:
+    wall_s: float = 0.0
+    cpu_s: float = 0.0
+    peak_rss_mib: float = 0.0  # the whole tree, dvc included
+    stages: list[StageRecord] = field(default_factory=list)
+
+
+def _children_cpu(process: psutil.Process) -> float:
+    times = process.cpu_times()
+    return times.children_user + times.children_system
+
+
+def measure_repro(cwd: Path, targets: list[str], env: dict[str, str], log_path: Path) -> ReproRecord:
+    """Run ``dvc repro [targets]`` in ``cwd``; time, sample and attribute resources to stages."""
+    record = ReproRecord()
+    started = time.perf_counter()
+    process = subprocess.Popen(["dvc", "repro", *targets], cwd=cwd, env=env, text=True,
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    dvc = psutil.Process(process.pid)
+    current: list[StageRecord] = []  # the running stage, if any (shared with the sampler)
+    cpu_at_start = [0.0]
+    done = threading.Event()
+
+    def sample() -> None:
+        while not done.wait(SAMPLE_EVERY_S):
+            try:
+                tree = dvc.children(recursive=True)
+                rss = sum(_rss(p) for p in tree)
+                whole = rss + dvc.memory_info().rss
+            except psutil.Error:
+                continue
+            record.peak_rss_mib = max(record.peak_rss_mib, whole / 2**20)
+            if current:
+                current[0].peak_rss_mib = max(current[0].peak_rss_mib, rss / 2**20)
+
+    sampler = threading.Thread(target=sample, daemon=True)
+    sampler.start()
+    with open(log_path, "w") as log:
+        for line in process.stdout:
+            log.write(line)
+            now = time.perf_counter() - started
+            if match := STAGE_START.match(line):
+                stage = StageRecord(name=match.group(1), started=now)
+                record.stages.append(stage)
+                current[:] = [stage]
+                cpu_at_start[0] = _children_cpu(dvc)
+            elif line.startswith("> ") and current and not current[0].cmd:
+                current[0].cmd = line[2:].strip()
+            elif STAGE_END.match(line) and current:
+                stage = current.pop()
+                stage.wall_s = now - stage.started
+                stage.cpu_s = _children_cpu(dvc) - cpu_at_start[0]
+    # Reaping dvc here gives the CPU time of the whole tree (every process was waited for).
+    _, status, usage = os.wait4(process.pid, 0)
+    record.wall_s = time.perf_counter() - started
+    done.set()
+    sampler.join()
+    record.cpu_s = usage.ru_utime + usage.ru_stime
+    code = os.waitstatus_to_exitcode(status)
+    if code != 0:
+        raise SystemExit(f"dvc repro failed with exit code {code}; its output is in {log_path}")
+    return record
+
+
+def _rss(process: psutil.Process) -> int:
+    try:
+        return process.memory_info().rss
+    except psutil.Error:
+        return 0
+
+
+def training_steps(stage: StageRecord, params, root: Path) -> int | None:
+    """Gradient updates a stage ran (env steps for the expert), from its metrics or params."""
+    group = stage.name.split("@")[0]
+    n_unlabelled = re.search(r"--n-unlabelled (\d+)", stage.cmd)
+    per_stage_seeds = 1 if "--seed" in stage.cmd else len(params.seeds)
+    if group == "expert":
+        return params.expert.total_env_steps
+    if group == "lam":
+        return params.lam.train_steps
+    if group in ("decoder", "idm"):
+        seed, n = re.search(r"--seed (\d+) --n-labelled (\d+)", stage.cmd).groups()
+        metrics = root / "reports/metrics/table1" / f"{group}_seed{seed}_n{n}.json"
+        return json.loads(metrics.read_text())["steps_run"] if metrics.is_file() else None
+    budgets = {"bc": params.policy_mlp, "vpt_bc": params.policy_mlp, "la_policy": params.policy_mlp,
+               "prompt_dtla": params.prompt_dtla, "prompt_dtla_paper": params.prompt_dtla}
+    if group in budgets and n_unlabelled:
+        return budgets[group].steps_for(int(n_unlabelled.group(1))) * per_stage_seeds
+    return None
+
+
+# --- small timed loops (run in the clone, after the repro, on its data) ----------------------
 def env_steps_per_second(n_steps: int = 20_000) -> float:
+    import gymnasium as gym
+
+    import dtla  # noqa: F401  (registers the environments)
+    from dtla.envs import ENV_IDS
+
     env = gym.make(ENV_IDS["GoToDoorRandom"])
     env.reset(seed=0)
     env.action_space.seed(0)
@@ -50,6 +169,10 @@ def env_steps_per_second(n_steps: int = 20_000) -> float:
 
 
 def vector_env_steps_per_second(num_envs: int = 32, n_steps: int = 1_000) -> float:
+    import numpy as np
+
+    from dtla.training.ppo import make_vector_env
+
     envs = make_vector_env("GoToDoorRandom", num_envs, max_steps=30)
     envs.reset(seed=0)
     rng = np.random.default_rng(0)
@@ -62,99 +185,222 @@ def vector_env_steps_per_second(num_envs: int = 32, n_steps: int = 1_000) -> flo
 
 
 def oracle_rollouts_per_second(n_episodes: int = 2_000) -> float:
+    from dtla.envs import split_tasks
+    from dtla.training.rollout import OraclePolicy, cycled_specs, run_episodes
+
     specs = cycled_specs(split_tasks(190, 0).train, n_episodes, seed=0)
     started = time.perf_counter()
     run_episodes(OraclePolicy(), specs, batch_size=256)
     return n_episodes / (time.perf_counter() - started)
 
 
-def dataset_load_seconds() -> float | None:
-    path = REPO / "data/dataset/train.npz"
-    if not path.is_file():
-        return None
+def lam_steps_per_second(params, store, device: str, steps: int = 60) -> float:
+    """LAM updates/s at the params' batch size, from the training loop's own clock."""
+    import torch
+
+    from dtla.training.lam import train_lam
+
+    torch.set_num_threads(params.lam.num_threads)
+    config = params.lam.model_copy(update={"train_steps": steps, "log_every": 10})
+    _, history = train_lam(store.observations_only(), config, seed=0, device=device)
+    first, last = history.rows[0], history.rows[-1]  # the first row holds the codebook start
+    return (last["step"] - first["step"]) / (last["seconds"] - first["seconds"])
+
+
+def idm_steps_per_second(params, store, device: str, steps: int = 100) -> float:
+    """VPT IDM updates/s (the decoder's step is a small MLP's), one validation pass included."""
+    import torch
+
+    from dtla.envs import N_ACTIONS
+    from dtla.models.inverse_dynamics import TransitionEncoder
+    from dtla.training.action_models import TransitionSet, fit_classifier
+
+    torch.set_num_threads(params.labelled.num_threads)
+    data = TransitionSet.from_store(store.select(list(range(min(len(store), 20)))))
+    config, labelled = params.idm, params.labelled
+    rule = labelled.model_copy(update={"max_steps": steps, "eval_every": steps})
+    model = TransitionEncoder(config.encoder.channels, config.encoder.kernel_sizes, config.embedding_dim,
+                              config.hidden_sizes, N_ACTIONS, config.idm_input, config.invariant_idm).to(device)
+    inputs = [data.obs.to(device), data.next_obs.to(device)]
     started = time.perf_counter()
-    TrajectoryStore.load(path)
-    return time.perf_counter() - started
+    fit_classifier(model, inputs, data.actions.to(device), inputs, data.actions.to(device), rule,
+                   config.learning_rate, seed=0)
+    return steps / (time.perf_counter() - started)
 
 
-def run_measured(cmd: str, cwd: Path) -> tuple[float, float, int]:
-    """Run a shell command; return (wall-clock s, peak RSS MiB of the process tree's largest, exit code)."""
+def policy_mlp_steps_per_second(params, store, steps: int = 200) -> float:
+    """Policy MLP updates/s (BC, VPT-BC, LA policy), augmentation as params say."""
+    import torch
+
+    from dtla.training.policies import train_policy_mlp
+
+    torch.set_num_threads(1)
+    observations = store.observations[: 5000]
+    targets = torch.zeros(len(observations), dtype=torch.int64)
     started = time.perf_counter()
-    process = subprocess.Popen(cmd, shell=True, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(process.pid, 0)
-    seconds = time.perf_counter() - started
-    # ru_maxrss of a waited child is in KiB on Linux: the shell and the stage process it ran.
-    return seconds, usage.ru_maxrss / 1024, os.waitstatus_to_exitcode(status)
+    train_policy_mlp(observations, targets, params.policy_mlp, seed=0, checkpoint_steps=[steps],
+                     on_checkpoint=lambda step, model: None)
+    return steps / (time.perf_counter() - started)
 
 
-def benchmark_stages(names: list[str] | None) -> list[tuple[str, float, float]]:
-    lock = yaml.safe_load((REPO / "dvc.lock").read_text())["stages"]
-    names = names or list(lock)
-    rows = []
-    with tempfile.TemporaryDirectory(prefix="dtla-bench-") as scratch:
-        root = Path(scratch)
-        for name in ("params.yaml", "dvc.yaml"):
-            shutil.copy(REPO / name, root / name)
-        for name in names:
-            stage = lock[name]
-            for dep in stage.get("deps", []):
-                source = REPO / dep["path"]
-                if dep["path"].startswith("data/") and source.exists() and not (root / dep["path"]).exists():
-                    target = root / dep["path"]
-                    target.parent.mkdir(parents=True, exist_ok=True)
-                    (shutil.copytree if source.is_dir() else shutil.copy)(source, target)
-            print(f"benchmark: {name}: {stage['cmd']}", flush=True)
-            seconds, peak_mib, code = run_measured(stage["cmd"], root)
-            if code != 0:
-                raise SystemExit(f"stage {name} failed with exit code {code}")
-            rows.append((name, seconds, peak_mib))
-            print(f"  {seconds:.1f} s, peak {peak_mib:.0f} MiB", flush=True)
-    return rows
+def micro_benchmarks(root: Path) -> dict[str, float]:
+    """Throughputs measured in the clone (its code, its params, its data)."""
+    os.chdir(root)
+    from dtla.config import load_params, resolve_device
+    from dtla.data.trajectories import TrajectoryStore
+
+    params = load_params()
+    device = resolve_device(params.device)
+    results = {
+        "env_steps_per_s": env_steps_per_second(),
+        "vector_env_steps_per_s_x32": vector_env_steps_per_second(),
+        "oracle_episodes_per_s_batch256": oracle_rollouts_per_second(),
+    }
+    train = root / "data/dataset/train.npz"
+    if train.is_file():
+        started = time.perf_counter()
+        store = TrajectoryStore.load(train)
+        results["dataset_load_s"] = time.perf_counter() - started
+        loops = {"lam_updates_per_s": lambda: lam_steps_per_second(params, store, device),
+                 "vpt_idm_updates_per_s": lambda: idm_steps_per_second(params, store, device),
+                 "policy_mlp_updates_per_s": lambda: policy_mlp_steps_per_second(params, store)}
+        for name, loop in loops.items():
+            try:
+                results[name] = loop()
+            except (ImportError, AttributeError, TypeError) as error:  # a model the clone's code lacks
+                print(f"benchmark: {name} skipped ({type(error).__name__}: {error})", flush=True)
+    return results
 
 
-def render(micro: dict[str, str], stages: list[tuple[str, float, float]]) -> str:
-    cpu = platform.processor() or platform.machine()
+# --- the report -----------------------------------------------------------------------------
+def machine() -> dict[str, object]:
+    info: dict[str, object] = {
+        "cpu_cores": os.cpu_count(), "cpu": platform.processor() or platform.machine(),
+        "memory_gib": round(psutil.virtual_memory().total / 2**30, 1), "python": platform.python_version(),
+    }
+    try:
+        import torch
+
+        if torch.cuda.is_available():
+            info["gpu"] = torch.cuda.get_device_name(0)
+    except ImportError:
+        pass
+    return info
+
+
+def render(summary: dict) -> str:
+    repro, micro, host = summary["repro"], summary["throughput"], summary["machine"]
+    gpu = f", {host['gpu']}" if "gpu" in host else ""
+    stages = repro["stages"]
     lines = [
         "# Benchmarks",
         "",
-        f"Measured by `python scripts/benchmark.py` on {os.cpu_count()} CPU cores ({cpu}), "
-        f"Python {platform.python_version()}, {time.strftime('%Y-%m-%d')}. Each stage reran its "
-        "`dvc.lock` command at the committed params in a scratch copy of the repository.",
+        f"Measured by `python scripts/benchmark.py` on {host['cpu_cores']} CPU cores ({host['cpu']}{gpu}), "
+        f"{host['memory_gib']} GiB, Python {host['python']}, {summary['date']}: one `dvc repro` of "
+        f"{'the targets ' + ', '.join(summary['targets']) if summary['targets'] else 'the whole DAG'} "
+        f"on `{summary['params']}`, in a fresh clone with an empty DVC cache (every stage ran).",
         "",
-        "## Environment and data",
+        f"- **dvc repro wall-clock: {summary['dvc_repro_wall_s']:.1f} s** "
+        f"({summary['dvc_repro_wall_s'] / 60:.1f} min), {len(stages)} stages",
+        f"- CPU time of the whole process tree: {repro['cpu_s']:.1f} s; "
+        f"mean busy cores {summary['mean_busy_cores']:.2f} of {host['cpu_cores']}",
+        f"- peak resident memory of the tree (dvc included): {repro['peak_rss_mib']:.0f} MiB",
+        "",
+        "## Throughput (timed loops of the real functions, in the clone)",
         "",
         "| measurement | value |",
-        "|---|---|",
-        *[f"| {name} | {value} |" for name, value in micro.items()],
+        "|---|---:|",
+        *[f"| {name} | {_number(value)} |" for name, value in micro.items()],
         "",
-        "## Stages (default params)",
+        "## Stages",
         "",
-        "| stage | wall-clock (s) | peak memory (MiB) |",
-        "|---|---:|---:|",
-        *[f"| `{name}` | {seconds:.1f} | {peak:.0f} |" for name, seconds, peak in stages],
-        f"| **total** | {sum(s for _, s, _ in stages):.1f} | max {max((p for *_, p in stages), default=0):.0f} |",
+        "Wall-clock from DVC's `Running stage` line to its `Updating lock file` line (start-up of",
+        "`python -m`, loading, training, evaluation and writing included); steps/s = the stage's",
+        "training steps (env steps for `expert`) over that wall-clock. Peak memory: the stage's",
+        f"processes, sampled every {SAMPLE_EVERY_S} s.",
+        "",
+        "| stage | wall-clock (s) | CPU (s) | peak memory (MiB) | training steps | steps/s |",
+        "|---|---:|---:|---:|---:|---:|",
+        *[f"| `{s['name']}` | {s['wall_s']:.1f} | {s['cpu_s']:.1f} | {s['peak_rss_mib']:.0f} | "
+          f"{'' if s['training_steps'] is None else s['training_steps']} | "
+          f"{'' if s['steps_per_s'] is None else format(s['steps_per_s'], ',.1f')} |" for s in stages],
+        f"| **sum of stages** | {sum(s['wall_s'] for s in stages):.1f} | {sum(s['cpu_s'] for s in stages):.1f} | "
+        f"max {max((s['peak_rss_mib'] for s in stages), default=0):.0f} | | |",
         "",
     ]
     return "\n".join(lines)
 
 
+def _number(value: float) -> str:
+    return f"{value:,.0f}" if value >= 100 else f"{value:.3g}"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--stages", nargs="*", help="stage names as in dvc.lock (default: all)")
-    parser.add_argument("--output", default=str(REPO / "reports/benchmarks.md"))
+    parser.add_argument("--repo", type=Path, default=REPO, help="the git repository to measure (default: this one)")
+    parser.add_argument("--params", type=Path, help="a params file to run instead of the committed params.yaml")
+    parser.add_argument("--stages", nargs="*", default=[], help="dvc repro targets (default: the whole DAG)")
+    parser.add_argument("--output-dir", type=Path, help="where reports/ goes (default: the measured repository)")
+    parser.add_argument("--keep", action="store_true", help="keep the scratch clone (its path is printed)")
     args = parser.parse_args()
-    os.chdir(REPO)
-    micro = {
-        "env steps/s, one env (random actions)": f"{env_steps_per_second():,.0f}",
-        "env steps/s, gymnasium SyncVectorEnv x 32": f"{vector_env_steps_per_second():,.0f}",
-        "oracle episodes/s, batched rollouts (256 envs)": f"{oracle_rollouts_per_second():,.0f}",
+    repo = args.repo.resolve()
+    out_dir = (args.output_dir or repo / "reports").resolve()
+    params_file = args.params.resolve() if args.params else None
+
+    scratch = Path(tempfile.mkdtemp(prefix="dtla-bench-"))
+    root = scratch / "repo"
+    finished = False
+    try:
+        subprocess.run(["git", "clone", "-q", "--no-hardlinks", str(repo), str(root)], check=True)
+        if params_file:
+            shutil.copy(params_file, root / "params.yaml")
+        env = {**os.environ, "PYTHONPATH": str(root / "src"), "PYTHONUNBUFFERED": "1", "DVC_NO_ANALYTICS": "1"}
+        print(f"benchmark: dvc repro in {root} (log: {scratch / 'repro.log'})", flush=True)
+        repro = measure_repro(root, args.stages, env, scratch / "repro.log")
+
+        sys.path.insert(0, str(root / "src"))
+        from dtla.atomic import write_json, write_text
+        from dtla.config import load_params
+
+        params = load_params(root / "params.yaml")
+        for stage in repro.stages:
+            stage.training_steps = training_steps(stage, params, root)
+            if stage.training_steps is not None and stage.wall_s > 0:
+                stage.steps_per_s = stage.training_steps / stage.wall_s
+        micro = micro_benchmarks(root)
+        finished = True
+    finally:
+        if args.keep or not finished:
+            print(f"benchmark: kept {scratch}")
+        else:
+            os.chdir(REPO)
+            shutil.rmtree(scratch, ignore_errors=True)
+
+    summary = {
+        "dvc_repro_wall_s": round(repro.wall_s, 1),
+        "mean_busy_cores": round(repro.cpu_s / repro.wall_s, 2),
+        "date": time.strftime("%Y-%m-%d"),
+        "params": str(params_file.name if params_file else "params.yaml"),
+        "targets": args.stages,
+        "machine": machine(),
+        "repro": {**asdict(repro), "stages": [asdict(s) for s in repro.stages]},
+        "throughput": micro,
     }
-    load = dataset_load_seconds()
-    if load is not None:
-        micro["load 10k trajectories (train.npz)"] = f"{load:.3f} s"
-    stages = benchmark_stages(args.stages)
-    write_text(args.output, render(micro, stages))
-    print(f"benchmark: wrote {args.output}")
+    write_json(out_dir / "metrics" / "benchmark.json", _rounded(summary))
+    write_text(out_dir / "benchmarks.md", render(summary))
+    print(f"benchmark: dvc repro {repro.wall_s:.1f} s, mean busy cores {summary['mean_busy_cores']:.2f}; "
+          f"wrote {out_dir / 'benchmarks.md'} and {out_dir / 'metrics' / 'benchmark.json'}")
+
+
+def _rounded(value):
+    """Floats to 4 significant decimals, for a readable committed JSON."""
+    if isinstance(value, float):
+        return round(value, 4)
+    if isinstance(value, dict):
+        return {key: _rounded(item) for key, item in value.items()}
+    if isinstance(value, list):
+        return [_rounded(item) for item in value]
+    return value
 
 
 if __name__ == "__main__":

@@ -23,6 +23,11 @@ TINY_OVERRIDES: dict[str, Any] = {
                 "new_tasks": 6, "rollout_batch": 16},
     "lam": {"train_steps": 30, "warmup_steps": 5, "log_every": 10, "batch_size": 32},
     "labelled": {"n_trajectories": [2, 4], "max_steps": 50, "eval_every": 25, "patience": 2},
+    "policies": {"n_unlabelled": [8, 16], "n_labelled": [2, 4], "table5_n_labelled": 4,
+                 "eval_checkpoints": 2, "eval_episodes": 4, "final_eval_episodes": 4, "num_workers": 1},
+    "policy_mlp": {"train_steps": 20, "min_train_steps": 10, "batch_size": 16},
+    "prompt_dtla": {"train_steps": 20, "min_train_steps": 10, "batch_size": 8,
+                    "paper_recipe_n_unlabelled": [16]},
 }
 
 
@@ -57,15 +62,15 @@ def run(cmd: list[str], cwd: Path, check: bool = True, env: dict[str, str] | Non
 def make_dvc_repo(root: Path, params: dict[str, Any]) -> Path:
     """A fresh git + DVC repository holding this repo's pipeline and the given params."""
     root.mkdir(parents=True, exist_ok=True)
-    for name in ("dvc.yaml", "pyproject.toml"):
+    for name in ("dvc.yaml", "pyproject.toml", ".gitignore"):
         shutil.copy(REPO_ROOT / name, root / name)
     shutil.copytree(REPO_ROOT / "src", root / "src", ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
     (root / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
-    (root / ".gitignore").write_text("/data/\n__pycache__/\n")
     run(["git", "init", "-q"], root)
     run(["git", "config", "user.email", "test@example.com"], root)
     run(["git", "config", "user.name", "test"], root)
     run(["dvc", "init", "-q"], root)
+    shutil.copy(REPO_ROOT / ".dvcignore", root / ".dvcignore")  # over dvc init's empty one
     run(["dvc", "config", "core.analytics", "false"], root)
     run(["dvc", "config", "core.check_update", "false"], root)
     run(["git", "add", "-A"], root)

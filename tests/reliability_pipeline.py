@@ -32,10 +32,6 @@ PIPELINE_PARAMS: dict[str, Any] = tiny_params({
 })
 PPO_UPDATES = 8192 // (4 * 64)  # total_env_steps // (num_envs * rollout_steps)
 
-# Outputs that record wall-clock time, not results: they differ between any two runs.
-TIMING_LOGS = {"SPS.tsv"}  # DVCLive's steps-per-second curve, inside a plots folder
-TIMING_FOLDER = "reports/timings/"
-
 
 @dataclass(frozen=True)
 class StageSpec:
@@ -46,6 +42,7 @@ class StageSpec:
     deps: tuple[str, ...]  # paths, params.yaml included
     outs: tuple[str, ...]  # outs, metrics and plots
     plots: tuple[str, ...]
+    metrics: tuple[str, ...] = ()
 
     @property
     def group(self) -> str:
@@ -70,6 +67,7 @@ def pipeline_stages() -> tuple[StageSpec, ...]:
                 deps=tuple(str(dep.def_path) for dep in stage.deps),
                 outs=tuple(str(out.def_path) for out in stage.outs),
                 plots=tuple(str(out.def_path) for out in stage.outs if out.plot),
+                metrics=tuple(str(out.def_path) for out in stage.outs if out.metric),
             )
             for stage in repo.index.stages
         )
@@ -118,24 +116,9 @@ def file_hashes(root: Path, *folders: str) -> dict[str, str]:
 
 
 def output_hashes(root: Path, stages: set[str] | None = None) -> dict[str, str]:
-    """What must be byte-identical between two runs of the same params.
-
-    Every out's md5 as ``dvc.lock`` records it (of the named ``stages``, else of all), except
-    wall-clock records: the timing files, and inside plots folders (DVCLive training logs,
-    compared file by file) the steps-per-second curve.
-    """
-    plots = {path for spec in pipeline_stages() for path in spec.plots}
+    """What must be byte-identical between two runs of the same params: every out's md5 as
+    ``dvc.lock`` records it (of the named ``stages``, else of all). No stage writes wall-clock
+    (``scripts/benchmark.py`` measures it), so there is no exception."""
     lock = yaml.safe_load((root / "dvc.lock").read_text())
-    hashes = {}
-    for name, locked in lock["stages"].items():
-        if stages is not None and name not in stages:
-            continue
-        for out in locked.get("outs", []):
-            if out["path"].startswith(TIMING_FOLDER):
-                continue
-            if out["path"] in plots:
-                logs = file_hashes(root, out["path"])
-                hashes.update({path: md5 for path, md5 in logs.items() if Path(path).name not in TIMING_LOGS})
-            else:
-                hashes[out["path"]] = out["md5"]
-    return hashes
+    return {out["path"]: out["md5"] for name, locked in lock["stages"].items()
+            if stages is None or name in stages for out in locked.get("outs", [])}

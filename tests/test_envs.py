@@ -168,3 +168,33 @@ def test_render_gives_rgb_picture():
     env.reset(seed=0)
     frame = env.render()
     assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
+
+
+@pytest.mark.parametrize("env_name", ["GoToDoorRandom", "GoToDoorNew"])
+def test_batched_twin_matches_minigrid_step_for_step(env_name):
+    """The NumPy twin used for rollouts (dtla.envs.batched) against the minigrid reference:
+    same seeds and actions give identical observations, rewards and terminations. Actions
+    favour forward and pick-up/put-down so the ball is carried and dropped in many episodes."""
+    from dtla.envs.batched import BatchedGoToDoor
+
+    rng = np.random.default_rng(1)
+    tasks = all_tasks(env_name)
+    n = 96
+    chosen = [tasks[i] for i in rng.integers(len(tasks), size=n)]
+    seeds = rng.integers(1 << 30, size=n)
+    twin = BatchedGoToDoor("random" if env_name == "GoToDoorRandom" else "new", max_steps=30)
+    references = [gym.make(ENV_IDS[env_name], disable_env_checker=True).unwrapped for _ in range(n)]
+    first = np.stack([env.reset(seed=int(s), options={"task": t})[0] for env, t, s in zip(references, chosen, seeds)])
+    assert (twin.reset(chosen, seeds) == first).all()
+    done = np.zeros(n, dtype=bool)
+    carried = 0
+    for _ in range(30):
+        actions = rng.choice(6, size=n, p=[0.4, 0.15, 0.15, 0.15, 0.1, 0.05])
+        obs, rewards, terminated, truncated = twin.step(actions)
+        carried += int(twin.carrying.sum())
+        for i in np.flatnonzero(~done):
+            ref_obs, ref_reward, ref_terminated, ref_truncated, _ = references[i].step(int(actions[i]))
+            assert (obs[i] == ref_obs).all()
+            assert (rewards[i], terminated[i], truncated[i]) == (ref_reward, ref_terminated, ref_truncated)
+            done[i] = ref_terminated or ref_truncated
+    assert done.all() and carried > 0  # every episode ended; the ball was carried at some point

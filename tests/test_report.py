@@ -3,13 +3,24 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
+import yaml
 
+from dtla.config import LAMConfig, Params
+from dtla.report.figures import figure2_series, series_csv
 from dtla.report.results import (
-    COLUMNS, ResultsError, check_row, gather_results, mean_and_standard_error, read_csv, to_csv,
+    COLUMNS, ResultsError, aggregate, check_row, gather_results, headline_metrics, mean_and_standard_error, read_csv,
+    table5_values, to_csv,
 )
-from dtla.report.tables import render_tables, table1_verdict
+from dtla.report.tables import (
+    prompt_bar, render_tables, table1_verdict, table5_bars, table5_claim, tables34_verdict,
+)
+from dtla.stages import report as report_stage
+from dtla.stages.outputs import policy_metrics, table1_metrics
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
 def row(method, n, seed, value, env="GoToDoorRandom", n_unlabelled=None):
@@ -32,11 +43,13 @@ def test_csv_round_trip_has_the_fixed_columns_and_empty_cells():
     assert read_csv(text) == rows
 
 
-def test_gather_results_sorts_and_checks_names(tmp_path):
+def test_gather_results_reads_the_listed_files_sorts_and_checks_names(tmp_path):
     (tmp_path / "a.json").write_text(json.dumps({"results": [row("vpt_idm", 20, 1, 0.9), row("lam_decoder", 10, 0, 1.0)]}))
     (tmp_path / "b.json").write_text(json.dumps({"no_results": 1}))
-    rows = gather_results(tmp_path)
+    (tmp_path / "stale.json").write_text(json.dumps({"results": [row("vpt_idm", 75, 0, 0.1)]}))
+    rows, missing = gather_results([tmp_path / "a.json", tmp_path / "b.json", tmp_path / "c.json"])
     assert [(r["method"], r["n_labelled"]) for r in rows] == [("lam_decoder", 10), ("vpt_idm", 20)]
+    assert missing == [tmp_path / "c.json"]
     with pytest.raises(ResultsError, match="method = 'lam'"):
         check_row(row("lam", 10, 0, 1.0), "x.json")
 
@@ -45,7 +58,7 @@ def test_table1_verdict_and_rendering():
     rows = [row("lam_decoder", 10, s, v) for s, v in enumerate([0.98, 0.97, 0.99])]
     rows += [row("vpt_idm", 10, s, v) for s, v in enumerate([0.80, 0.82, 0.81])]
     rows += [row("lam_decoder", 20, s, 0.95) for s in range(3)] + [row("vpt_idm", 20, s, 0.96) for s in range(3)]
-    text = render_tables(rows)
+    text = render_tables(rows, Params())
     assert "| 10 | 0.810 ± 0.006 (3) | 0.81 ± 0.01 | 0.980 ± 0.006 (3) | 0.97 ± 0.01 |" in text
     lines = table1_verdict({("lam_decoder", "GoToDoorRandom", 10): [0.98, 0.97, 0.99],
                             ("vpt_idm", "GoToDoorRandom", 10): [0.80, 0.82, 0.81],
@@ -55,3 +68,179 @@ def test_table1_verdict_and_rendering():
     assert "n=10: +0.170" in lines[0] and "n=20: -0.010" in lines[0]
     assert lines[1] == "Bar (decoder ≥ the paper's value to two decimals at every n): not met at n = 20."
     assert "GoToDoorNew" not in text  # no rows, no section
+
+
+# --- Tables 3-5, the prompt controls, Table 2, headline.json, Figure 2 -----------------------
+
+def prow(method, env, n, seed, metric, value, table=5, n_labelled=None):
+    return {"table": table, "method": method, "env": env, "n_labelled": n_labelled, "n_unlabelled": n,
+            "seed": seed, "metric": metric, "value": value}
+
+
+def seeds(method, env, n, metric, values, table=5, n_labelled=None):
+    """One row per seed 0, 1, 2, ... of ``values``."""
+    return [prow(method, env, n, s, metric, v, table, n_labelled) for s, v in enumerate(values)]
+
+
+def table5_rows(prompt_new=(0.40, 0.50, 0.60), la_new=(0.30, 0.30, 0.30), bc_random=(0.70, 0.60, 0.65)):
+    """Table 5 at N = 50 and 1000 on GoToDoorNew (best return), BC on GoToDoorRandom at 1000."""
+    rows = seeds("prompt_dtla", "GoToDoorNew", 1000, "best_return", prompt_new, n_labelled=20)
+    rows += seeds("prompt_dtla", "GoToDoorNew", 50, "best_return", [0.2] * 3, n_labelled=20)
+    rows += seeds("la_policy", "GoToDoorNew", 1000, "best_return", la_new, table=4, n_labelled=20)
+    rows += seeds("la_policy", "GoToDoorNew", 50, "best_return", [0.1] * 3, table=4, n_labelled=20)
+    rows += seeds("la_policy", "GoToDoorNew", 1000, "best_return", [0.9] * 3, table=4, n_labelled=10)  # L=10: not Table 5
+    rows += seeds("bc", "GoToDoorNew", 1000, "best_return", [0.25] * 3)
+    rows += seeds("bc", "GoToDoorRandom", 1000, "best_return", bc_random)
+    return rows
+
+
+def test_table5_cell_is_mean_and_standard_error_over_seeds():
+    text = render_tables(table5_rows(), Params())
+    # [0.4, 0.5, 0.6]: mean 0.5, sample std 0.1, SE 0.1 / sqrt(3) = 0.0577.
+    line = next(l for l in text.splitlines() if l.startswith("| 1000 | Prompt-DTLA |"))
+    assert line == "| 1000 | Prompt-DTLA | — | — | 0.61 ± 0.01 | 0.500 ± 0.058 (3) | — | 0.40 ± 0.03 |"
+    # VPT-BC and the LA policy come from Tables 3-4 at L = 20, not 10.
+    assert "| 1000 | Latent Action Policy | — | — | 0.59 ± 0.01 | 0.300 ± 0.000 (3) | — | 0.22 ± 0.04 |" in text
+    assert "| 1000 | Prompt-DTLA, paper's recipe | — | — | 0.61 ± 0.01 | — | — | 0.40 ± 0.03 |" in text
+    assert "| 100 | Prompt-DTLA, paper's recipe |" not in text  # only at paper_recipe_n_unlabelled
+
+
+def test_table5_claim_and_bars_on_both_sides():
+    values = table5_values(table5_rows(), 20)
+    # 0.5 vs the best baseline 0.3 (LA policy; the L=10 row's 0.9 is not Table 5's): 1.67x; 0.2 -> 0.5.
+    claim = table5_claim(values, [50, 1000], "best_return")
+    assert "**reproduces**: 1.67× the best baseline at N=1000" in claim and "gain N=50→1000 +0.300" in claim
+    bars = table5_bars(values)
+    assert bars[0].endswith(": met (0.500; best baseline Latent Action Policy 0.300, 1.67×).")
+    assert bars[1] == "Bar (BC's best return on GoToDoorRandom at N=1000 ≥ 0.64): met (0.650)."
+    # Prompt-DTLA 0.39 < 0.40 (ratio 1.3 < 1.4 too); BC 0.63 < 0.64.
+    values = table5_values(table5_rows(prompt_new=(0.39,) * 3, bc_random=(0.63,) * 3), 20)
+    assert "**reproduces in part**: 1.30× the best baseline" in table5_claim(values, [50, 1000], "best_return")
+    bars = table5_bars(values)
+    assert ": not met (0.390; best baseline Latent Action Policy 0.300, 1.30×)." in bars[0]
+    assert bars[1].endswith("not met (0.630).")
+    # Exactly 1.4x and exactly 0.40 meet their bars (0.42 / 0.30 = 1.4).
+    values = table5_values(table5_rows(prompt_new=(0.42,) * 3), 20)
+    assert ": met (0.420;" in table5_bars(values)[0]
+    values = table5_values(table5_rows(prompt_new=(0.41,) * 3, la_new=(0.30,) * 3), 20)
+    assert ": not met (0.410;" in table5_bars(values)[0]  # 1.37x
+    assert "not evaluated (results missing)" in table5_bars({})[0]
+
+
+def test_prompt_controls_table_and_bar():
+    rows = []
+    for metric, values in (("final_return", [0.5, 0.5, 0.5]), ("final_return_wrong_prompt", [0.4, 0.4, 0.4]),
+                           ("final_return_no_prompt", [0.44, 0.46, 0.45])):
+        rows += seeds("prompt_dtla", "GoToDoorNew", 1000, metric, values, n_labelled=20)
+    text = render_tables(rows, Params())
+    assert "| Prompt-DTLA | 1000 | — | — | — | 0.500 ± 0.000 (3) | 0.400 ± 0.000 (3) | 0.450 ± 0.006 (3) |" in text
+    bar = prompt_bar(table5_values(rows, 20))
+    # 0.5 >= 0.4 + 0.10 (exactly) and 0.5 >= 0.45 + 0.05 (exactly): met.
+    assert bar.endswith(": met (right 0.500, wrong 0.400 (+0.100), none 0.450 (+0.050)).")
+    rows = [r if r["metric"] != "final_return_wrong_prompt" else {**r, "value": 0.45} for r in rows]
+    assert ": not met (right 0.500, wrong 0.450 (+0.050)" in prompt_bar(table5_values(rows, 20))
+
+
+def test_tables34_verdict_on_constructed_numbers():
+    rows = []
+    for n, vpt, la in ((50, 0.20, 0.25), (1000, 0.40, 0.60)):
+        rows += seeds("vpt_bc", "GoToDoorRandom", n, "best_return", [vpt] * 3, table=3, n_labelled=20)
+        rows += seeds("la_policy", "GoToDoorRandom", n, "best_return", [la] * 3, table=4, n_labelled=20)
+    values = aggregate(rows)
+    line = tables34_verdict(values, 20, [50, 1000], "best_return")
+    assert ": **reproduces**: VPT-BC is below the LA policy at 2 of 2 N and gains less" in line
+    assert "N=50: +0.050, N=1000: +0.200" in line and "VPT-BC +0.200, LA policy +0.350" in line
+    swapped = aggregate([{**r, "value": 1 - r["value"]} for r in rows])  # VPT-BC above, and LA loses more
+    assert "**does not reproduce**: VPT-BC is below the LA policy at 0 of 2 N and gains no less" in tables34_verdict(
+        swapped, 20, [50, 1000], "best_return")
+    assert "not evaluated" in tables34_verdict(values, 10, [50, 1000], "best_return")
+    text = render_tables(rows, Params())
+    assert "| 20 | 1000 | 0.400 ± 0.000 (3) | — | 0.44 ± 0.01 | — | — |" in text  # Table 3
+    assert "| 20 | 50 | 0.250 ± 0.000 (3) | — | 0.26 ± 0.03 | — | — |" in text   # Table 4
+
+
+def test_table2_reads_params_and_explains_only_differences():
+    text = render_tables([], Params())
+    assert ("| Transformer | num attention heads | 3 | 4 | `prompt_dtla.n_heads` "
+            "| 3 does not divide the embedding dimension 128 |") in text
+    assert "| Latent action model | num latent codes | 60 | 60 | `lam.num_codes` |  |" in text
+    assert "| Latent action model | num gradient updates | 50000 | 400 | `lam.train_steps` | CPU budget" in text
+    paper_lam = Params(lam=LAMConfig(train_steps=50_000, warmup_steps=10_000, num_codes=30))
+    text = render_tables([], paper_lam)
+    assert "| Latent action model | num gradient updates | 50000 | 50000 | `lam.train_steps` |  |" in text
+    assert "| Latent action model | num latent codes | 60 | 30 | `lam.num_codes` | this run's params.yaml |" in text
+    # clip(6 N, 1500, 6000) over N = 50, 100, 500, 1000: 1500, 1500, 3000, 6000.
+    assert "| 50000 | 1500 to 6000: clip(6 N, 1500, 6000) |" in text
+
+
+def test_headline_metrics_keys_and_values():
+    rows = [row("lam_decoder", 10, s, v) for s, v in enumerate([0.9, 1.0, 0.95])] + [row("vpt_idm", 20, 0, 0.5)]
+    rows += table5_rows()
+    headline = headline_metrics(rows, 20)
+    assert len(headline) == 2 + 2 * 5 * 2 + 2 * 3  # the same keys whatever has run
+    assert set(headline) == set(headline_metrics([], 20))
+    assert headline["table1/GoToDoorRandom/lam_decoder/accuracy_n10"] == 0.95
+    assert headline["table1/GoToDoorRandom/vpt_idm/accuracy_n10"] is None  # n=20 only
+    assert headline["table5/GoToDoorNew/prompt_dtla/best_return"] == 0.5
+    assert headline["table5/GoToDoorNew/la_policy/best_return"] == 0.3  # L = 20, not 10
+    assert headline["table5/GoToDoorRandom/bc/best_return"] == 0.65
+    assert headline["table5/GoToDoorNew/prompt_dtla/final_return"] is None
+    assert headline["prompts/GoToDoorNew/prompt_dtla/wrong"] is None
+
+
+def test_figure2_points_csv():
+    values = table5_values(table5_rows(), 20)
+    text = series_csv(figure2_series(values))
+    assert text.splitlines() == [
+        "method,env,n_unlabelled,return_mean,return_stderr,metric",
+        "bc,GoToDoorRandom,1000,0.65,0.0289,best_return",   # [0.7, 0.6, 0.65]: SE 0.05 / sqrt(3)
+        "bc,GoToDoorNew,1000,0.25,0.0,best_return",
+        "la_policy,GoToDoorNew,50,0.1,0.0,best_return",
+        "la_policy,GoToDoorNew,1000,0.3,0.0,best_return",
+        "prompt_dtla,GoToDoorNew,50,0.2,0.0,best_return",
+        "prompt_dtla,GoToDoorNew,1000,0.5,0.0577,best_return",
+    ]
+
+
+# --- The report stage reads exactly the current grid's files ---------------------------------
+
+def write_metrics(path, rows, **extra):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"results": rows, **extra}))
+
+
+def test_report_reads_only_the_current_grid_and_names_missing_files(tmp_path, monkeypatch, capsys):
+    params = yaml.safe_load((REPO_ROOT / "params.yaml").read_text())
+    params["seeds"] = [0, 1]
+    params["labelled"]["n_trajectories"] = [10, 20]
+    params["policies"]["n_unlabelled"] = [50, 1000]
+    params["policies"]["n_labelled"] = [20]
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
+    monkeypatch.chdir(tmp_path)
+    counts = {"code_action_counts": {"GoToDoorRandom": {"0": [5, 0, 0, 0, 0, 0], "3": [0, 4, 0, 0, 0, 0]}}}
+    for seed in (0, 1):
+        for n in (10, 20):
+            write_metrics(table1_metrics("decoder", seed, n), [row("lam_decoder", n, seed, 0.9 + seed / 20)], **counts)
+            if (seed, n) != (1, 20):
+                write_metrics(table1_metrics("idm", seed, n), [row("vpt_idm", n, seed, 0.8)])
+    write_metrics(policy_metrics("bc", 1000), seeds("bc", "GoToDoorRandom", 1000, "best_return", [0.6, 0.7]))
+    outputs = [Path("reports/results.csv"), Path("reports/tables.md"), Path("reports/metrics/headline.json"),
+               Path("reports/plots/figure2.csv"), Path("reports/figures/figure2.png")]
+
+    report_stage.main()
+    first = {path: path.read_bytes() for path in outputs}
+    tables = first[Path("reports/tables.md")].decode()
+    assert "`reports/metrics/table1/idm_seed1_n20.json`" in tables
+    assert "`reports/metrics/policies/prompt_dtla_paper_n1000.json`" in tables
+    assert "`reports/metrics/policies/bc_n1000.json`" not in tables
+    assert "warning: reports/metrics/table1/idm_seed1_n20.json is missing" in capsys.readouterr().err
+    assert json.loads(first[Path("reports/metrics/headline.json")])["table5/GoToDoorRandom/bc/best_return"] == 0.65
+
+    # Stale files of another grid (n = 75, seed 5, N = 500) in the same folders change nothing.
+    write_metrics(table1_metrics("decoder", 0, 75), [row("lam_decoder", 75, 0, 0.1)], **counts)
+    write_metrics(table1_metrics("idm", 5, 10), [row("vpt_idm", 10, 5, 0.1)])
+    write_metrics(policy_metrics("bc", 500), seeds("bc", "GoToDoorRandom", 500, "best_return", [0.1, 0.1]))
+    write_metrics(policy_metrics("bc", 1000).with_name("bc_n1000_old.json"),
+                  seeds("bc", "GoToDoorRandom", 1000, "best_return", [0.1, 0.1]))
+    report_stage.main()
+    assert {path: path.read_bytes() for path in outputs} == first

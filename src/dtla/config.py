@@ -178,6 +178,97 @@ class IDMConfig(Section):
     learning_rate: LearningRate = 3.0e-4
 
 
+class PoliciesConfig(Section):
+    """What every policy of Tables 3-5 shares: the data subsets and the evaluation protocol (paper A.2)."""
+
+    # N: unlabelled trajectories each policy learns from (Tables 3-5, Figure 2).
+    n_unlabelled: Annotated[list[Annotated[int, Field(ge=2)]], Field(min_length=1)] = [50, 100, 500, 1000]
+    # L: labelled trajectories of the VPT IDM / action decoder a policy uses (Tables 3-4);
+    # each must be one of labelled.n_trajectories (those stages exist).
+    n_labelled: Annotated[list[PositiveInt], Field(min_length=1)] = [10, 20]
+    # The L of Table 5 and of Prompt-DTLA's decoder (paper: 20).
+    table5_n_labelled: PositiveInt = 20
+    # A subset of N trajectories spreads over as many tasks as it can, with at least this
+    # many trajectories per task (Prompt-DTLA stitches K = 2 of one task; README, deviations).
+    min_trajectories_per_task: Annotated[int, Field(ge=1, le=8)] = 2
+    # Paper A.2: 20 evaluations spread over training, 50 rollouts each, on held-out tasks.
+    eval_checkpoints: Annotated[int, Field(ge=1, le=1000)] = 20
+    eval_episodes: Annotated[int, Field(ge=2, le=100_000)] = 50
+    # The final checkpoint is also scored on this many episodes per env (unbiased, quoted).
+    final_eval_episodes: Annotated[int, Field(ge=2, le=100_000)] = 500
+    eval_seed: Seed = 0
+    # Seeds of one grid point train side by side in this many processes (2 cores here).
+    num_workers: Annotated[int, Field(ge=1, le=64)] = 2
+
+
+class AugmentationConfig(Section):
+    """Symmetries of GoToDoor that keep a (sequence of) observation(s) meaningful (README, deviations).
+
+    ``colour_permutation``: the six training colours shuffled consistently over the doors and
+    the ball (the target door unchanged); ``rotation``: the room turned by a random multiple
+    of 90 degrees (the doors map onto doors, actions are egocentric). One draw per sample,
+    applied to every observation of it (a whole stitched sequence for Prompt-DTLA).
+    """
+
+    colour_permutation: bool = True
+    rotation: bool = True
+
+
+class TrainingBudget(Section):
+    """Gradient updates for a subset of N trajectories: ``steps_per_trajectory * N``, clipped to
+    [``min_train_steps``, ``train_steps``] (small subsets are memorised early; paper: one count)."""
+
+    train_steps: PositiveInt = 6000
+    min_train_steps: PositiveInt = 1500
+    steps_per_trajectory: Annotated[float, Field(gt=0.0)] = 6.0
+
+    @model_validator(mode="after")
+    def _min_below_max(self) -> TrainingBudget:
+        if self.min_train_steps > self.train_steps:
+            raise ValueError(f"min_train_steps = {self.min_train_steps} must be <= train_steps = {self.train_steps}")
+        return self
+
+    def steps_for(self, n_unlabelled: int) -> int:
+        """Gradient updates for a subset of ``n_unlabelled`` trajectories."""
+        return int(min(self.train_steps, max(self.min_train_steps, round(self.steps_per_trajectory * n_unlabelled))))
+
+
+class PolicyMLPConfig(TrainingBudget):
+    """The MLP of BC, VPT-BC and the LA policy: one recipe for all three (paper Table 5 baselines)."""
+
+    hidden_sizes: Annotated[list[PositiveInt], Field(min_length=1)] = [128, 128]
+    dropout: Annotated[float, Field(ge=0.0, lt=1.0)] = 0.0
+    learning_rate: LearningRate = 3.0e-3
+    weight_decay: Annotated[float, Field(ge=0.0, le=10.0)] = 0.05
+    batch_size: Annotated[int, Field(ge=1, le=8192)] = 128
+    augmentation: AugmentationConfig = AugmentationConfig()
+
+
+class PromptDTLAConfig(TrainingBudget):
+    """Prompt-DTLA's causal transformer over K stitched trajectories (paper section 3, Table 2)."""
+
+    stitched_trajectories: Annotated[int, Field(ge=2, le=8)] = 2   # K
+    n_layers: Annotated[int, Field(ge=1, le=48)] = 1
+    n_heads: Annotated[int, Field(ge=1, le=64)] = 4    # Table 2's 3 does not divide 128
+    embedding_dim: Annotated[int, Field(ge=8, le=4096)] = 128
+    feedforward_dim: PositiveInt = 128
+    dropout: Annotated[float, Field(ge=0.0, lt=1.0)] = 0.1
+    learning_rate: LearningRate = 3.0e-4
+    weight_decay: Annotated[float, Field(ge=0.0, le=10.0)] = 0.0
+    batch_size: Annotated[int, Field(ge=1, le=8192)] = 128
+    augmentation: AugmentationConfig = AugmentationConfig()
+    # N at which the paper's recipe (no augmentation) also runs, as the row beside ours.
+    paper_recipe_n_unlabelled: list[Annotated[int, Field(ge=2)]] = [1000]
+
+    @model_validator(mode="after")
+    def _heads_divide_width(self) -> PromptDTLAConfig:
+        if self.embedding_dim % self.n_heads:
+            raise ValueError(
+                f"prompt_dtla.n_heads = {self.n_heads} must divide prompt_dtla.embedding_dim = {self.embedding_dim}"
+            )
+        return self
+
+
 class Params(Section):
     """The whole of ``params.yaml``."""
 
@@ -190,6 +281,9 @@ class Params(Section):
     labelled: LabelledConfig = LabelledConfig()
     decoder: DecoderConfig = DecoderConfig()
     idm: IDMConfig = IDMConfig()
+    policies: PoliciesConfig = PoliciesConfig()
+    policy_mlp: PolicyMLPConfig = PolicyMLPConfig()
+    prompt_dtla: PromptDTLAConfig = PromptDTLAConfig()
 
     @model_validator(mode="after")
     def _dataset_fits_training_tasks(self) -> Params:
@@ -216,6 +310,28 @@ class Params(Section):
             )
         if len(set(self.seeds)) != len(self.seeds):
             raise ValueError(f"seeds = {self.seeds} must not repeat a seed")
+        pol = self.policies
+        for name, values in (("policies.n_unlabelled", pol.n_unlabelled),
+                             ("prompt_dtla.paper_recipe_n_unlabelled", self.prompt_dtla.paper_recipe_n_unlabelled)):
+            if len(set(values)) != len(values):
+                raise ValueError(f"{name} = {values} must not repeat a value")
+            if max(values, default=0) > ds.n_trajectories:
+                raise ValueError(
+                    f"{name} = {values} asks for more than the dataset's dataset.n_trajectories = "
+                    f"{ds.n_trajectories} trajectories; allowed: each value in 2..{ds.n_trajectories}"
+                )
+        if len(set(pol.n_labelled)) != len(pol.n_labelled):
+            raise ValueError(f"policies.n_labelled = {pol.n_labelled} must not repeat a value")
+        for value in [*pol.n_labelled, pol.table5_n_labelled]:
+            if value not in self.labelled.n_trajectories:
+                raise ValueError(
+                    f"policies.n_labelled / table5_n_labelled use L = {value}, but labelled.n_trajectories = "
+                    f"{self.labelled.n_trajectories} trains no decoder or IDM for it; allowed: one of those"
+                )
+        if pol.table5_n_labelled not in pol.n_labelled:
+            raise ValueError(
+                f"policies.table5_n_labelled = {pol.table5_n_labelled} must be one of policies.n_labelled = {pol.n_labelled}"
+            )
         return self
 
 

@@ -45,3 +45,70 @@ class ActionDecoder(nn.Module):
 
     def forward(self, latents: torch.Tensor) -> torch.Tensor:
         return self.mlp((latents - self.mean) / self.std)  # (B, n_actions) logits
+
+
+class Dropout(nn.Module):
+    """``nn.Dropout`` with a cheaper mask: 16 random bits per element, two elements per 32-bit
+    draw. On a CPU, ``torch.bernoulli_`` made a fifth of a transformer step; this is ~3x
+    cheaper. The drop probability is ``p`` rounded to a multiple of 1/65536."""
+
+    def __init__(self, p: float = 0.0) -> None:
+        super().__init__()
+        if not 0.0 <= p < 1.0:
+            raise ValueError(f"dropout p = {p}; allowed: 0 <= p < 1")
+        self.threshold = round(p * 65536) - 32768  # keep where the int16 draw >= this
+        self.scale = 1.0 / (1.0 - (self.threshold + 32768) / 65536)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if not self.training or self.threshold == -32768:
+            return x
+        n = x.numel()
+        bits = torch.randint(-(2**31), 2**31 - 1, ((n + 1) // 2,), dtype=torch.int32, device=x.device)
+        keep = bits.view(torch.int16)[:n].view(x.shape) >= self.threshold
+        return x * keep * self.scale
+
+
+class LatentStandardiser(nn.Module):
+    """Per-dimension mean and std of the training latents, as fixed buffers.
+
+    The LAM's codes sit close together far from the origin (its codebook follows the IDM's
+    outputs): here the three codes the expert data uses differ by ~0.01 per dimension, so an
+    MSE on raw latents is ~1e-5 whatever the model predicts and teaches it nothing. Models
+    that regress latents (the LA policy, Prompt-DTLA) see and predict them standardised.
+    """
+
+    # At most this many distinct training latents are kept as codes to snap to (quantised
+    # latents: the LAM's codes in use; continuous latents have one per transition: none kept).
+    MAX_CODES = 256
+
+    def __init__(self, latent_dim: int) -> None:
+        super().__init__()
+        self.register_buffer("mean", torch.zeros(latent_dim))
+        self.register_buffer("std", torch.ones(latent_dim))
+        self.register_buffer("codes", torch.zeros(0, latent_dim))
+
+    @torch.no_grad()
+    def fit(self, latents: torch.Tensor) -> None:
+        """Set the buffers from (N, D) latents; a constant dimension keeps std 1."""
+        self.mean.copy_(latents.mean(dim=0))
+        std = latents.std(dim=0, unbiased=False) if len(latents) > 1 else torch.zeros_like(self.std)
+        self.std.copy_(torch.where(std > 1e-8, std, torch.ones_like(std)))
+        codes = torch.unique(latents, dim=0)
+        self.codes = codes if len(codes) <= self.MAX_CODES else torch.zeros(0, latents.shape[1])
+
+    def snap(self, latents: torch.Tensor) -> torch.Tensor:
+        """Each (..., D) predicted latent replaced by the nearest training code (standardised
+        distance), as the LAM's quantiser would: a prediction between codes is not a latent
+        action, and the decoder (and the transformer's own input) only ever saw codes. A
+        dimension with a tiny spread blows a tiny error up once standardised. Without codes
+        (continuous latents), the latents are returned as they are."""
+        if len(self.codes) == 0:
+            return latents
+        distances = torch.cdist(self.standardise(latents).reshape(-1, latents.shape[-1]), self.standardise(self.codes))
+        return self.codes[distances.argmin(dim=1)].reshape(latents.shape)
+
+    def standardise(self, latents: torch.Tensor) -> torch.Tensor:
+        return (latents - self.mean) / self.std
+
+    def restore(self, standardised: torch.Tensor) -> torch.Tensor:
+        return standardised * self.std + self.mean

@@ -12,8 +12,13 @@ the agent's own frame.
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
+import numpy as np
 import torch
 import torch.nn.functional as F
+from torch import nn
 
 from dtla.envs.gotodoor import AGENT_TILE
 
@@ -88,3 +93,91 @@ def rotate_clockwise(observations: torch.Tensor, k: int) -> torch.Tensor:
     tile, colour, state = rotated.unbind(-1)
     heading = torch.where(tile == AGENT_TILE, (state.long() + k) % 4, state.long()).to(state.dtype)
     return torch.stack([tile, colour, heading], dim=-1)
+
+
+# --- the one-hot grid as a sparse linear layer -------------------------------------------
+# A linear layer on the one-hot planes is a sum of one learned vector per (cell, channel,
+# value). Nearly every cell of a GoToDoor room is the same in every observation (walls,
+# floor, the doors' tiles), so the sum is computed as the sum for a fixed reference room plus,
+# for the few entries where an observation differs from it (door and ball colours, the
+# agent's cell: at most 8), the vector of its value minus the vector of the reference's.
+# Exactly the dense layer's output, at a few dozen lookups per observation instead of 1,863.
+GRID_CELLS = 81
+VOCABULARY = GRID_CELLS * N_PLANES  # 1,863 (cell, channel, value) triples
+_CHANNEL_OFFSETS = np.array([0, CHANNEL_CLASSES[0], CHANNEL_CLASSES[0] + CHANNEL_CLASSES[1]])
+
+
+def reference_room() -> np.ndarray:
+    """(9, 9, 3) uint8: walls, the four locked doors and the ball, all red, and no agent."""
+    from dtla.envs.gotodoor import CENTRE
+    from dtla.envs.tasks import DOOR_POSITIONS
+    from minigrid.core.constants import COLOR_TO_IDX, OBJECT_TO_IDX, STATE_TO_IDX
+
+    room = np.zeros((9, 9, 3), dtype=np.uint8)
+    room[..., 0] = OBJECT_TO_IDX["empty"]
+    room[[0, 8], :] = room[:, [0, 8]] = (OBJECT_TO_IDX["wall"], COLOR_TO_IDX["grey"], 0)
+    for x, y in DOOR_POSITIONS:
+        room[x, y] = (OBJECT_TO_IDX["door"], COLOR_TO_IDX["red"], STATE_TO_IDX["locked"])
+    room[CENTRE] = (OBJECT_TO_IDX["ball"], COLOR_TO_IDX["red"], 0)
+    return room
+
+
+_REFERENCE = reference_room().reshape(-1).astype(np.int64)  # (243,)
+_ENTRY_CELL = np.arange(GRID_CELLS * 3) // 3
+_ENTRY_BASE = _ENTRY_CELL * N_PLANES + _CHANNEL_OFFSETS[np.arange(GRID_CELLS * 3) % 3]  # (243,)
+REFERENCE_VOCABULARY = _ENTRY_BASE + _REFERENCE  # (243,) the reference room's triples
+
+
+@dataclass
+class SparseObservations:
+    """A batch of N observations as the entries where each differs from the reference room.
+
+    ``indices`` and ``weights`` (+1 for the observation's triple, -1 for the reference's)
+    are flat; observation n owns ``indices[offsets[n]:offsets[n + 1]]``
+    (``torch.nn.functional.embedding_bag``'s layout).
+    """
+
+    indices: torch.Tensor  # (E,) int64 into VOCABULARY
+    weights: torch.Tensor  # (E,) float32
+    offsets: torch.Tensor  # (N,) int64
+    count: int
+
+    @staticmethod
+    def from_numpy(observations: np.ndarray) -> SparseObservations:
+        """(N, 9, 9, 3) uint8 observations (any leading shape is flattened)."""
+        flat = observations.reshape(-1, GRID_CELLS * 3).astype(np.int64)  # (N, 243)
+        rows, entries = np.nonzero(flat != _REFERENCE)
+        plus = _ENTRY_BASE[entries] + flat[rows, entries]
+        minus = REFERENCE_VOCABULARY[entries]
+        indices = np.stack([plus, minus], axis=1).reshape(-1)
+        weights = np.tile(np.array([1.0, -1.0], dtype=np.float32), len(rows))
+        counts = np.bincount(rows, minlength=len(flat))
+        offsets = np.concatenate([[0], np.cumsum(2 * counts)[:-1]]).astype(np.int64)
+        return SparseObservations(torch.from_numpy(indices), torch.from_numpy(weights),
+                                  torch.from_numpy(offsets), len(flat))
+
+    def to(self, device: torch.device | str) -> SparseObservations:
+        return SparseObservations(self.indices.to(device), self.weights.to(device), self.offsets.to(device), self.count)
+
+
+class GridEmbedding(nn.Module):
+    """``nn.Linear`` on the one-hot planes of an observation, computed sparsely (see above).
+
+    A colour never seen in training (GoToDoorNew's pink) has its own rows, which no gradient
+    reaches: the model sees pink as a door of an untrained colour (README, deviations).
+    """
+
+    def __init__(self, out_features: int) -> None:
+        super().__init__()
+        # Initialised like nn.Linear over the 243 active inputs of an observation.
+        bound = 1.0 / math.sqrt(GRID_CELLS * 3)
+        self.weight = nn.Parameter(torch.empty(VOCABULARY, out_features).uniform_(-bound, bound))
+        self.bias = nn.Parameter(torch.empty(out_features).uniform_(-bound, bound))
+        self.register_buffer("reference", torch.from_numpy(REFERENCE_VOCABULARY), persistent=False)
+
+    def forward(self, observations: SparseObservations) -> torch.Tensor:
+        changes = F.embedding_bag(observations.indices, self.weight, observations.offsets, mode="sum",
+                                  per_sample_weights=observations.weights)  # (N, D)
+        if len(changes) < observations.count:  # trailing observations equal to the reference
+            changes = F.pad(changes, (0, 0, 0, observations.count - len(changes)))
+        return changes + self.weight[self.reference].sum(dim=0) + self.bias  # (N, D)

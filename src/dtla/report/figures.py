@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import csv
+import io
 from pathlib import Path
 from typing import Any
 
@@ -13,6 +15,7 @@ import numpy as np  # noqa: E402
 
 from dtla.atomic import atomic_path  # noqa: E402
 from dtla.envs import ACTION_NAMES  # noqa: E402
+from dtla.report.results import ENVS, mean_and_standard_error  # noqa: E402
 
 # Written with fixed metadata so that reruns give the same bytes.
 _PNG_METADATA = {"Software": None}
@@ -63,4 +66,72 @@ def lam_curves_figure(curves_by_seed: dict[int, list[dict[str, Any]]], path: Pat
             ax.set_yscale("log")
     axes[0].legend(fontsize=8)
     fig.tight_layout()
+    _save(fig, path)
+
+
+# Figure 2's lines (paper: BC, VPT-BC, LA Policy, Prompt-DTLA), then the paper's recipe as markers.
+FIGURE2_METHODS = ("bc", "vpt_bc", "la_policy", "prompt_dtla", "prompt_dtla_paper")
+FIGURE2_LABELS = {"bc": "BC", "vpt_bc": "VPT-BC", "la_policy": "LA Policy", "prompt_dtla": "Prompt-DTLA",
+                  "prompt_dtla_paper": "Prompt-DTLA, paper's recipe"}
+FIGURE2_COLUMNS = ("method", "env", "n_unlabelled", "return_mean", "return_stderr", "metric")
+
+
+def figure2_series(table5: dict[tuple, list[float]]) -> list[dict[str, Any]]:
+    """Figure 2's points from Table 5's values ((method, env, N, metric) -> values over seeds):
+    one tidy row per (method, env, N, metric), final return before best, 4 decimals."""
+    series = []
+    for method in FIGURE2_METHODS:
+        for env in ENVS:
+            for metric in ("final_return", "best_return"):
+                for n in sorted(k[2] for k in table5 if k[:2] == (method, env) and k[3] == metric):
+                    mean, error = mean_and_standard_error(table5[(method, env, n, metric)])
+                    series.append({"method": method, "env": env, "n_unlabelled": n, "return_mean": round(mean, 4),
+                                   "return_stderr": round(error, 4), "metric": metric})
+    return series
+
+
+def series_csv(series: list[dict[str, Any]]) -> str:
+    """``reports/plots/figure2.csv``, the same points for ``dvc plots``."""
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=FIGURE2_COLUMNS, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(series)
+    return buffer.getvalue()
+
+
+def figure2(series: list[dict[str, Any]], path: Path) -> None:
+    """Paper Figure 2: return against unlabelled trajectories N (log x), one panel per env.
+
+    Solid lines with standard-error bars are the final checkpoint (the honest number), faint
+    dashed lines the best checkpoint (the paper's protocol); the paper's recipe of
+    Prompt-DTLA is drawn as markers only.
+    """
+    fig, axes = plt.subplots(1, len(ENVS), figsize=(10, 3.8), sharey=True)
+    for ax, env in zip(axes, ENVS):
+        for colour, method in enumerate(FIGURE2_METHODS):
+            for metric, style in (("final_return", {}), ("best_return", {"linestyle": "--", "alpha": 0.35})):
+                points = [p for p in series if (p["method"], p["env"], p["metric"]) == (method, env, metric)]
+                if not points:
+                    continue
+                if method == "prompt_dtla_paper":
+                    style = {**style, "linestyle": "none", "marker": "D"}
+                ax.errorbar([p["n_unlabelled"] for p in points], [p["return_mean"] for p in points],
+                            yerr=[p["return_stderr"] for p in points], color=f"C{colour}", capsize=3,
+                            marker=style.pop("marker", "o"), markersize=4,
+                            label=FIGURE2_LABELS[method] if metric == "final_return" else None, **style)
+        ax.set_xscale("log")
+        ns = sorted({p["n_unlabelled"] for p in series})
+        if ns:
+            ax.set_xticks(ns, [str(n) for n in ns])
+            ax.minorticks_off()
+        ax.set_title(env, fontsize=10)
+        ax.set_xlabel("unlabelled trajectories N", fontsize=9)
+        ax.grid(alpha=0.3)
+        if not series:
+            ax.text(0.5, 0.5, "no policy results yet", ha="center", va="center", transform=ax.transAxes)
+    axes[0].set_ylabel("return (solid: final checkpoint; dashed: best)", fontsize=9)
+    handles = {label: handle for ax in axes for handle, label in zip(*ax.get_legend_handles_labels())}
+    if handles:
+        fig.legend(handles.values(), handles.keys(), loc="lower center", ncol=len(handles), fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
     _save(fig, path)

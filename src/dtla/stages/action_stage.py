@@ -4,7 +4,7 @@ Both stages take the seed's n labelled trajectories of ``data/dataset/train.npz`
 train / validation by :func:`dtla.training.action_models.labelled_split`), fit one model by
 the same rule, and score it on every transition of the held-out prompt files of both envs
 (``data/dataset/prompts_<env>.npz``: trajectories of held-out tasks, never trained on).
-Each writes its model, ``reports/metrics/table1/<kind>_seed<s>_n<n>.json`` and its wall-clock.
+Each writes its model and ``reports/metrics/table1/<kind>_seed<s>_n<n>.json``.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from dtla.atomic import write_json
 from dtla.config import LabelledConfig, Params, Paths, load_params
 from dtla.data.trajectories import TrajectoryStore
 from dtla.envs import ENV_NAMES
-from dtla.stages import table1_outputs as out
+from dtla.stages import outputs as out
 from dtla.training.action_models import FitResult, TransitionSet, accuracy, labelled_split
 from dtla.training.checkpoints import save_checkpoint
 
@@ -68,7 +68,7 @@ def finish(
     n_unlabelled: int | None = None,
     extra: dict | None = None,
 ) -> None:
-    """Score on each env's held-out transitions; write the model, the metrics and the timing."""
+    """Score on each env's held-out transitions; write the model and the metrics."""
     scores = {env: accuracy(fit.model, test_inputs[env], tests[env].actions) for env in tests}
     # Tidy rows of reports/results.csv (the report stage only gathers them).
     results = [
@@ -92,7 +92,6 @@ def finish(
         **(extra or {}),
     })
     seconds = time.perf_counter() - started
-    write_json(out.timing(f"{kind}_seed{seed}_n{n_labelled}"), {"stage": f"{kind}@{seed}-{n_labelled}", "seconds": round(seconds, 1)})
     summary = ", ".join(f"{env} {value:.4f}" for env, value in scores.items())
     print(
         f"{kind}@{seed}-{n_labelled}: {seconds:.0f} s, {n_train} + {n_validation} labelled transitions, "

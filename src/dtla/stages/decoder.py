@@ -18,7 +18,7 @@ from dtla.envs import N_ACTIONS
 from dtla.models.lam import LatentActionModel
 from dtla.models.mlp import ActionDecoder
 from dtla.stages import run_stage
-from dtla.stages import table1_outputs as out
+from dtla.stages import outputs as out
 from dtla.stages.action_stage import finish, load_table1_data, parse_grid_point
 from dtla.training.action_models import TransitionSet, code_action_counts, fit_classifier
 from dtla.training.checkpoints import load_checkpoint

@@ -4,8 +4,7 @@ Reads only observations (``TrajectoryStore.observations_only()``: no actions, no
 of ``data/dataset/train.npz`` and writes
 - ``data/lam/seed_<seed>/model.pt``: the LAM (IDM, quantiser, FDM) and its config;
 - ``reports/lam/seed_<seed>/``: DVCLive curves (reconstruction loss, perplexity, codes in use);
-- ``reports/metrics/lam/seed_<seed>.json``: the final values and the curves, for the report;
-- ``reports/timings/lam_seed<seed>.json``: wall-clock.
+- ``reports/metrics/lam/seed_<seed>.json``: the final values and the curves, for the report.
 """
 
 from __future__ import annotations
@@ -20,7 +19,7 @@ from dtla.atomic import write_json
 from dtla.config import Paths, load_params, resolve_device
 from dtla.data.trajectories import TrajectoryStore
 from dtla.stages import run_stage
-from dtla.stages import table1_outputs as out
+from dtla.stages import outputs as out
 from dtla.training.checkpoints import save_checkpoint
 from dtla.training.lam import train_lam
 
@@ -60,7 +59,6 @@ def main() -> None:
         "curves": curves,
     })
     seconds = time.perf_counter() - started
-    write_json(out.timing(f"lam_seed{args.seed}"), {"stage": f"lam@{args.seed}", "seconds": round(seconds, 1)})
     print(
         f"lam@{args.seed}: {seconds:.0f} s, {config.train_steps} steps on {int(data.lengths.sum())} transitions, "
         f"reconstruction loss {final['reconstruction_loss']:.4f}, perplexity {final['perplexity']:.2f}, "

@@ -20,6 +20,7 @@ from gymnasium.vector import AutoresetMode, SyncVectorEnv
 from dtla.config import ExpertConfig
 from dtla.envs import ENV_IDS
 from dtla.models.expert import ExpertActorCritic, ExpertNetConfig
+from dtla.training.rollout import GoalConditionedPolicy
 
 
 @dataclass
@@ -164,15 +165,12 @@ def _update(agent, optimiser, config: ExpertConfig, minibatch_size, batch_size,
     return stats
 
 
-class ExpertPolicy:
-    """The trained expert as a greedy :class:`~dtla.training.rollout.BatchPolicy`."""
+class ExpertPolicy(GoalConditionedPolicy):
+    """The trained expert as a greedy, goal-conditioned batch policy."""
 
     def __init__(self, agent: ExpertActorCritic, device: str = "cpu") -> None:
         self.agent = agent.eval()
         self.device = device
-
-    def reset(self, tasks) -> None:
-        pass
 
     def act(self, observations: np.ndarray, target_doors: np.ndarray) -> np.ndarray:
         obs = torch.as_tensor(observations, device=self.device)

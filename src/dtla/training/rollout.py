@@ -11,11 +11,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Protocol, Sequence
 
-import gymnasium as gym
 import numpy as np
 
 from dtla.data.trajectories import Trajectory
-from dtla.envs import ENV_IDS, Task, all_tasks
+from dtla.envs import Task, all_tasks
+from dtla.envs.batched import BatchedGoToDoor
 from dtla.envs.oracle import optimal_return
 
 
@@ -28,17 +28,29 @@ class EpisodeSpec:
 
 
 class BatchPolicy(Protocol):
-    """A policy acting on a batch of episodes at once."""
+    """A learned policy acting on a batch of episodes at once. It never sees the task.
 
-    def reset(self, tasks: Sequence[Task]) -> None:
+    ``reset`` gets the batch's positions in the list of episode specs (so a prompted policy
+    can look up the prompt assigned to each episode beforehand), never the specs themselves.
+    """
+
+    def reset(self, episode_ids: np.ndarray) -> None:
         """Called at the start of each batch of episodes (stateful policies clear history)."""
 
-    def act(self, observations: np.ndarray, target_doors: np.ndarray) -> np.ndarray:
-        """(B, 9, 9, 3) uint8 observations, (B,) target doors -> (B,) actions.
+    def act(self, observations: np.ndarray) -> np.ndarray:
+        """(B, 9, 9, 3) uint8 observations -> (B,) actions."""
 
-        ``target_doors`` is there for the oracle-conditioned expert only; learned policies
-        must ignore it (they see the ball's colour, or a prompt).
-        """
+
+class GoalConditionedPolicy:
+    """The oracle-conditioned policies (the BFS oracle, the PPO expert): the only ones that
+    :func:`run_episodes` hands each episode's target door. A learned policy is not one of these,
+    so it has no way to receive the answer."""
+
+    def reset(self, episode_ids: np.ndarray) -> None:
+        pass
+
+    def act(self, observations: np.ndarray, target_doors: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
 
 
 def episode_specs(tasks: Sequence[Task], episodes_per_task: int, seed: int) -> list[EpisodeSpec]:
@@ -63,7 +75,7 @@ def cycled_specs(tasks: Sequence[Task], n_episodes: int, seed: int) -> list[Epis
 
 
 def run_episodes(
-    policy: BatchPolicy,
+    policy: BatchPolicy | GoalConditionedPolicy,
     specs: Sequence[EpisodeSpec],
     batch_size: int = 256,
     max_steps: int = 30,
@@ -78,10 +90,7 @@ def run_episodes(
     if any(spec.task.env_name != env_name for spec in specs):
         raise ValueError("all specs of one run_episodes call must belong to one environment")
     task_index = {task: i for i, task in enumerate(all_tasks(env_name))}
-    envs = [
-        gym.make(ENV_IDS[env_name], max_steps=max_steps, disable_env_checker=True).unwrapped
-        for _ in range(min(batch_size, len(specs)))
-    ]
+    envs = BatchedGoToDoor("random" if env_name == "GoToDoorRandom" else "new", max_steps)
     batches = range(0, len(specs), batch_size)
     if progress:
         from tqdm import tqdm
@@ -90,28 +99,30 @@ def run_episodes(
     trajectories: list[Trajectory] = []
     for start in batches:
         batch = specs[start : start + batch_size]
-        trajectories.extend(_run_batch(policy, batch, envs[: len(batch)], task_index, max_steps))
+        trajectories.extend(_run_batch(policy, batch, np.arange(start, start + len(batch)), envs,
+                                       task_index, max_steps))
     return trajectories
 
 
-def _run_batch(policy, batch, envs, task_index, max_steps) -> list[Trajectory]:
-    policy.reset([spec.task for spec in batch])
-    first = [env.reset(seed=spec.reset_seed, options={"task": spec.task})[0] for env, spec in zip(envs, batch)]
+def _run_batch(policy, batch, episode_ids, envs: BatchedGoToDoor, task_index, max_steps) -> list[Trajectory]:
+    policy.reset(episode_ids)
+    current = envs.reset([spec.task for spec in batch], [spec.reset_seed for spec in batch])  # (B, 9, 9, 3)
+    first = current.copy()
     observations = [[obs] for obs in first]
     actions: list[list[int]] = [[] for _ in batch]
     rewards: list[list[float]] = [[] for _ in batch]
-    current = np.stack(first)  # (B, 9, 9, 3)
-    targets = np.array([spec.task.target_door for spec in batch])
+    goal_conditioned = isinstance(policy, GoalConditionedPolicy)
+    targets = np.array([spec.task.target_door for spec in batch]) if goal_conditioned else None
     active = np.ones(len(batch), dtype=bool)
     for _ in range(max_steps):
-        chosen = np.asarray(policy.act(current, targets))
+        chosen = np.asarray(policy.act(current, targets) if goal_conditioned else policy.act(current))
+        stepped, reward, terminated, truncated = envs.step(chosen)
         for i in np.flatnonzero(active):
-            obs, reward, terminated, truncated, _ = envs[i].step(int(chosen[i]))
-            observations[i].append(obs)
+            observations[i].append(stepped[i])
             actions[i].append(int(chosen[i]))
-            rewards[i].append(reward)
-            current[i] = obs
-            active[i] = not (terminated or truncated)
+            rewards[i].append(float(reward[i]))
+            current[i] = stepped[i]  # finished episodes keep their last observation
+        active &= ~(terminated | truncated)
         if not active.any():
             break
     return [
@@ -121,7 +132,7 @@ def _run_batch(policy, batch, envs, task_index, max_steps) -> list[Trajectory]:
             rewards=np.array(rewards[i], dtype=np.float32),
             door_colours=spec.task.colour_indices(),
             target_door=spec.task.target_door,
-            task_index=task_index[spec.task],
+            task_index=task_index.get(spec.task, -1),  # -1: not a task of the env's list (controls)
             optimal_return=optimal_return(first[i], spec.task.target_door, max_steps),
             reset_seed=spec.reset_seed,
         )
@@ -159,11 +170,8 @@ def score_episodes(trajectories: Sequence[Trajectory]) -> EpisodeScores:
     )
 
 
-class OraclePolicy:
-    """The BFS oracle as a :class:`BatchPolicy`: optimal actions (tests, benchmarks)."""
-
-    def reset(self, tasks: Sequence[Task]) -> None:
-        pass
+class OraclePolicy(GoalConditionedPolicy):
+    """The BFS oracle: optimal actions for the target door (tests, benchmarks)."""
 
     def act(self, observations: np.ndarray, target_doors: np.ndarray) -> np.ndarray:
         from dtla.envs.oracle import agent_state, optimal_action

@@ -1,0 +1,84 @@
+"""A batched NumPy twin of :class:`~dtla.envs.gotodoor.GoToDoorEnv`, for fast rollouts.
+
+Evaluation steps thousands of episodes per checkpoint; minigrid's per-step ``grid.encode()``
+made that most of a policy stage's time. The twin keeps each episode's state as arrays (agent
+cell and heading, the ball's cell or whether it is carried, the step count) and steps all of
+them with one vectorised update per step. Episodes start from the reference env's own
+``reset`` (same seeds, same start states), and ``tests/test_envs.py`` steps both with the same
+actions and demands identical observations, rewards and terminations. The minigrid env stays
+the reference.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+from minigrid.core.constants import DIR_TO_VEC, OBJECT_TO_IDX
+
+from dtla.envs.gotodoor import (
+    AGENT_TILE, CENTRE, FORWARD, GRID_SIZE, PICK_UP, PUT_DOWN, TURN_CLOCKWISE, TURN_COUNTER_CLOCKWISE,
+    GoToDoorEnv, door_approach_cell,
+)
+from dtla.envs.tasks import Task
+
+_EMPTY, _BALL = OBJECT_TO_IDX["empty"], OBJECT_TO_IDX["ball"]
+_STEP = np.array(DIR_TO_VEC)  # (4, 2) the cell ahead, per heading
+_APPROACH = np.array([door_approach_cell(d) for d in range(4)])  # (4, 2)
+
+
+class BatchedGoToDoor:
+    """B episodes of one variant stepped together. ``reset`` takes (task, seed) per episode."""
+
+    def __init__(self, variant: str = "random", max_steps: int = 30) -> None:
+        self.reference = GoToDoorEnv(variant=variant, max_steps=max_steps)
+        self.max_steps = max_steps
+
+    def reset(self, tasks: Sequence[Task], seeds: Sequence[int]) -> np.ndarray:
+        """Start every episode as the reference env would; (B, 9, 9, 3) observations."""
+        rooms, positions, headings = [], [], []
+        for task, seed in zip(tasks, seeds):
+            obs, _ = self.reference.reset(seed=int(seed), options={"task": task})
+            x, y = self.reference.agent_pos
+            room = obs.copy()
+            room[x, y] = (_EMPTY, 0, 0)  # the room without its agent
+            rooms.append(room)
+            positions.append((x, y))
+            headings.append(self.reference.agent_dir)
+        self.rooms = np.stack(rooms)  # (B, 9, 9, 3), the ball in place
+        self.ball = self.rooms[:, CENTRE[0], CENTRE[1]].copy()  # (B, 3) the ball's encoding
+        self.position = np.array(positions, dtype=np.int64)  # (B, 2)
+        self.heading = np.array(headings, dtype=np.int64)  # (B,)
+        self.target = np.array([task.target_door for task in tasks])
+        self.carrying = np.zeros(len(tasks), dtype=bool)
+        self.steps = np.zeros(len(tasks), dtype=np.int64)
+        return self.observations()
+
+    def observations(self) -> np.ndarray:
+        obs = self.rooms.copy()
+        rows = np.arange(len(obs))
+        obs[rows, self.position[:, 0], self.position[:, 1]] = np.stack(
+            [np.full(len(obs), AGENT_TILE), np.zeros(len(obs), dtype=np.int64), self.heading], axis=1)
+        return obs
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Every episode takes its action (finished ones too: the caller ignores them)."""
+        actions = np.asarray(actions)
+        rows = np.arange(len(actions))
+        self.steps += 1
+        ahead = self.position + _STEP[self.heading]  # (B, 2), always inside the grid
+        ahead_tile = self.rooms[rows, ahead[:, 0], ahead[:, 1], 0]
+        ahead_empty = ahead_tile == _EMPTY
+        move = (actions == FORWARD) & ahead_empty
+        self.position[move] = ahead[move]
+        self.heading = np.where(actions == TURN_CLOCKWISE, (self.heading + 1) % 4, self.heading)
+        self.heading = np.where(actions == TURN_COUNTER_CLOCKWISE, (self.heading - 1) % 4, self.heading)
+        pick = (actions == PICK_UP) & (ahead_tile == _BALL) & ~self.carrying
+        self.rooms[rows[pick], ahead[pick, 0], ahead[pick, 1]] = (_EMPTY, 0, 0)
+        drop = (actions == PUT_DOWN) & ahead_empty & self.carrying
+        self.rooms[rows[drop], ahead[drop, 0], ahead[drop, 1]] = self.ball[drop]
+        self.carrying = (self.carrying | pick) & ~drop
+        terminated = (actions == FORWARD) & (self.position == _APPROACH[self.target]).all(axis=1)
+        rewards = np.where(terminated, 1.0 - 0.9 * (self.steps / self.max_steps), 0.0)  # minigrid's _reward
+        truncated = ~terminated & (self.steps >= self.max_steps)
+        return self.observations(), rewards, terminated, truncated

@@ -1,0 +1,55 @@
+"""Stage ``control_prompts``: wrong prompts for the Prompt-DTLA controls.
+
+For every evaluation task of both envs, one expert demonstration in the *same room* (the same
+door colours) that goes to a *different* door (the ball then has that door's colour): a
+model that reads its prompt goes to the wrong door with it, one that ignores the prompt does
+not care. (A prompt from another task would be a weaker control: a model reading the ball's
+colour would still succeed.) Each trajectory's ``task_index`` names the evaluation task it is
+the wrong prompt *for*; ``door_colours`` / ``target_door`` are its own.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dtla.atomic import atomic_dir
+from dtla.config import Paths, load_params
+from dtla.data.trajectories import TrajectoryStore
+from dtla.envs import ENV_NAMES, Task, all_tasks
+from dtla.stages import outputs as out
+from dtla.stages import run_stage
+from dtla.training.evaluation import heldout_tasks
+from dtla.training.ppo import load_expert_policy
+from dtla.training.rollout import EpisodeSpec, run_episodes
+
+CONTROL_STREAM = 3
+
+
+def wrong_target_tasks(tasks: tuple[Task, ...], seed: int) -> list[Task]:
+    """Each task's room with a random other door as the target."""
+    shifts = np.random.default_rng([CONTROL_STREAM, seed]).integers(1, 4, size=len(tasks))
+    return [Task(task.door_colours, (task.target_door + int(s)) % 4) for task, s in zip(tasks, shifts)]
+
+
+@run_stage
+def main() -> None:
+    params = load_params()
+    expert = load_expert_policy(Paths.expert_model)
+    seed = params.policies.eval_seed
+    with atomic_dir(out.CONTROL_PROMPTS) as folder:
+        for env in ENV_NAMES:
+            tasks = heldout_tasks(params, env)
+            wrong = wrong_target_tasks(tasks, seed)
+            resets = np.random.default_rng([CONTROL_STREAM, seed, len(env)]).choice(2**31 - 1, len(tasks), replace=False)
+            specs = [EpisodeSpec(task, int(r)) for task, r in zip(wrong, resets)]
+            store = TrajectoryStore.from_trajectories(
+                run_episodes(expert, specs, batch_size=params.dataset.rollout_batch, max_steps=params.env.max_steps))
+            index = {task: i for i, task in enumerate(all_tasks(env))}
+            store.task_index = np.array([index[task] for task in tasks], dtype=np.int32)
+            store.save(folder / out.control_prompts(env).name)
+            print(f"control_prompts: {env}: {len(store)} same-room wrong-target demonstrations, "
+                  f"mean return {store.returns().mean():.3f}")
+
+
+if __name__ == "__main__":
+    main()

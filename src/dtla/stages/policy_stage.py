@@ -1,0 +1,145 @@
+"""What the policy stages share: their grid point, the seed's data subset, the frozen models
+they build on, running the seeds side by side, and writing one grid point's outputs.
+
+Each policy stage is one grid point (method, N[, L]) of Tables 3-5 and trains every seed
+(``policies.num_workers`` at a time). It writes ``data/policies/<name>/seed_<s>.pt`` (the
+final checkpoint) and ``reports/metrics/policies/<name>.json``: the subsets, each seed's
+evaluation curve and summary, and the tidy ``"results"`` rows of ``reports/results.csv``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+import torch
+
+from dtla.atomic import atomic_dir, write_json
+from dtla.config import IDMConfig, Params, Paths, load_params
+from dtla.data.subsets import policy_subset
+from dtla.data.trajectories import TrajectoryStore
+from dtla.envs import N_ACTIONS
+from dtla.models.inverse_dynamics import TransitionEncoder
+from dtla.models.mlp import ActionDecoder
+from dtla.stages import outputs as out
+from dtla.stages.decoder import load_lam  # noqa: F401  (re-exported for the policy stages)
+from dtla.training.checkpoints import load_checkpoint, save_checkpoint
+from dtla.training.parallel import map_jobs
+
+
+def parse_grid_point(description: str, labelled: bool) -> tuple[Params, int, int | None]:
+    """``--n-unlabelled`` (and ``--n-labelled``) from the command line, checked against params.yaml."""
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--n-unlabelled", type=int, required=True)
+    if labelled:
+        parser.add_argument("--n-labelled", type=int, required=True)
+    args = parser.parse_args()
+    params = load_params()
+    return params, args.n_unlabelled, getattr(args, "n_labelled", None)
+
+
+def check_grid(params: Params, n_unlabelled: int, allowed_n: list[int], n_labelled: int | None = None) -> None:
+    out.check_in_grid("n-unlabelled", n_unlabelled, allowed_n)
+    if n_labelled is not None:
+        out.check_in_grid("n-labelled", n_labelled, params.policies.n_labelled)
+
+
+@dataclass
+class SubsetData:
+    """The seed's N trajectories of ``train.npz`` and their transitions."""
+
+    store: TrajectoryStore
+    observations: np.ndarray  # (M, 9, 9, 3) o_t of each transition
+    next_observations: np.ndarray  # (M, 9, 9, 3) o_t+1
+
+    def summary(self) -> dict[str, int]:
+        return {"trajectories": len(self.store), "tasks": int(len(np.unique(self.store.task_index))),
+                "transitions": len(self.observations)}
+
+
+def load_subset(store: TrajectoryStore, params: Params, seed: int, n_unlabelled: int) -> SubsetData:
+    """One subset per (seed, N), the same for every method (:mod:`dtla.data.subsets`)."""
+    subset = store.select(policy_subset(store.task_index, n_unlabelled, seed, params.policies.min_trajectories_per_task))
+    starts, nexts = subset.observations_only().transition_indices()
+    return SubsetData(subset, subset.observations[starts], subset.observations[nexts])
+
+
+def load_decoder(seed: int, n_labelled: int) -> ActionDecoder:
+    payload = load_checkpoint(out.action_model("decoder", seed, n_labelled), "decoder")
+    config = payload["config"]
+    decoder = ActionDecoder(config["latent_dim"], config["hidden_sizes"], N_ACTIONS)
+    decoder.load_state_dict(payload["state_dict"])
+    return decoder.eval()
+
+
+def load_idm(seed: int, n_labelled: int) -> TransitionEncoder:
+    payload = load_checkpoint(out.action_model("idm", seed, n_labelled), "idm")
+    config = IDMConfig.model_validate(payload["config"])
+    model = TransitionEncoder(config.encoder.channels, config.encoder.kernel_sizes, config.embedding_dim,
+                              config.hidden_sizes, N_ACTIONS, config.idm_input, config.invariant_idm)
+    model.load_state_dict(payload["state_dict"])
+    return model.eval()
+
+
+@dataclass
+class SeedResult:
+    """What one seed's job hands back to the stage."""
+
+    seed: int
+    model_kind: str
+    model_config: dict[str, Any]
+    state_dict: dict[str, torch.Tensor]
+    subset: dict[str, int]
+    # Evaluator summaries, keyed by the L of the decoder / IDM used (None: no labels).
+    evaluations: dict[int | None, dict]
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+RESULT_METRICS = ("best_return", "final_return", "best_fraction_of_optimal", "final_fraction_of_optimal",
+                  "final_return_wrong_prompt", "final_return_no_prompt")
+
+
+def result_rows(stage: str, n_unlabelled: int, result: SeedResult) -> list[dict[str, Any]]:
+    method, table = out.POLICY_STAGES[stage]
+    rows = []
+    for n_labelled, summary in result.evaluations.items():
+        for env, scores in summary["envs"].items():
+            rows += [{"table": table, "method": method, "env": env, "n_labelled": n_labelled,
+                      "n_unlabelled": n_unlabelled, "seed": result.seed, "metric": metric, "value": scores[metric]}
+                     for metric in RESULT_METRICS if metric in scores]
+    return rows
+
+
+def run_policy_stage(
+    stage: str, params: Params, n_unlabelled: int, n_labelled: int | None, job: Callable[[int], SeedResult],
+) -> None:
+    """Run ``job`` for every seed side by side; write the models and the metrics atomically."""
+    started = time.perf_counter()
+    results = map_jobs(job, params.seeds, params.policies.num_workers)
+    model_dir = out.policy_model(stage, n_unlabelled, n_labelled, 0).parent
+    with atomic_dir(model_dir) as folder:
+        for result in results:
+            save_checkpoint(folder / f"seed_{result.seed}.pt", result.model_kind, result.model_config, result.state_dict)
+    rows = [row for result in results for row in result_rows(stage, n_unlabelled, result)]
+    write_json(out.policy_metrics(stage, n_unlabelled, n_labelled), {
+        "stage": stage,
+        "n_unlabelled": n_unlabelled,
+        "n_labelled": n_labelled,
+        "seeds": {str(r.seed): {"subset": r.subset, "evaluations": {str(k): v for k, v in r.evaluations.items()},
+                                **r.extra} for r in results},
+        "results": rows,
+    })
+    finals = {}
+    for row in rows:
+        if row["metric"] == "final_return":
+            finals.setdefault((row["env"], row["n_labelled"]), []).append(row["value"])
+    summary = ", ".join(f"{env}{'' if l is None else f' L={l}'} {np.mean(v):.3f}" for (env, l), v in finals.items())
+    print(f"{out.policy_stage_name(stage, n_unlabelled, n_labelled)}: {time.perf_counter() - started:.0f} s, "
+          f"{len(results)} seeds; final return (mean over seeds) {summary}")
+
+
+def train_store() -> TrajectoryStore:
+    return TrajectoryStore.load(Paths.train_trajectories)

@@ -1,0 +1,69 @@
+"""Symmetries of GoToDoor that make a new task from an old one (README, deviations).
+
+- Colour permutation: the six training colours shuffled consistently over the doors and the
+  ball; walls (grey), the agent's cell (always red) and the unseen pink are left alone, so the
+  target door stays the target.
+- Rotation: the room turned by k quarter turns with the agent's heading (the doors sit at the
+  middle of the walls, so the room maps onto itself; actions are egocentric, so a transition's
+  true action is unchanged, and the LAM's latent too: its IDM sees the agent's frame).
+
+One draw per *sample*, applied to all of its observations: a stitched Prompt-DTLA sequence
+stays two trajectories of one (new) task.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from minigrid.core.constants import OBJECT_TO_IDX
+
+from dtla.config import AugmentationConfig
+from dtla.envs.colours import constants
+from dtla.envs.gotodoor import AGENT_TILE
+from dtla.envs.tasks import TRAINING_COLOURS
+
+TRAINING_COLOUR_IDS = np.array([constants.COLOR_TO_IDX[c] for c in TRAINING_COLOURS])
+_COLOURED_TILES = np.array([OBJECT_TO_IDX["door"], OBJECT_TO_IDX["ball"]])
+_N_COLOURS = 8
+
+
+def colour_tables(n_samples: int, rng: np.random.Generator) -> np.ndarray:
+    """(n_samples, 8) maps of colour id -> colour id, each a permutation of the training colours."""
+    tables = np.tile(np.arange(_N_COLOURS), (n_samples, 1))
+    shuffled = np.argsort(rng.random((n_samples, len(TRAINING_COLOUR_IDS))), axis=1)
+    tables[:, TRAINING_COLOUR_IDS] = TRAINING_COLOUR_IDS[shuffled]
+    return tables
+
+
+def permute_colours(observations: np.ndarray, tables: np.ndarray) -> np.ndarray:
+    """(N, 9, 9, 3) observations, (N, 8) per-observation colour tables -> a recoloured copy."""
+    out = observations.copy()
+    tile, colour = observations[..., 0], observations[..., 1]
+    coloured = np.isin(tile, _COLOURED_TILES)
+    recoloured = np.take_along_axis(tables, colour.reshape(len(colour), -1).astype(np.int64), axis=1)
+    out[..., 1] = np.where(coloured, recoloured.reshape(colour.shape), colour)
+    return out
+
+
+def rotate(observations: np.ndarray, quarter_turns: np.ndarray) -> np.ndarray:
+    """Turn each (9, 9, 3) observation k quarter turns clockwise (``observation.rotate_clockwise``)."""
+    out = observations.copy()
+    for k in range(1, 4):
+        rows = quarter_turns == k
+        if rows.any():
+            turned = np.rot90(observations[rows], k=k, axes=(1, 2)).copy()
+            agent = turned[..., 0] == AGENT_TILE
+            turned[..., 2] = np.where(agent, (turned[..., 2] + k) % 4, turned[..., 2])
+            out[rows] = turned
+    return out
+
+
+def augment(
+    observations: np.ndarray, sample_of_row: np.ndarray, n_samples: int, config: AugmentationConfig,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """Apply one random draw per sample to its rows of ``observations`` (N, 9, 9, 3)."""
+    if config.colour_permutation:
+        observations = permute_colours(observations, colour_tables(n_samples, rng)[sample_of_row])
+    if config.rotation:
+        observations = rotate(observations, rng.integers(4, size=n_samples)[sample_of_row])
+    return observations

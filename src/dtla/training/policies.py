@@ -1,0 +1,82 @@
+"""Fitting the observation MLP of BC, VPT-BC and the LA policy, and running it as a policy.
+
+One recipe for the three (so they differ only in their targets): AdamW with weight decay,
+dropout, minibatches drawn with replacement, each sample augmented by one draw of
+:mod:`dtla.training.augmentation` (README, deviations); cross-entropy on actions (BC, VPT-BC)
+or MSE on latent actions (LA policy, as LAPO). A callback scores the checkpoints
+(:class:`dtla.training.evaluation.Evaluator`).
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from dtla.config import PolicyMLPConfig
+from dtla.envs import N_ACTIONS
+from dtla.models.observation import SparseObservations
+from dtla.models.policy import ObservationMLP
+from dtla.training.augmentation import augment
+
+
+def adamw(model: nn.Module, learning_rate: float, weight_decay: float) -> torch.optim.AdamW:
+    """AdamW, fused (one kernel for all parameters: on these small models the per-tensor
+    loop of the default implementation costs more than the gradient)."""
+    return torch.optim.AdamW(model.parameters(), lr=learning_rate, weight_decay=weight_decay, fused=True)
+
+
+def train_policy_mlp(
+    observations: np.ndarray,  # (N, 9, 9, 3) uint8: o_t of each transition
+    targets: torch.Tensor,  # (N,) int64 actions, or (N, D) float latents
+    config: PolicyMLPConfig,
+    seed: int,
+    checkpoint_steps: list[int],
+    on_checkpoint: Callable[[int, nn.Module], None],
+) -> ObservationMLP:
+    """Train for ``checkpoint_steps[-1]`` updates, calling ``on_checkpoint`` (eval mode) at each."""
+    regression = targets.dtype.is_floating_point
+    torch.manual_seed(seed)
+    rng = np.random.default_rng([seed, 1])
+    out_features = targets.shape[1] if regression else N_ACTIONS
+    model = ObservationMLP(config.hidden_sizes, out_features, config.dropout, latent=regression)
+    if regression:
+        model.latents.fit(targets)
+        targets = model.latents.standardise(targets)
+    optimiser = adamw(model, config.learning_rate, config.weight_decay)
+    pending = list(checkpoint_steps)
+    for step in range(1, checkpoint_steps[-1] + 1):
+        model.train()
+        rows = rng.integers(len(observations), size=config.batch_size)
+        batch = augment(observations[rows], np.arange(len(rows)), len(rows), config.augmentation, rng)
+        output = model.standardised(SparseObservations.from_numpy(batch))
+        target = targets[torch.from_numpy(rows)]
+        loss = F.mse_loss(output, target) if regression else F.cross_entropy(output, target)
+        optimiser.zero_grad(set_to_none=True)
+        loss.backward()
+        optimiser.step()
+        if step == pending[0]:
+            pending.pop(0)
+            model.eval()
+            on_checkpoint(step, model)
+    return model.eval()
+
+
+class MLPPolicy:
+    """A greedy observation policy; with a ``decoder``, the MLP's latent is decoded to an action."""
+
+    def __init__(self, model: nn.Module, decoder: nn.Module | None = None) -> None:
+        self.model, self.decoder = model.eval(), (decoder.eval() if decoder is not None else None)
+
+    def reset(self, episode_ids: np.ndarray) -> None:
+        pass
+
+    @torch.no_grad()
+    def act(self, observations: np.ndarray) -> np.ndarray:
+        output = self.model(SparseObservations.from_numpy(observations))
+        if self.decoder is not None:
+            output = self.decoder(self.model.latents.snap(output))  # the nearest code, then its action
+        return output.argmax(dim=1).numpy()

@@ -1,0 +1,195 @@
+"""Prompt-DTLA: training on stitched, latent-labelled trajectories (Algorithm 1, lines 15-22)
+and few-shot inference with a prompt (Algorithm 2).
+
+A *segment* is one trajectory's observations o_0..o_T with the latent actions between them,
+z_0..z_{T-1} (labelled by the LAM in training and for prompts; predicted, during a rollout,
+for the current trajectory). :func:`pack` lays segments out as tokens: token j of a segment
+carries o_j, z_{j-1} (a start flag at j = 0), timestep j and the segment's index; its target
+is z_j where it exists (the final observation has none, but stays: it shows where the
+trajectory ended). Sequences are right-padded: with a causal mask no real token sees padding.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import numpy as np
+import torch
+from torch import nn
+
+from dtla.config import PromptDTLAConfig
+from dtla.models.observation import SparseObservations, reference_room
+from dtla.models.transformer import PromptTransformer
+from dtla.training.augmentation import augment
+from dtla.training.policies import adamw
+
+_PAD_OBSERVATION = reference_room()
+# Tokens per packed training row: about four stitched sequences of ~16 tokens.
+PACKED_ROW_LENGTH = 64
+
+
+@dataclass
+class Segment:
+    observations: np.ndarray  # (T + 1, 9, 9, 3) uint8 (or (t + 1, ...) for a rollout so far)
+    latents: np.ndarray  # (T, D) float32: z_j between o_j and o_j+1
+
+
+@dataclass
+class Tokens:
+    """A padded batch of token rows (R rows of T tokens), each row one or more sequences."""
+
+    observations: np.ndarray  # (R, T, 9, 9, 3) uint8
+    previous_latents: torch.Tensor  # (R, T, D)
+    is_start: torch.Tensor  # (R, T) bool
+    timesteps: torch.Tensor  # (R, T) int64
+    trajectory: torch.Tensor  # (R, T) int64
+    targets: torch.Tensor  # (R, T, D)
+    has_target: torch.Tensor  # (R, T) bool
+    sequence_ids: torch.Tensor | None  # (R, T) which sequence a token belongs to (packed rows); -1 padding
+    ends: np.ndarray  # (number of sequences, 2): (row, index) of each sequence's last token
+
+
+def _placements(lengths: np.ndarray, row_length: int | None) -> list[tuple[int, int]]:
+    """(row, offset) of each sequence: one per row, or packed first-fit into rows of ``row_length``."""
+    if row_length is None:
+        return [(i, 0) for i in range(len(lengths))]
+    free: list[int] = []  # tokens still free in each row
+    capacity: list[int] = []
+    placements = []
+    for n in lengths:
+        row = next((r for r, room in enumerate(free) if room >= n), None)
+        if row is None:
+            capacity.append(max(row_length, int(n)))
+            free.append(capacity[-1])
+            row = len(free) - 1
+        placements.append((row, capacity[row] - free[row]))
+        free[row] -= int(n)
+    return placements
+
+
+def pack(sequences: Sequence[Sequence[Segment]], latent_dim: int, row_length: int | None = None) -> Tokens:
+    """Lay out each sequence of segments as tokens (see the module docstring).
+
+    With ``row_length``, several sequences share a row (sequence packing: a third of a padded
+    batch's tokens were padding) and attend only within themselves (``sequence_ids``).
+    """
+    lengths = np.array([sum(len(s.observations) for s in seq) for seq in sequences])
+    placements = _placements(lengths, row_length)
+    r = max(row for row, _ in placements) + 1
+    t = int(max(offset + n for (_, offset), n in zip(placements, lengths)))
+    observations = np.broadcast_to(_PAD_OBSERVATION, (r, t, 9, 9, 3)).copy()
+    previous = np.zeros((r, t, latent_dim), dtype=np.float32)
+    targets = np.zeros((r, t, latent_dim), dtype=np.float32)
+    is_start = np.zeros((r, t), dtype=bool)
+    has_target = np.zeros((r, t), dtype=bool)
+    timesteps = np.zeros((r, t), dtype=np.int64)
+    trajectory = np.zeros((r, t), dtype=np.int64)
+    sequence_ids = np.full((r, t), -1, dtype=np.int64)
+    ends = np.zeros((len(sequences), 2), dtype=np.int64)
+    for i, (seq, (row, at)) in enumerate(zip(sequences, placements)):
+        sequence_ids[row, at : at + lengths[i]] = i
+        ends[i] = (row, at + lengths[i] - 1)
+        for k, segment in enumerate(seq):
+            n, m = len(segment.observations), len(segment.latents)
+            observations[row, at : at + n] = segment.observations
+            is_start[row, at] = True
+            previous[row, at + 1 : at + 1 + m] = segment.latents
+            targets[row, at : at + m] = segment.latents
+            has_target[row, at : at + m] = True
+            timesteps[row, at : at + n] = np.arange(n)
+            trajectory[row, at : at + n] = k
+            at += n
+    return Tokens(observations, torch.from_numpy(previous), torch.from_numpy(is_start), torch.from_numpy(timesteps),
+                  torch.from_numpy(trajectory), torch.from_numpy(targets), torch.from_numpy(has_target),
+                  torch.from_numpy(sequence_ids) if row_length is not None else None, ends)
+
+
+def predict(model: PromptTransformer, tokens: Tokens, observations: np.ndarray | None = None) -> torch.Tensor:
+    """(B, T, D) predicted latents; ``observations`` replaces ``tokens.observations`` (augmented)."""
+    obs = tokens.observations if observations is None else observations
+    return model(SparseObservations.from_numpy(obs), tokens.previous_latents, tokens.is_start,
+                 tokens.timesteps, tokens.trajectory, tokens.sequence_ids)
+
+
+@dataclass
+class LabelledTrajectories:
+    """The unlabelled subset, labelled with the LAM's latents, grouped by task."""
+
+    segments: list[Segment]
+    task_groups: list[np.ndarray]  # trajectory indices of each task (>= K each)
+
+
+def stitched_batch(data: LabelledTrajectories, batch_size: int, k: int, rng: np.random.Generator) -> list[list[Segment]]:
+    """``batch_size`` sequences, each K distinct trajectories of one random task (Algorithm 1, 16-19)."""
+    groups = [g for g in data.task_groups if len(g) >= k]
+    tasks = rng.integers(len(groups), size=batch_size)
+    return [[data.segments[i] for i in rng.choice(groups[task], size=k, replace=False)] for task in tasks]
+
+
+def train_prompt_dtla(
+    model: PromptTransformer,
+    data: LabelledTrajectories,
+    config: PromptDTLAConfig,
+    seed: int,
+    checkpoint_steps: list[int],
+    on_checkpoint: Callable[[int, nn.Module], None],
+) -> PromptTransformer:
+    """MSE between predicted and LAM latents (standardised) at every token that has one
+    (Algorithm 1, line 21)."""
+    torch.manual_seed(seed)
+    rng = np.random.default_rng([seed, 2])
+    model.latents.fit(torch.from_numpy(np.concatenate([s.latents for s in data.segments])))
+    optimiser = adamw(model, config.learning_rate, config.weight_decay)
+    pending = list(checkpoint_steps)
+    for step in range(1, checkpoint_steps[-1] + 1):
+        model.train()
+        tokens = pack(stitched_batch(data, config.batch_size, config.stitched_trajectories, rng),
+                      model.config.latent_dim, PACKED_ROW_LENGTH)
+        b, t = tokens.is_start.shape
+        sample_of_row = np.repeat(np.arange(b), t)
+        observations = augment(tokens.observations.reshape(b * t, 9, 9, 3), sample_of_row, b,
+                               config.augmentation, rng).reshape(tokens.observations.shape)
+        predicted = predict(model, tokens, observations)  # (B, T, D)
+        standardise = model.latents.standardise
+        error = ((standardise(predicted) - standardise(tokens.targets)) ** 2).mean(dim=-1)  # (B, T)
+        loss = error[tokens.has_target].mean()
+        optimiser.zero_grad(set_to_none=True)
+        loss.backward()
+        optimiser.step()
+        if step == pending[0]:
+            pending.pop(0)
+            model.eval()
+            on_checkpoint(step, model)
+    return model.eval()
+
+
+class PromptDTLAPolicy:
+    """Algorithm 2 for a batch of episodes: each episode's prompt (or none), then its own history
+    with the latents predicted so far; the decoder maps each predicted latent to an action."""
+
+    def __init__(self, model: PromptTransformer, decoder: nn.Module, prompts: Sequence[Segment | None]) -> None:
+        self.model, self.decoder, self.prompts = model.eval(), decoder.eval(), prompts
+        self.latent_dim = model.config.latent_dim
+
+    def reset(self, episode_ids: np.ndarray) -> None:
+        self.batch_prompts = [self.prompts[i] for i in episode_ids]
+        self.history: list[list[np.ndarray]] = [[] for _ in episode_ids]
+        self.latents: list[list[np.ndarray]] = [[] for _ in episode_ids]
+
+    @torch.no_grad()
+    def act(self, observations: np.ndarray) -> np.ndarray:
+        sequences = []
+        for i, obs in enumerate(observations):
+            self.history[i].append(obs)
+            current = Segment(np.stack(self.history[i]),
+                              np.array(self.latents[i], dtype=np.float32).reshape(-1, self.latent_dim))
+            prompt = self.batch_prompts[i]
+            sequences.append([current] if prompt is None else [prompt, current])
+        tokens = pack(sequences, self.latent_dim)
+        predicted = predict(self.model, tokens)  # (B, T, D)
+        last = predicted[torch.from_numpy(tokens.ends[:, 0]), torch.from_numpy(tokens.ends[:, 1])]  # (B, D)
+        last = self.model.latents.snap(last)  # a latent action is a code (README, deviations)
+        for i, z in enumerate(last.numpy()):
+            self.latents[i].append(z)
+        return self.decoder(last).argmax(dim=1).numpy()

@@ -1,0 +1,35 @@
+"""``scripts/benchmark.py`` times one ``dvc repro`` in a fresh clone (issue 7), here of two tiny stages."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import pytest
+
+from conftest import REPO_ROOT, make_dvc_repo, run
+from reliability_pipeline import PIPELINE_PARAMS
+
+pytestmark = pytest.mark.slow
+
+
+def test_benchmark_times_a_repro_in_a_fresh_clone(tmp_path):
+    repo = make_dvc_repo(tmp_path / "repo", PIPELINE_PARAMS)
+    output = run([sys.executable, str(REPO_ROOT / "scripts" / "benchmark.py"), "--repo", str(repo),
+                  "--stages", "tasks_figure"], tmp_path).stdout
+    assert "mean busy cores" in output
+    assert not (repo / "data").exists()  # the clone ran, not the repository
+
+    summary = json.loads((repo / "reports" / "metrics" / "benchmark.json").read_text())
+    stages = summary["repro"]["stages"]
+    assert [stage["name"] for stage in stages] == ["validate_params", "tasks_figure"]  # DVC's order
+    assert stages[1]["cmd"] == "python -m dtla.stages.tasks_figure"
+    total = summary["dvc_repro_wall_s"]
+    assert 0 < sum(stage["wall_s"] for stage in stages) <= total
+    assert all(stage["cpu_s"] > 0 for stage in stages)
+    assert stages[1]["peak_rss_mib"] > 50  # python, numpy and matplotlib
+    assert 0 < summary["mean_busy_cores"] <= summary["machine"]["cpu_cores"]
+    assert summary["throughput"]["env_steps_per_s"] > 100
+
+    markdown = (repo / "reports" / "benchmarks.md").read_text()
+    assert f"dvc repro wall-clock: {total:.1f} s" in markdown and "| `tasks_figure` |" in markdown

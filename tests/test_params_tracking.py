@@ -1,0 +1,125 @@
+"""Each stage tracks exactly the params it reads (issue 7).
+
+Two views of one property. Each stage's command runs once more in a copy of the tiny
+pipeline under :mod:`params_tracer`, which records every params path the stage reads; that
+set must be covered by the keys the stage lists under ``params:`` in ``dvc.yaml`` (else a
+change of a value it reads would not rerun it), and every listed key must be read (else a
+change would rerun it for nothing). The paths interpolated into the stage's own ``matrix:``
+(``seeds`` for ``lam@<seed>``) are exempt: they name the stage and are read only to check the
+command line. Then DVC itself: ``dvc exp run -S lam.num_codes=...`` reruns the LAMs and what
+depends on them, not the expert, the dataset or the IDMs; an unchanged params file reruns
+nothing. A stage added to ``dvc.yaml`` joins both tests by itself.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import shlex
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+import pytest
+import yaml
+
+from conftest import REPO_ROOT, run
+from reliability_pipeline import PIPELINE_PARAMS, built_pipeline, copy_repo, one_stage_per_group, pipeline_stages
+
+pytestmark = pytest.mark.slow
+
+TRACER = Path(__file__).with_name("params_tracer.py")
+GATE = "validate_params"
+
+
+def tracked_params() -> dict[str, list[str]]:
+    """Each resolved stage's ``params:`` keys, as DVC reads them (``[]``: the whole file)."""
+    from dvc.dependency.param import ParamsDependency
+    from dvc.repo import Repo
+
+    scratch = Path(tempfile.mkdtemp(prefix="dtla-params-"))
+    try:
+        shutil.copy(REPO_ROOT / "dvc.yaml", scratch / "dvc.yaml")
+        (scratch / "params.yaml").write_text(yaml.safe_dump(PIPELINE_PARAMS))
+        repo = Repo.init(scratch, no_scm=True)
+        return {stage.name: [key for dep in stage.deps if isinstance(dep, ParamsDependency) for key in dep.params]
+                for stage in repo.index.stages}
+    finally:
+        shutil.rmtree(scratch)
+
+
+def matrix_paths(group: str) -> set[str]:
+    """Params paths interpolated into a ``dvc.yaml`` entry's ``matrix:`` (``${seeds}`` -> ``seeds``)."""
+    entry = yaml.safe_load((REPO_ROOT / "dvc.yaml").read_text())["stages"][group]
+    return set(re.findall(r"\$\{([\w.]+)\}", json.dumps(entry.get("matrix", {}))))
+
+
+def covers(key: str, path: str) -> bool:
+    """A tracked key covers a path read at or below it (``lam`` covers ``lam.train_steps``)."""
+    return path == key or path.startswith(key + ".")
+
+
+def test_the_gate_tracks_the_whole_params_file():
+    assert tracked_params()[GATE] == []
+
+
+@pytest.fixture(scope="module")
+def traced_repo(tmp_path_factory) -> Path:
+    return copy_repo(built_pipeline(tmp_path_factory), tmp_path_factory.mktemp("traced") / "repo")
+
+
+@pytest.mark.parametrize("spec", [s for s in one_stage_per_group() if s.name != GATE], ids=lambda s: s.name)
+def test_stage_tracks_exactly_the_params_it_reads(traced_repo, spec, tmp_path):
+    words = shlex.split(spec.cmd)
+    assert words[:2] == ["python", "-m"], spec.cmd
+    trace = tmp_path / "read.json"
+    run([sys.executable, str(TRACER), str(trace), *words[2:]], traced_repo)
+    read = set(json.loads(trace.read_text()))
+    tracked = tracked_params()[spec.name]
+    exempt = matrix_paths(spec.group)
+
+    untracked = {path for path in read - exempt if not any(covers(key, path) for key in tracked)}
+    assert not untracked, f"{spec.name} reads {sorted(untracked)} but dvc.yaml does not list them under params:"
+    unread = {key for key in tracked if not any(covers(key, path) or covers(path, key) for path in read)}
+    assert not unread, f"{spec.name} lists {sorted(unread)} under params: but never reads them"
+
+
+def stages_run(output: str) -> set[str]:
+    return set(re.findall(r"^Running stage '([^']+)':", output, re.MULTILINE))
+
+
+def downstream(names: set[str], repo: Path) -> set[str]:
+    """``names`` and every stage that depends on one of them, from ``dvc dag``."""
+    edges = re.findall(r'"([^"]+)" -> "([^"]+)"', run(["dvc", "dag", "--dot"], repo).stdout)
+    reached, frontier = set(names), list(names)
+    while frontier:
+        stage = frontier.pop()
+        for source, target in edges:
+            if source == stage and target not in reached:
+                reached.add(target)
+                frontier.append(target)
+    return reached
+
+
+@pytest.fixture
+def committed_repo(tmp_path_factory) -> Path:
+    repo = copy_repo(built_pipeline(tmp_path_factory), tmp_path_factory.mktemp("exp") / "repo")
+    run(["git", "add", "-A"], repo)
+    run(["git", "commit", "-qm", "pipeline ran"], repo)
+    return repo
+
+
+def test_unchanged_params_rerun_nothing(committed_repo):
+    assert stages_run(run(["dvc", "exp", "run"], committed_repo).stdout) == set()
+
+
+def test_a_lam_param_reruns_the_lams_and_their_dependants_only(committed_repo):
+    lams = {spec.name for spec in pipeline_stages() if spec.group == "lam"}
+    num_codes = PIPELINE_PARAMS["lam"]["num_codes"] // 2
+    ran = stages_run(run(["dvc", "exp", "run", "-S", f"lam.num_codes={num_codes}"], committed_repo).stdout)
+    # The gate tracks the whole file; its output, a constant stamp, reruns nobody.
+    assert ran == {GATE} | downstream(lams, committed_repo)
+    assert {"decoder@0-2", "report"} <= ran
+    assert not ran & {"expert", "dataset", "tasks_figure"}
+    assert not {name for name in ran if name.split("@")[0] in {"idm", "bc", "vpt_bc"}}

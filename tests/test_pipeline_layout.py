@@ -1,0 +1,36 @@
+"""What ``dvc.yaml``, ``.gitignore`` and ``.dvcignore`` promise, checked without running a stage (issue 7)."""
+
+from __future__ import annotations
+
+import pytest
+
+from conftest import REPO_ROOT, run
+from reliability_pipeline import pipeline_stages
+
+
+def test_every_metric_is_a_result():
+    # `dvc exp show` leads with the metrics: results of ours (reports/metrics/), not the
+    # training internals of a tool (DVCLive's summary of the last PPO update).
+    metrics = {path: spec.name for spec in pipeline_stages() for path in spec.metrics}
+    assert metrics
+    assert {path for path in metrics if not path.startswith("reports/metrics/")} == set()
+    assert "reports/metrics/expert.json" in metrics
+
+
+def test_no_stage_writes_wall_clock():
+    # A rerun must leave git status clean; scripts/benchmark.py measures time instead.
+    outs = {path for spec in pipeline_stages() for path in spec.outs}
+    assert not {path for path in outs if "timing" in path}
+
+
+@pytest.mark.parametrize("path", [".venv/bin/python", "src/dtla/__pycache__/config.cpython-311.pyc",
+                                  "src/dtla.egg-info/PKG-INFO", ".pytest_cache/README.md", "data/expert/model.pt"])
+def test_git_ignores(path):
+    assert run(["git", "check-ignore", "--no-index", "-q", path], REPO_ROOT, check=False).returncode == 0
+
+
+@pytest.mark.parametrize("path", ["src/dtla/envs/__pycache__/tasks.cpython-311.pyc", "src/dtla/data/x.pyc",
+                                  "src/dtla.egg-info/PKG-INFO", ".pytest_cache/README.md"])
+def test_dvc_ignores_byte_code_and_tool_caches(path):
+    # Directory deps (src/dtla/envs, ...) must hash the same on every machine.
+    assert run(["dvc", "check-ignore", "-q", path], REPO_ROOT, check=False).returncode == 0

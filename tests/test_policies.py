@@ -1,0 +1,191 @@
+"""The policy half: subsets, augmentation, token stitching, the causal mask, fitting, the
+evaluation protocol and the rule that learned policies never see the answer."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+import dtla  # noqa: F401  (registers the environments)
+from dtla.config import AugmentationConfig, PolicyMLPConfig
+from dtla.data.subsets import policy_subset
+from dtla.envs import all_tasks, split_tasks
+from dtla.envs.batched import BatchedGoToDoor
+from dtla.models.observation import SparseObservations, one_hot_planes, GridEmbedding, reference_room
+from dtla.models.transformer import PromptTransformer, TransformerConfig
+from dtla.training.augmentation import TRAINING_COLOUR_IDS, augment, colour_tables, permute_colours
+from dtla.training.evaluation import checkpoint_steps
+from dtla.training.parallel import map_jobs, threads_per_job
+from dtla.training.policies import MLPPolicy, train_policy_mlp
+from dtla.training.prompt_dtla import LabelledTrajectories, Segment, pack, predict, stitched_batch
+from dtla.training.rollout import EpisodeSpec, GoalConditionedPolicy, OraclePolicy, run_episodes, score_episodes
+
+
+def observations(n: int, seed: int = 0) -> np.ndarray:
+    """n real observations from random tasks and starts."""
+    env = BatchedGoToDoor("random")
+    tasks = all_tasks("GoToDoorRandom")
+    rng = np.random.default_rng(seed)
+    return env.reset([tasks[i] for i in rng.integers(len(tasks), size=n)], rng.integers(1 << 30, size=n))
+
+
+# --- subsets --------------------------------------------------------------------------------
+def test_subset_spreads_over_tasks_in_whole_groups():
+    task_index = np.repeat(np.arange(10), 8)  # 10 tasks x 8 trajectories, stored task by task
+    subset = policy_subset(task_index, 8, seed=0)
+    assert len(subset) == 8 and len(set(subset)) == 8
+    counts = np.bincount(task_index[subset])
+    assert sorted(counts[counts > 0]) == [2, 2, 2, 2]  # N / 2 tasks x 2 trajectories
+    # More trajectories than 2 per task allows: every task, spread as evenly as possible.
+    counts = np.bincount(task_index[policy_subset(task_index, 35, seed=0)], minlength=10)
+    assert sorted(counts) == [3] * 5 + [4] * 5
+    # The same (seed, N) gives the same subset, whatever asks for it; another seed another.
+    assert (policy_subset(task_index, 8, 0) == subset).all()
+    assert not (policy_subset(task_index, 8, 1) == subset).all()
+    with pytest.raises(ValueError, match="allowed 2..80"):
+        policy_subset(task_index, 81, 0)
+
+
+# --- the observation embedding and augmentation ----------------------------------------------
+def test_sparse_grid_embedding_equals_a_dense_linear_layer():
+    obs = observations(16)
+    embedding = GridEmbedding(8)
+    dense = one_hot_planes(torch.from_numpy(obs)).permute(0, 2, 3, 1).reshape(16, -1)  # (16, 81 * 23)
+    expected = dense @ embedding.weight + embedding.bias
+    assert torch.allclose(embedding(SparseObservations.from_numpy(obs)), expected, atol=1e-5)
+    # The reference room itself has no entries: its embedding is the bias plus the room's sum.
+    empty = SparseObservations.from_numpy(reference_room()[None])
+    assert len(empty.indices) == 0
+    assert torch.allclose(embedding(empty)[0], embedding.weight[embedding.reference].sum(0) + embedding.bias)
+
+
+def test_colour_permutation_keeps_the_task_and_the_walls():
+    obs = observations(32)
+    tables = colour_tables(32, np.random.default_rng(0))
+    assert all(sorted(t[TRAINING_COLOUR_IDS]) == sorted(TRAINING_COLOUR_IDS) for t in tables)
+    assert (tables[:, 5] == 5).all() and (tables[:, 7] == 7).all()  # grey walls and pink stay
+    out = permute_colours(obs, tables)
+    tile = obs[..., 0]
+    assert (out[..., 0] == tile).all() and (out[..., 2] == obs[..., 2]).all()
+    not_coloured = ~np.isin(tile, [4, 6])
+    assert (out[..., 1][not_coloured] == obs[..., 1][not_coloured]).all()  # walls, agent (red)
+    # The ball still has the colour of the same door: the target is unchanged.
+    for before, after in zip(obs, out):
+        target = [d for d, (x, y) in enumerate(((4, 0), (8, 4), (4, 8), (0, 4))) if before[x, y, 1] == before[4, 4, 1]]
+        assert [after[x, y, 1] for x, y in ((4, 0), (8, 4), (4, 8), (0, 4))][target[0]] == after[4, 4, 1]
+
+
+def test_augmentation_draws_once_per_sample():
+    obs = np.repeat(observations(1), 6, axis=0)  # one observation, six rows
+    rows_of = np.array([0, 0, 0, 1, 1, 1])  # two samples of three rows each
+    out = augment(obs, rows_of, 2, AugmentationConfig(colour_permutation=True, rotation=True), np.random.default_rng(3))
+    assert (out[0] == out[1]).all() and (out[1] == out[2]).all() and (out[3] == out[5]).all()
+
+
+# --- stitching and the causal transformer ---------------------------------------------------
+def segment(length: int, latent: float) -> Segment:
+    obs = observations(length + 1, seed=length)
+    return Segment(obs, np.full((length, 4), latent, dtype=np.float32))
+
+
+def test_stitching_two_trajectories_into_tokens():
+    first, second = segment(2, 1.0), segment(3, 2.0)  # 3 + 4 observation tokens
+    tokens = pack([[first, second]], latent_dim=4)
+    assert tokens.is_start.shape == (1, 7)
+    assert tokens.timesteps[0].tolist() == [0, 1, 2, 0, 1, 2, 3]  # restarts per trajectory
+    assert tokens.trajectory[0].tolist() == [0, 0, 0, 1, 1, 1, 1]
+    assert tokens.is_start[0].tolist() == [True, False, False, True, False, False, False]
+    # Token j carries z_{j-1} and targets z_j; a trajectory's final observation has no target.
+    assert tokens.has_target[0].tolist() == [True, True, False, True, True, True, False]
+    assert tokens.previous_latents[0, :, 0].tolist() == [0, 1, 1, 0, 2, 2, 2]
+    assert tokens.targets[0, :, 0].tolist() == [1, 1, 0, 2, 2, 2, 0]
+    assert (tokens.observations[0, 3:] == second.observations).all()
+
+
+def test_packing_rows_gives_the_same_predictions_as_padding():
+    sequences = [[segment(n, 0.5), segment(m, -0.5)] for n, m in ((2, 5), (6, 1), (3, 3), (4, 2), (1, 1))]
+    model = PromptTransformer(TransformerConfig(latent_dim=4, embedding_dim=16, n_heads=2, feedforward_dim=16)).eval()
+    padded, packed = pack(sequences, 4), pack(sequences, 4, row_length=20)
+    assert packed.is_start.shape[0] < len(sequences)  # several sequences share a row
+    with torch.no_grad():
+        a, b = predict(model, padded), predict(model, packed)
+    for i, seq in enumerate(sequences):
+        n = sum(len(s.observations) for s in seq)
+        row, end = packed.ends[i]
+        assert torch.allclose(a[i, :n], b[row, end - n + 1 : end + 1], atol=1e-5)
+
+
+@pytest.mark.parametrize("row_length", [None, 24])
+def test_the_causal_mask_hides_the_future(row_length):
+    model = PromptTransformer(TransformerConfig(latent_dim=4, embedding_dim=16, n_heads=2, feedforward_dim=16)).eval()
+    seq = [segment(3, 1.0), segment(4, 2.0)]
+    changed = [seq[0], Segment(seq[1].observations.copy(), seq[1].latents.copy())]
+    changed[1].observations[3:] = observations(2, seed=99)  # change the last two tokens
+    changed[1].latents[2:] = -5.0
+    with torch.no_grad():
+        before = predict(model, pack([seq, [segment(2, 0.0)]], 4, row_length))
+        after = predict(model, pack([changed, [segment(2, 0.0)]], 4, row_length))
+    assert torch.allclose(before[0, :6], after[0, :6], atol=1e-6)  # tokens 0..5 are unchanged
+    assert not torch.allclose(before[0, 6:8], after[0, 6:8])
+
+
+def test_training_sequences_stitch_trajectories_of_one_task():
+    segments = [segment(2, float(task)) for task in range(4) for _ in range(3)]  # 4 tasks x 3
+    groups = [np.arange(3 * task, 3 * task + 3) for task in range(4)]
+    batch = stitched_batch(LabelledTrajectories(segments, groups), 64, 2, np.random.default_rng(0))
+    for first, second in batch:
+        assert first.latents[0, 0] == second.latents[0, 0]  # the same task
+        assert first is not second  # two different trajectories
+
+
+# --- fitting and acting ------------------------------------------------------------------------
+def test_bc_reproduces_the_actions_of_a_tiny_dataset():
+    obs = observations(12, seed=4)
+    actions = torch.tensor([0, 1, 2, 0, 1, 2, 0, 1, 2, 3, 4, 5])
+    config = PolicyMLPConfig(hidden_sizes=[64], learning_rate=3e-3, weight_decay=0.0, batch_size=12,
+                             train_steps=300, min_train_steps=300,
+                             augmentation=AugmentationConfig(colour_permutation=False, rotation=False))
+    seen = []
+    model = train_policy_mlp(obs, actions, config, seed=0, checkpoint_steps=[100, 300],
+                             on_checkpoint=lambda step, m: seen.append(step))
+    assert seen == [100, 300]
+    assert (MLPPolicy(model).act(obs) == actions.numpy()).all()
+
+
+def test_checkpoints_are_spread_evenly_and_end_at_the_last_step():
+    assert checkpoint_steps(6000, 20) == list(range(300, 6001, 300))
+    assert checkpoint_steps(10, 20) == list(range(1, 11))
+
+
+def test_threads_go_to_the_last_round_and_results_keep_job_order():
+    assert threads_per_job(3, 2) == [1, 1, 2] and threads_per_job(4, 2) == [1, 1, 1, 1]
+    assert map_jobs(lambda x: x * x, [3, 1, 2], workers=2) == [9, 1, 4]
+
+
+# --- the answer stays with the oracle ------------------------------------------------------------
+class SpyPolicy:
+    """A learned policy that records everything it is given."""
+
+    def __init__(self) -> None:
+        self.calls: list[tuple] = []
+
+    def reset(self, episode_ids):
+        self.calls.append(("reset", np.asarray(episode_ids).tolist()))
+
+    def act(self, *args):
+        self.calls.append(("act", len(args)))
+        return np.zeros(len(args[0]), dtype=np.int64)
+
+
+def test_a_learned_policy_never_receives_the_target():
+    tasks = split_tasks(10, 0).heldout[:3]
+    specs = [EpisodeSpec(task, seed) for seed, task in enumerate(tasks)]
+    spy = SpyPolicy()
+    run_episodes(spy, specs, batch_size=2, max_steps=5)
+    assert spy.calls[0] == ("reset", [0, 1]) and ("reset", [2]) in spy.calls  # positions, not tasks
+    assert {n for kind, n in spy.calls if kind == "act"} == {1}  # observations only
+    assert not isinstance(spy, GoalConditionedPolicy)
+    # The oracle, being goal-conditioned, gets the targets and solves every episode optimally.
+    scores = score_episodes(run_episodes(OraclePolicy(), specs, max_steps=30))
+    assert scores.fraction_of_optimal == pytest.approx(1.0)
