@@ -201,6 +201,7 @@ stages:
       - src/dtla/stages/bc.py
     params:
       - seeds
+      - device
       - env
       - dataset.new_tasks
       - policies.min_trajectories_per_task
@@ -243,6 +244,7 @@ stages:
       - src/dtla/stages/vpt_bc.py
     params:
       - seeds
+      - device
       - env
       - dataset.new_tasks
       - policies.min_trajectories_per_task
@@ -283,6 +285,7 @@ stages:
       - src/dtla/stages/la_policy.py
     params:
       - seeds
+      - device
       - env
       - dataset.new_tasks
       - decoder.latent
@@ -355,6 +358,33 @@ stages:
       - data/policies/prompt_dtla_paper_n${item.n}
     metrics:
       - reports/metrics/policies/prompt_dtla_paper_n${item.n}.json:
+          cache: false
+
+  rollout_figure:
+    # Prompt-DTLA solving one GoToDoorNew task, its prompt beside it.
+    cmd: python -m dtla.stages.rollout_figure
+    deps:
+      - data/params_valid.txt
+      - data/dataset
+      - data/lam
+      - data/decoder
+      - data/policies/prompt_dtla_n${policies.figure_n_unlabelled}
+      - src/dtla/envs
+      - src/dtla/models
+      - src/dtla/training/prompt_dtla.py
+      - src/dtla/training/rollout.py
+      - src/dtla/stages/prompt_dtla.py
+      - src/dtla/stages/rollout_figure.py
+    params:
+      - env
+      - dataset.new_tasks
+      - decoder.latent
+      - policies.figure_n_unlabelled
+      - policies.table5_n_labelled
+      - policies.final_eval_episodes
+      - policies.eval_seed
+    outs:
+      - reports/figures/rollout_new.png:
           cache: false
 
   report:

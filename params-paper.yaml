@@ -92,6 +92,7 @@ policies:                 # shared by BC, VPT-BC, LA policy and Prompt-DTLA (Tab
   final_eval_episodes: 500   # the final checkpoint, per env: the numbers the README quotes
   eval_seed: 0
   num_workers: 1          # one process per grid point (one GPU)
+  figure_n_unlabelled: 1000
 
 policy_mlp:               # BC, VPT-BC and LA policy share this recipe (README, deviations)
   hidden_sizes: [128, 128]
@@ -123,3 +124,4 @@ prompt_dtla:              # the causal transformer (paper section 3, Table 2)
     colour_permutation: false
     rotation: false
   paper_recipe_n_unlabelled: [1000]   # here the same recipe as prompt_dtla (augmentation off in both)
+  paper_recipe_learning_rate: 3.0e-4

@@ -199,6 +199,8 @@ class PoliciesConfig(Section):
     eval_seed: Seed = 0
     # Seeds of one grid point train side by side in this many processes (2 cores here).
     num_workers: Annotated[int, Field(ge=1, le=64)] = 2
+    # The N whose Prompt-DTLA the rollout figure shows (one of n_unlabelled).
+    figure_n_unlabelled: Annotated[int, Field(ge=2)] = 1000
 
 
 class AugmentationConfig(Section):
@@ -257,8 +259,9 @@ class PromptDTLAConfig(TrainingBudget):
     weight_decay: Annotated[float, Field(ge=0.0, le=10.0)] = 0.0
     batch_size: Annotated[int, Field(ge=1, le=8192)] = 128
     augmentation: AugmentationConfig = AugmentationConfig()
-    # N at which the paper's recipe (no augmentation) also runs, as the row beside ours.
+    # The paper's recipe, the row beside ours: Table 2's learning rate, no augmentation, at these N.
     paper_recipe_n_unlabelled: list[Annotated[int, Field(ge=2)]] = [1000]
+    paper_recipe_learning_rate: LearningRate = 3.0e-4
 
     @model_validator(mode="after")
     def _heads_divide_width(self) -> PromptDTLAConfig:
@@ -328,6 +331,11 @@ class Params(Section):
                     f"policies.n_labelled / table5_n_labelled use L = {value}, but labelled.n_trajectories = "
                     f"{self.labelled.n_trajectories} trains no decoder or IDM for it; allowed: one of those"
                 )
+        if pol.figure_n_unlabelled not in pol.n_unlabelled:
+            raise ValueError(
+                f"policies.figure_n_unlabelled = {pol.figure_n_unlabelled} must be one of "
+                f"policies.n_unlabelled = {pol.n_unlabelled}"
+            )
         if pol.table5_n_labelled not in pol.n_labelled:
             raise ValueError(
                 f"policies.table5_n_labelled = {pol.table5_n_labelled} must be one of policies.n_labelled = {pol.n_labelled}"

@@ -11,10 +11,11 @@ from __future__ import annotations
 
 import torch
 
+from dtla.config import resolve_device
 from dtla.stages import run_stage
 from dtla.stages.decoder import label
 from dtla.stages.policy_stage import (SeedResult, check_grid, load_decoder, load_lam, load_subset, parse_grid_point,
-                                      run_policy_stage, train_store)
+                                      run_policy_stage, train_store, cpu_state)
 from dtla.training.action_models import TransitionSet
 from dtla.training.evaluation import Evaluator, evaluation_plan
 from dtla.training.policies import MLPPolicy, train_policy_mlp
@@ -26,6 +27,7 @@ def main() -> None:
     check_grid(params, n_unlabelled, params.policies.n_unlabelled)
     config = params.policy_mlp
     store = train_store()
+    device = resolve_device(params.device)
     plan = evaluation_plan(params, config.steps_for(n_unlabelled))
 
     def job(seed: int) -> SeedResult:
@@ -41,8 +43,9 @@ def main() -> None:
             for evaluator in evaluators.values():
                 evaluator(step, model)
 
-        model = train_policy_mlp(data.observations, latents, config, seed, plan.checkpoint_steps, on_checkpoint)
-        return SeedResult(seed, "la_policy", config.model_dump(), model.state_dict(), data.summary(),
+        model = train_policy_mlp(data.observations, latents, config, seed, plan.checkpoint_steps, on_checkpoint,
+                                 device)
+        return SeedResult(seed, "la_policy", config.model_dump(), cpu_state(model), data.summary(),
                           {l: e.summary() for l, e in evaluators.items()})
 
     run_policy_stage("la_policy", params, n_unlabelled, None, job)

@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from dtla.atomic import atomic_dir, write_json
-from dtla.config import IDMConfig, Params, Paths, load_params
+from dtla.config import IDMConfig, Params, Paths, load_params, resolve_device
 from dtla.data.subsets import policy_subset
 from dtla.data.trajectories import TrajectoryStore
 from dtla.envs import N_ACTIONS
@@ -118,7 +118,9 @@ def run_policy_stage(
 ) -> None:
     """Run ``job`` for every seed side by side; write the models and the metrics atomically."""
     started = time.perf_counter()
-    results = map_jobs(job, params.seeds, params.policies.num_workers)
+    # CUDA cannot be used in forked workers: on a GPU the seeds run one after another.
+    workers = 1 if resolve_device(params.device) == "cuda" else params.policies.num_workers
+    results = map_jobs(job, params.seeds, workers)
     model_dir = out.policy_model(stage, n_unlabelled, n_labelled, 0).parent
     with atomic_dir(model_dir) as folder:
         for result in results:
@@ -139,6 +141,11 @@ def run_policy_stage(
     summary = ", ".join(f"{env}{'' if l is None else f' L={l}'} {np.mean(v):.3f}" for (env, l), v in finals.items())
     print(f"{out.policy_stage_name(stage, n_unlabelled, n_labelled)}: {time.perf_counter() - started:.0f} s, "
           f"{len(results)} seeds; final return (mean over seeds) {summary}")
+
+
+def cpu_state(model: torch.nn.Module) -> dict[str, torch.Tensor]:
+    """The model's state on the CPU (checkpoints are device-free)."""
+    return {name: tensor.detach().cpu() for name, tensor in model.state_dict().items()}
 
 
 def train_store() -> TrajectoryStore:

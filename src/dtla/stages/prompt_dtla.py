@@ -8,7 +8,8 @@ the decoder of ``decoder@<seed>-<L>`` (L = ``policies.table5_n_labelled``) maps 
 predicted latent to an action. The final checkpoint is also scored with a same-room
 wrong-target prompt (stage ``control_prompts``) and with no prompt.
 
-``--recipe paper`` drops our augmentations (the paper's recipe, the row beside ours).
+``--recipe paper`` is the paper's recipe, the row beside ours: Table 2's learning rate and
+no augmentation; everything else as ours.
 """
 
 from __future__ import annotations
@@ -18,14 +19,14 @@ import argparse
 import numpy as np
 import torch
 
-from dtla.config import AugmentationConfig, Paths, load_params
+from dtla.config import AugmentationConfig, Paths, load_params, resolve_device
 from dtla.data.trajectories import TrajectoryStore
 from dtla.envs import ENV_NAMES, all_tasks
 from dtla.models.transformer import PromptTransformer, TransformerConfig
 from dtla.stages import outputs as out
 from dtla.stages import run_stage
 from dtla.stages.decoder import label
-from dtla.stages.policy_stage import SeedResult, check_grid, load_decoder, load_lam, load_subset, run_policy_stage, train_store
+from dtla.stages.policy_stage import SeedResult, check_grid, load_decoder, load_lam, load_subset, run_policy_stage, train_store, cpu_state
 from dtla.training.action_models import TransitionSet
 from dtla.training.evaluation import PROMPT_STREAM, Evaluator, evaluation_plan
 from dtla.training.prompt_dtla import LabelledTrajectories, PromptDTLAPolicy, Segment, train_prompt_dtla
@@ -73,9 +74,11 @@ def main() -> None:
     check_grid(params, args.n_unlabelled, allowed)
     config = params.prompt_dtla
     if args.recipe == "paper":
-        config = config.model_copy(update={"augmentation": AugmentationConfig(colour_permutation=False, rotation=False)})
+        config = config.model_copy(update={"learning_rate": config.paper_recipe_learning_rate,
+                                           "augmentation": AugmentationConfig(colour_permutation=False, rotation=False)})
     n_labelled, latent_kind = params.policies.table5_n_labelled, params.decoder.latent
     store = train_store()
+    device = resolve_device(params.device)
     prompt_stores = {env: TrajectoryStore.load(Paths.prompt_trajectories(env)) for env in ENV_NAMES}
     control_stores = {env: TrajectoryStore.load(out.control_prompts(env)) for env in ENV_NAMES}
     steps = config.steps_for(args.n_unlabelled)
@@ -103,8 +106,8 @@ def main() -> None:
         torch.manual_seed(seed)
         model = PromptTransformer(model_config)
         evaluator = Evaluator(plan, make_policy)
-        train_prompt_dtla(model, labelled, config, seed, plan.checkpoint_steps, evaluator)
-        return SeedResult(seed, stage, {**model_config.__dict__, "train_steps": steps}, model.state_dict(),
+        train_prompt_dtla(model, labelled, config, seed, plan.checkpoint_steps, evaluator, device)
+        return SeedResult(seed, stage, {**model_config.__dict__, "train_steps": steps}, cpu_state(model),
                           data.summary(), {n_labelled: evaluator.summary(("right", "wrong", "none"))})
 
     run_policy_stage(stage, params, args.n_unlabelled, None, job)

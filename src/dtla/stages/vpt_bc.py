@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import torch
 
+from dtla.config import resolve_device
 from dtla.stages import run_stage
 from dtla.stages.policy_stage import (SeedResult, check_grid, load_idm, load_subset, parse_grid_point,
-                                      run_policy_stage, train_store)
+                                      run_policy_stage, train_store, cpu_state)
 from dtla.training.action_models import predict
 from dtla.training.evaluation import Evaluator, evaluation_plan
 from dtla.training.policies import MLPPolicy, train_policy_mlp
@@ -24,6 +25,7 @@ def main() -> None:
     check_grid(params, n_unlabelled, params.policies.n_unlabelled, n_labelled)
     config = params.policy_mlp
     store = train_store()
+    device = resolve_device(params.device)
     plan = evaluation_plan(params, config.steps_for(n_unlabelled))
 
     def job(seed: int) -> SeedResult:
@@ -32,8 +34,9 @@ def main() -> None:
         labels = predict(idm, [torch.from_numpy(data.observations), torch.from_numpy(data.next_observations)])
         label_accuracy = float((labels.numpy() == data.store.actions).mean())
         evaluator = Evaluator(plan, lambda model, env, specs, prompt: MLPPolicy(model))
-        model = train_policy_mlp(data.observations, labels, config, seed, plan.checkpoint_steps, evaluator)
-        return SeedResult(seed, "vpt_bc", config.model_dump(), model.state_dict(), data.summary(),
+        model = train_policy_mlp(data.observations, labels, config, seed, plan.checkpoint_steps, evaluator,
+                                 device)
+        return SeedResult(seed, "vpt_bc", config.model_dump(), cpu_state(model), data.summary(),
                           {n_labelled: evaluator.summary()}, {"idm_label_accuracy": label_accuracy})
 
     run_policy_stage("vpt_bc", params, n_unlabelled, n_labelled, job)

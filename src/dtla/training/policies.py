@@ -36,6 +36,7 @@ def train_policy_mlp(
     seed: int,
     checkpoint_steps: list[int],
     on_checkpoint: Callable[[int, nn.Module], None],
+    device: str = "cpu",
 ) -> ObservationMLP:
     """Train for ``checkpoint_steps[-1]`` updates, calling ``on_checkpoint`` (eval mode) at each."""
     regression = targets.dtype.is_floating_point
@@ -46,14 +47,16 @@ def train_policy_mlp(
     if regression:
         model.latents.fit(targets)
         targets = model.latents.standardise(targets)
+    model.to(device)
+    targets = targets.to(device)
     optimiser = adamw(model, config.learning_rate, config.weight_decay)
     pending = list(checkpoint_steps)
     for step in range(1, checkpoint_steps[-1] + 1):
         model.train()
         rows = rng.integers(len(observations), size=config.batch_size)
         batch = augment(observations[rows], np.arange(len(rows)), len(rows), config.augmentation, rng)
-        output = model.standardised(SparseObservations.from_numpy(batch))
-        target = targets[torch.from_numpy(rows)]
+        output = model.standardised(SparseObservations.from_numpy(batch).to(device))
+        target = targets[torch.from_numpy(rows).to(device)]
         loss = F.mse_loss(output, target) if regression else F.cross_entropy(output, target)
         optimiser.zero_grad(set_to_none=True)
         loss.backward()
@@ -76,7 +79,8 @@ class MLPPolicy:
 
     @torch.no_grad()
     def act(self, observations: np.ndarray) -> np.ndarray:
-        output = self.model(SparseObservations.from_numpy(observations))
+        device = self.model.embed.weight.device
+        output = self.model(SparseObservations.from_numpy(observations).to(device))
         if self.decoder is not None:
-            output = self.decoder(self.model.latents.snap(output))  # the nearest code, then its action
-        return output.argmax(dim=1).numpy()
+            output = self.decoder(self.model.latents.snap(output).cpu())  # the nearest code, then its action
+        return output.argmax(dim=1).cpu().numpy()

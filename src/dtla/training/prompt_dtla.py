@@ -108,8 +108,10 @@ def pack(sequences: Sequence[Sequence[Segment]], latent_dim: int, row_length: in
 def predict(model: PromptTransformer, tokens: Tokens, observations: np.ndarray | None = None) -> torch.Tensor:
     """(B, T, D) predicted latents; ``observations`` replaces ``tokens.observations`` (augmented)."""
     obs = tokens.observations if observations is None else observations
-    return model(SparseObservations.from_numpy(obs), tokens.previous_latents, tokens.is_start,
-                 tokens.timesteps, tokens.trajectory, tokens.sequence_ids)
+    device = model.start.device
+    ids = tokens.sequence_ids.to(device) if tokens.sequence_ids is not None else None
+    return model(SparseObservations.from_numpy(obs).to(device), tokens.previous_latents.to(device),
+                 tokens.is_start.to(device), tokens.timesteps.to(device), tokens.trajectory.to(device), ids)
 
 
 @dataclass
@@ -134,12 +136,14 @@ def train_prompt_dtla(
     seed: int,
     checkpoint_steps: list[int],
     on_checkpoint: Callable[[int, nn.Module], None],
+    device: str = "cpu",
 ) -> PromptTransformer:
     """MSE between predicted and LAM latents (standardised) at every token that has one
     (Algorithm 1, line 21)."""
     torch.manual_seed(seed)
     rng = np.random.default_rng([seed, 2])
     model.latents.fit(torch.from_numpy(np.concatenate([s.latents for s in data.segments])))
+    model.to(device)
     optimiser = adamw(model, config.learning_rate, config.weight_decay)
     pending = list(checkpoint_steps)
     for step in range(1, checkpoint_steps[-1] + 1):
@@ -152,8 +156,8 @@ def train_prompt_dtla(
                                config.augmentation, rng).reshape(tokens.observations.shape)
         predicted = predict(model, tokens, observations)  # (B, T, D)
         standardise = model.latents.standardise
-        error = ((standardise(predicted) - standardise(tokens.targets)) ** 2).mean(dim=-1)  # (B, T)
-        loss = error[tokens.has_target].mean()
+        error = ((standardise(predicted) - standardise(tokens.targets.to(device))) ** 2).mean(dim=-1)  # (B, T)
+        loss = error[tokens.has_target.to(device)].mean()
         optimiser.zero_grad(set_to_none=True)
         loss.backward()
         optimiser.step()
@@ -189,7 +193,7 @@ class PromptDTLAPolicy:
         tokens = pack(sequences, self.latent_dim)
         predicted = predict(self.model, tokens)  # (B, T, D)
         last = predicted[torch.from_numpy(tokens.ends[:, 0]), torch.from_numpy(tokens.ends[:, 1])]  # (B, D)
-        last = self.model.latents.snap(last)  # a latent action is a code (README, deviations)
+        last = self.model.latents.snap(last).cpu()  # a latent action is a code (README, deviations)
         for i, z in enumerate(last.numpy()):
             self.latents[i].append(z)
         return self.decoder(last).argmax(dim=1).numpy()

@@ -1,7 +1,8 @@
-"""The LAM, decoder, IDM and report stages end to end in a throwaway DVC repository.
+"""The whole pipeline end to end in a throwaway DVC repository: the LAM, decoder and IDM stages
+(Table 1), the policy stages (Tables 3-5) and the report.
 
-One tiny `dvc repro` through `report` (the upstream expert and dataset stages at their tiny
-size), then which stages a params change would rerun (`dvc status` and the DAG).
+One tiny `dvc repro` through `report` (every upstream stage at its tiny size), then which
+stages a params change would rerun (`dvc status` and the DAG).
 """
 
 from __future__ import annotations
@@ -64,7 +65,7 @@ def set_param(repo: Path, section: str, key: str, value) -> None:
 
 def test_repro_through_report_writes_table1(built):
     with open(built / "reports" / "results.csv") as handle:
-        rows = list(csv.DictReader(handle))
+        rows = [row for row in csv.DictReader(handle) if row["table"] == "1"]
     # 2 methods x 2 envs x 2 labelled sizes x 1 seed.
     assert len(rows) == 8
     assert {r["method"] for r in rows} == {"lam_decoder", "vpt_idm"}
@@ -80,18 +81,56 @@ def test_repro_through_report_writes_table1(built):
     assert would_run(built) == set()  # everything up to date
 
 
+def test_repro_through_report_fills_tables_3_to_5(built):
+    with open(built / "reports" / "results.csv") as handle:
+        rows = [row for row in csv.DictReader(handle) if row["table"] != "1"]
+    cells = {(r["table"], r["method"], r["n_labelled"], r["n_unlabelled"]) for r in rows}
+    # N in {8, 16}; L in {2, 4}; Table 5's L (and Prompt-DTLA's decoder) is 4.
+    assert cells == ({("3", "vpt_bc", l, n) for l in ("2", "4") for n in ("8", "16")}
+                     | {("4", "la_policy", l, n) for l in ("2", "4") for n in ("8", "16")}
+                     | {("5", "bc", "", n) for n in ("8", "16")}
+                     | {("5", "prompt_dtla", "4", n) for n in ("8", "16")}
+                     | {("5", "prompt_dtla_paper", "4", "16")})
+    metrics = {r["metric"] for r in rows if r["method"] == "prompt_dtla"}
+    assert {"final_return_wrong_prompt", "final_return_no_prompt", "best_return", "final_return"} <= metrics
+    assert all(0.0 <= float(r["value"]) <= 1.0 for r in rows if r["metric"].endswith("return"))
+    summary = json.loads((built / "reports/metrics/policies/prompt_dtla_n16.json").read_text())
+    assert summary["seeds"]["0"]["subset"] == {"trajectories": 16, "tasks": 8, "transitions": summary["seeds"]["0"]["subset"]["transitions"]}
+    curve = summary["seeds"]["0"]["evaluations"]["4"]["curve"]
+    assert curve["step"] == [5, 10]  # 2 checkpoints over min_train_steps = 10 updates
+    tables = (built / "reports" / "tables.md").read_text()
+    assert "## Table 5" in tables and "## Table 3" in tables and "missing" not in tables.split("## Table 1")[0]
+    assert (built / "reports" / "figures" / "figure2.png").stat().st_size > 1000
+
+
+def test_subsets_are_the_same_for_every_method(built):
+    subsets = {path.stem: json.loads(path.read_text())["seeds"]["0"]["subset"]
+               for path in (built / "reports/metrics/policies").glob("*_n16.json")}
+    assert len(subsets) == 5 and len({json.dumps(s, sort_keys=True) for s in subsets.values()}) == 1
+
+
 def test_lam_param_change_reruns_the_lam_and_downstream_only(built):
     set_param(built, "lam", "num_codes", 6)
     try:
-        assert would_run(built) == {"lam@0", "decoder@0-2", "decoder@0-4", "report"}
+        assert would_run(built) == {"lam@0", "decoder@0-2", "decoder@0-4", "la_policy@8", "la_policy@16",
+                                    "prompt_dtla@8", "prompt_dtla@16", "prompt_dtla_paper@16", "report"}
     finally:
         set_param(built, "lam", "num_codes", 8)
+
+
+def test_prompt_dtla_param_reruns_only_prompt_dtla_and_the_report(built):
+    set_param(built, "prompt_dtla", "dropout", 0.2)
+    try:
+        assert would_run(built) == {"prompt_dtla@8", "prompt_dtla@16", "prompt_dtla_paper@16", "report"}
+    finally:
+        set_param(built, "prompt_dtla", "dropout", 0.1)
 
 
 def test_decoder_param_change_reruns_no_lam(built):
     set_param(built, "decoder", "learning_rate", 1.0e-3)
     try:
-        assert would_run(built) == {"decoder@0-2", "decoder@0-4", "report"}
+        assert would_run(built) == {"decoder@0-2", "decoder@0-4", "la_policy@8", "la_policy@16",
+                                    "prompt_dtla@8", "prompt_dtla@16", "prompt_dtla_paper@16", "report"}
     finally:
         set_param(built, "decoder", "learning_rate", 3.0e-4)
 

@@ -1,0 +1,89 @@
+"""Stage ``rollout_figure``: ``reports/figures/rollout_new.png``, Prompt-DTLA solving GoToDoorNew.
+
+Seed 0's Prompt-DTLA (at N = ``policies.figure_n_unlabelled``) on the first final-evaluation
+episode of GoToDoorNew: the top row replays its prompt (an expert demonstration of the same
+task from another start, which the policy sees as observations and LAM latents only), the
+bottom row the policy's own episode, frame by frame.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import matplotlib
+import numpy as np
+import torch
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from dtla.atomic import atomic_path  # noqa: E402
+from dtla.config import Paths, load_params  # noqa: E402
+from dtla.data.trajectories import TrajectoryStore  # noqa: E402
+from dtla.envs import ACTION_NAMES, ENV_IDS, Task  # noqa: E402
+from dtla.models.transformer import PromptTransformer, TransformerConfig  # noqa: E402
+from dtla.stages import outputs as out  # noqa: E402
+from dtla.stages import run_stage  # noqa: E402
+from dtla.stages.policy_stage import load_decoder, load_lam  # noqa: E402
+from dtla.stages.prompt_dtla import assign_prompts, label_store, segments  # noqa: E402
+from dtla.training.checkpoints import load_checkpoint  # noqa: E402
+from dtla.training.evaluation import evaluation_plan  # noqa: E402
+from dtla.training.prompt_dtla import PromptDTLAPolicy  # noqa: E402
+from dtla.training.rollout import run_episodes  # noqa: E402
+
+ENV, SEED = "GoToDoorNew", 0
+FIGURE = Paths.figures / "rollout_new.png"
+
+
+def replay(door_colours: np.ndarray, target_door: int, reset_seed: int, actions: np.ndarray) -> list[np.ndarray]:
+    """The RGB frames of an episode, replayed in the minigrid env."""
+    env = gym.make(ENV_IDS[ENV], render_mode="rgb_array", disable_env_checker=True)
+    env.reset(seed=int(reset_seed), options={"task": Task.from_indices(door_colours, target_door)})
+    frames = [env.render()]
+    for action in actions:
+        env.step(int(action))
+        frames.append(env.render())
+    env.close()
+    return frames
+
+
+@run_stage
+def main() -> None:
+    params = load_params()
+    n = params.policies.figure_n_unlabelled
+    payload = load_checkpoint(out.policy_model("prompt_dtla", n, None, SEED), "prompt_dtla")
+    config = {k: v for k, v in payload["config"].items() if k in TransformerConfig.__dataclass_fields__}
+    model = PromptTransformer(TransformerConfig(**config))
+    model.load_state_dict(payload["state_dict"])
+    lam, decoder = load_lam(SEED), load_decoder(SEED, params.policies.table5_n_labelled)
+    prompts = TrajectoryStore.load(Paths.prompt_trajectories(ENV))
+    spec = evaluation_plan(params, 1).final_specs[ENV][:1]
+    pool = segments(prompts, label_store(lam, prompts, params.decoder.latent))
+    prompt = assign_prompts(ENV, spec, pool, prompts.task_index, params.policies.eval_seed)[0]
+    torch.set_num_threads(1)
+    episode = run_episodes(PromptDTLAPolicy(model.eval(), decoder, [prompt]), spec, max_steps=params.env.max_steps)[0]
+    # The prompt's own record (reset seed, actions) to replay it: the first pool entry equal to it.
+    k = next(i for i, s in enumerate(pool) if s is prompt)
+    demo = prompts.trajectory(k)
+    rows = [("prompt (expert demonstration, same task, another start)", replay(demo.door_colours, demo.target_door,
+                                                                              demo.reset_seed, demo.actions), demo.actions),
+            (f"Prompt-DTLA (N = {n}, seed {SEED}): return {episode.episode_return:.2f} "
+             f"(optimal {episode.optimal_return:.2f})",
+             replay(episode.door_colours, episode.target_door, episode.reset_seed, episode.actions), episode.actions)]
+    width = max(len(frames) for _, frames, _ in rows)
+    fig, axes = plt.subplots(2, width, figsize=(1.6 * width, 4.0), squeeze=False)
+    for r, (title, frames, actions) in enumerate(rows):
+        for c in range(width):
+            ax = axes[r][c]
+            ax.axis("off")
+            if c < len(frames):
+                ax.imshow(frames[c])
+                ax.set_title(f"t={c}" + (f"\n{ACTION_NAMES[actions[c]]}" if c < len(actions) else "\nend"), fontsize=7)
+        axes[r][0].text(0, -0.45, title, transform=axes[r][0].transAxes, fontsize=9, ha="left")
+    fig.tight_layout()
+    with atomic_path(FIGURE) as tmp:
+        fig.savefig(tmp, format="png", dpi=90, metadata={"Software": None})
+    print(f"rollout_figure: wrote {FIGURE} (return {episode.episode_return:.3f}, {episode.length} steps)")
+
+
+if __name__ == "__main__":
+    main()
