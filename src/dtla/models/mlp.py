@@ -107,6 +107,13 @@ class LatentStandardiser(nn.Module):
         distances = torch.cdist(self.standardise(latents).reshape(-1, latents.shape[-1]), self.standardise(self.codes))
         return self.codes[distances.argmin(dim=1)].reshape(latents.shape)
 
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs) -> None:
+        # The number of codes is the checkpoint's: size the buffer to it before loading.
+        codes = state_dict.get(prefix + "codes")
+        if codes is not None:
+            self.codes = torch.empty_like(codes)
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
+
     def standardise(self, latents: torch.Tensor) -> torch.Tensor:
         return (latents - self.mean) / self.std
 

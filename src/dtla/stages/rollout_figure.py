@@ -1,7 +1,8 @@
 """Stage ``rollout_figure``: ``reports/figures/rollout_new.png``, Prompt-DTLA solving GoToDoorNew.
 
-Seed 0's Prompt-DTLA (at N = ``policies.figure_n_unlabelled``) on the first final-evaluation
-episode of GoToDoorNew: the top row replays its prompt (an expert demonstration of the same
+Seed 0's Prompt-DTLA (at N = ``policies.figure_n_unlabelled``) on the first of GoToDoorNew's
+final-evaluation episodes that it solves in at least ``MIN_STEPS`` steps (a start next to the
+door shows little; the caption says how many of the first ``CANDIDATES`` it solves): the top row replays its prompt (an expert demonstration of the same
 task from another start, which the policy sees as observations and LAM latents only), the
 bottom row the policy's own episode, frame by frame.
 """
@@ -30,7 +31,7 @@ from dtla.training.evaluation import evaluation_plan  # noqa: E402
 from dtla.training.prompt_dtla import PromptDTLAPolicy  # noqa: E402
 from dtla.training.rollout import run_episodes  # noqa: E402
 
-ENV, SEED = "GoToDoorNew", 0
+ENV, SEED, CANDIDATES, MIN_STEPS = "GoToDoorNew", 0, 50, 4
 FIGURE = Paths.figures / "rollout_new.png"
 
 
@@ -56,21 +57,25 @@ def main() -> None:
     model.load_state_dict(payload["state_dict"])
     lam, decoder = load_lam(SEED), load_decoder(SEED, params.policies.table5_n_labelled)
     prompts = TrajectoryStore.load(Paths.prompt_trajectories(ENV))
-    spec = evaluation_plan(params, 1).final_specs[ENV][:1]
+    specs = evaluation_plan(params, 1).final_specs[ENV][:CANDIDATES]
     pool = segments(prompts, label_store(lam, prompts, params.decoder.latent))
-    prompt = assign_prompts(ENV, spec, pool, prompts.task_index, params.policies.eval_seed)[0]
+    assigned = assign_prompts(ENV, specs, pool, prompts.task_index, params.policies.eval_seed)
     torch.set_num_threads(1)
-    episode = run_episodes(PromptDTLAPolicy(model.eval(), decoder, [prompt]), spec, max_steps=params.env.max_steps)[0]
+    episodes = run_episodes(PromptDTLAPolicy(model.eval(), decoder, assigned), specs, batch_size=len(specs),
+                            max_steps=params.env.max_steps)
+    solved = [i for i, e in enumerate(episodes) if e.episode_return > 0]
+    shown = next((i for i in solved if episodes[i].length >= MIN_STEPS), solved[0] if solved else 0)
+    episode, prompt = episodes[shown], assigned[shown]
     # The prompt's own record (reset seed, actions) to replay it: the first pool entry equal to it.
     k = next(i for i, s in enumerate(pool) if s is prompt)
     demo = prompts.trajectory(k)
     rows = [("prompt (expert demonstration, same task, another start)", replay(demo.door_colours, demo.target_door,
                                                                               demo.reset_seed, demo.actions), demo.actions),
-            (f"Prompt-DTLA (N = {n}, seed {SEED}): return {episode.episode_return:.2f} "
-             f"(optimal {episode.optimal_return:.2f})",
+            (f"Prompt-DTLA (N = {n}, seed {SEED}), evaluation episode {shown}: return {episode.episode_return:.2f} "
+             f"(optimal {episode.optimal_return:.2f}); it solves {len(solved)} of the first {len(specs)}",
              replay(episode.door_colours, episode.target_door, episode.reset_seed, episode.actions), episode.actions)]
     width = max(len(frames) for _, frames, _ in rows)
-    fig, axes = plt.subplots(2, width, figsize=(1.6 * width, 4.0), squeeze=False)
+    fig, axes = plt.subplots(2, width, figsize=(1.5 * width, 3.8), squeeze=False)
     for r, (title, frames, actions) in enumerate(rows):
         for c in range(width):
             ax = axes[r][c]
@@ -78,11 +83,12 @@ def main() -> None:
             if c < len(frames):
                 ax.imshow(frames[c])
                 ax.set_title(f"t={c}" + (f"\n{ACTION_NAMES[actions[c]]}" if c < len(actions) else "\nend"), fontsize=7)
-        axes[r][0].text(0, -0.45, title, transform=axes[r][0].transAxes, fontsize=9, ha="left")
-    fig.tight_layout()
+        fig.text(0.01, 0.51 - 0.5 * r, title, fontsize=9, ha="left")
+    fig.subplots_adjust(left=0.01, right=0.99, top=0.9, bottom=0.08, hspace=0.6, wspace=0.05)
     with atomic_path(FIGURE) as tmp:
         fig.savefig(tmp, format="png", dpi=90, metadata={"Software": None})
-    print(f"rollout_figure: wrote {FIGURE} (return {episode.episode_return:.3f}, {episode.length} steps)")
+    print(f"rollout_figure: wrote {FIGURE} (episode {shown}: return {episode.episode_return:.3f}, "
+          f"{episode.length} steps; {len(solved)} of {len(specs)} solved)")
 
 
 if __name__ == "__main__":

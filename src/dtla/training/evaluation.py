@@ -21,6 +21,8 @@ from dtla.config import Params
 from dtla.envs import ENV_NAMES, Task, new_eval_tasks, split_tasks
 from dtla.training.rollout import BatchPolicy, EpisodeSpec, cycled_specs, run_episodes, score_episodes
 
+# The final checkpoint's returns with the controls' prompts (Prompt-DTLA), as results.csv names them.
+CONTROL_METRICS = {"wrong": "final_return_wrong_prompt", "none": "final_return_no_prompt"}
 # Seed streams: checkpoint episodes, final episodes, prompt choice.
 CHECKPOINT_STREAM, FINAL_STREAM, PROMPT_STREAM = 0, 1, 2
 
@@ -108,6 +110,6 @@ class Evaluator:
                 "final_return_stderr": final["right"]["return_stderr"],
                 "final_success_rate": final["right"]["success_rate"],
                 "final_fraction_of_optimal": final["right"]["return"] / final["right"]["optimal_return"],
-                **{f"final_return_{kind}_prompt": final[kind]["return"] for kind in prompts if kind != "right"},
+                **{CONTROL_METRICS[kind]: final[kind]["return"] for kind in prompts if kind != "right"},
             }
         return out
