@@ -188,15 +188,17 @@ stages:
       - data/dataset
       - src/dtla/envs
       - src/dtla/data
-      - src/dtla/models/mlp.py
-      - src/dtla/models/observation.py
-      - src/dtla/models/policy.py
+      - src/dtla/models
+      - src/dtla/training/action_models.py
       - src/dtla/training/augmentation.py
+      - src/dtla/training/checkpoints.py
       - src/dtla/training/evaluation.py
+      - src/dtla/training/lam.py
       - src/dtla/training/parallel.py
       - src/dtla/training/policies.py
       - src/dtla/training/rollout.py
       - src/dtla/stages/outputs.py
+      - src/dtla/stages/decoder.py
       - src/dtla/stages/policy_stage.py
       - src/dtla/stages/bc.py
     params:
@@ -228,18 +230,17 @@ stages:
       - data/idm
       - src/dtla/envs
       - src/dtla/data
-      - src/dtla/models/encoder.py
-      - src/dtla/models/inverse_dynamics.py
-      - src/dtla/models/mlp.py
-      - src/dtla/models/observation.py
-      - src/dtla/models/policy.py
+      - src/dtla/models
       - src/dtla/training/action_models.py
       - src/dtla/training/augmentation.py
+      - src/dtla/training/checkpoints.py
       - src/dtla/training/evaluation.py
+      - src/dtla/training/lam.py
       - src/dtla/training/parallel.py
       - src/dtla/training/policies.py
       - src/dtla/training/rollout.py
       - src/dtla/stages/outputs.py
+      - src/dtla/stages/decoder.py
       - src/dtla/stages/policy_stage.py
       - src/dtla/stages/vpt_bc.py
     params:
@@ -275,6 +276,7 @@ stages:
       - src/dtla/training/action_models.py
       - src/dtla/training/augmentation.py
       - src/dtla/training/evaluation.py
+      - src/dtla/training/checkpoints.py
       - src/dtla/training/lam.py
       - src/dtla/training/parallel.py
       - src/dtla/training/policies.py
@@ -319,6 +321,7 @@ stages:
       - src/dtla/training/action_models.py
       - src/dtla/training/augmentation.py
       - src/dtla/training/evaluation.py
+      - src/dtla/training/checkpoints.py
       - src/dtla/training/lam.py
       - src/dtla/training/parallel.py
       - src/dtla/training/policies.py
@@ -330,6 +333,7 @@ stages:
       - src/dtla/stages/prompt_dtla.py
     params: &prompt_dtla_params
       - seeds
+      - device
       - env
       - dataset.new_tasks
       - decoder.latent
@@ -370,9 +374,12 @@ stages:
       - data/decoder
       - data/policies/prompt_dtla_n${policies.figure_n_unlabelled}
       - src/dtla/envs
+      - src/dtla/data
       - src/dtla/models
-      - src/dtla/training/prompt_dtla.py
-      - src/dtla/training/rollout.py
+      - src/dtla/training
+      - src/dtla/stages/outputs.py
+      - src/dtla/stages/decoder.py
+      - src/dtla/stages/policy_stage.py
       - src/dtla/stages/prompt_dtla.py
       - src/dtla/stages/rollout_figure.py
     params:
@@ -381,6 +388,8 @@ stages:
       - decoder.latent
       - policies.figure_n_unlabelled
       - policies.table5_n_labelled
+      - policies.eval_checkpoints
+      - policies.eval_episodes
       - policies.final_eval_episodes
       - policies.eval_seed
     outs:
@@ -405,7 +414,6 @@ stages:
       - policies
       - lam
       - decoder
-      - idm
       - prompt_dtla
       - policy_mlp
     outs:

@@ -1,7 +1,7 @@
 # The paper's own budgets (Table 2, appendix A.2; reference notes) for bigger hardware:
 #   cp params-paper.yaml params.yaml && dvc repro        (device: auto picks CUDA when present)
-# Only step counts, the evaluation schedule and the paper's recipe (no augmentation) differ from
-# params.yaml; tests/test_params_paper.py checks that every other value is the same.
+# Only step counts, the evaluation schedule and the paper's recipe (no augmentation, Table 2's
+# transformer learning rate) differ from params.yaml; tests/test_params_paper.py checks the rest.
 
 seeds: [0, 1, 2]          # one run of each learned stage per seed (paper: three seeds)
 device: auto              # auto | cpu | cuda
@@ -92,7 +92,7 @@ policies:                 # shared by BC, VPT-BC, LA policy and Prompt-DTLA (Tab
   final_eval_episodes: 500   # the final checkpoint, per env: the numbers the README quotes
   eval_seed: 0
   num_workers: 1          # one process per grid point (one GPU)
-  figure_n_unlabelled: 1000
+  figure_n_unlabelled: 1000   # the Prompt-DTLA of reports/figures/rollout_new.png
 
 policy_mlp:               # BC, VPT-BC and LA policy share this recipe (README, deviations)
   hidden_sizes: [128, 128]
@@ -114,7 +114,7 @@ prompt_dtla:              # the causal transformer (paper section 3, Table 2)
   embedding_dim: 128
   feedforward_dim: 128
   dropout: 0.1
-  learning_rate: 3.0e-4
+  learning_rate: 3.0e-4   # Table 2 (params.yaml: 1e-3 with augmentation, README deviations)
   weight_decay: 0.0
   batch_size: 128
   train_steps: 50000      # paper A.2: 50k transformer updates for every N
@@ -124,4 +124,4 @@ prompt_dtla:              # the causal transformer (paper section 3, Table 2)
     colour_permutation: false
     rotation: false
   paper_recipe_n_unlabelled: [1000]   # here the same recipe as prompt_dtla (augmentation off in both)
-  paper_recipe_learning_rate: 3.0e-4
+  paper_recipe_learning_rate: 3.0e-4  # Table 2's learning rate

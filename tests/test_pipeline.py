@@ -97,7 +97,7 @@ def test_repro_through_report_fills_tables_3_to_5(built):
     summary = json.loads((built / "reports/metrics/policies/prompt_dtla_n16.json").read_text())
     assert summary["seeds"]["0"]["subset"] == {"trajectories": 16, "tasks": 8, "transitions": summary["seeds"]["0"]["subset"]["transitions"]}
     curve = summary["seeds"]["0"]["evaluations"]["4"]["curve"]
-    assert curve["step"] == [5, 10]  # 2 checkpoints over min_train_steps = 10 updates
+    assert curve["step"] == [10, 20]  # 2 checkpoints over clip(6 x 16, 10, 20) = 20 updates
     tables = (built / "reports" / "tables.md").read_text()
     assert "## Table 5" in tables and "## Table 3" in tables and "missing" not in tables.split("## Table 1")[0]
     assert (built / "reports" / "figures" / "figure2.png").stat().st_size > 1000
@@ -106,7 +106,7 @@ def test_repro_through_report_fills_tables_3_to_5(built):
 def test_subsets_are_the_same_for_every_method(built):
     subsets = {path.stem: json.loads(path.read_text())["seeds"]["0"]["subset"]
                for path in (built / "reports/metrics/policies").glob("*_n16.json")}
-    assert len(subsets) == 5 and len({json.dumps(s, sort_keys=True) for s in subsets.values()}) == 1
+    assert len(subsets) == 6 and len({json.dumps(s, sort_keys=True) for s in subsets.values()}) == 1
 
 
 def test_lam_param_change_reruns_the_lam_and_downstream_only(built):

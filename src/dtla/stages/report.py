@@ -11,7 +11,7 @@ folder by another grid never leaks in; an expected file that is missing is named
 - ``reports/metrics/headline.json`` (the numbers ``dvc exp show`` compares);
 - ``reports/figures/figure2.png`` and its points ``reports/plots/figure2.csv`` (``dvc plots``);
 - ``reports/figures/latent_actions.png`` and ``reports/figures/lam_curves.png``.
-All are deterministic; the stages' wall-clock (``reports/timings/``) stays out of them, and
+All are deterministic (no stage writes wall-clock);
 ``scripts/benchmark.py`` measures every stage for ``reports/benchmarks.md``.
 """
 
