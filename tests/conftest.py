@@ -23,7 +23,8 @@ TINY_OVERRIDES: dict[str, Any] = {
                 "new_tasks": 6, "rollout_batch": 16},
     "lam": {"train_steps": 30, "warmup_steps": 5, "log_every": 10, "batch_size": 32},
     "labelled": {"n_trajectories": [2, 4], "max_steps": 50, "eval_every": 25, "patience": 2},
-    "policies": {"n_unlabelled": [8, 16], "n_labelled": [2, 4], "table5_n_labelled": 4,
+    # One N and one L: five policy stages (tests/test_pipeline.py runs a grid of two of each).
+    "policies": {"n_unlabelled": [16], "n_labelled": [4], "table5_n_labelled": 4,
                  "eval_checkpoints": 2, "eval_episodes": 4, "final_eval_episodes": 4, "num_workers": 1,
                  "figure_n_unlabelled": 16},
     "policy_mlp": {"train_steps": 20, "min_train_steps": 10, "batch_size": 16},
@@ -58,6 +59,22 @@ def run(cmd: list[str], cwd: Path, check: bool = True, env: dict[str, str] | Non
     if check and result.returncode != 0:
         raise AssertionError(f"{' '.join(cmd)} failed ({result.returncode}):\n{result.stdout}\n{result.stderr}")
     return result
+
+
+def downstream(names: set[str], repo: Path, target: str | None = None) -> set[str]:
+    """``names`` and every stage that depends on one of them, from ``dvc dag`` (of ``target``)."""
+    import re
+
+    dag = ["dvc", "dag", "--dot"] + ([target] if target else [])
+    edges = re.findall(r'"([^"]+)" -> "([^"]+)"', run(dag, repo).stdout)
+    reached, frontier = set(names), list(names)
+    while frontier:
+        stage = frontier.pop()
+        for source, target_stage in edges:
+            if source == stage and target_stage not in reached:
+                reached.add(target_stage)
+                frontier.append(target_stage)
+    return reached
 
 
 def make_dvc_repo(root: Path, params: dict[str, Any]) -> Path:

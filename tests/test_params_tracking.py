@@ -24,7 +24,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from conftest import REPO_ROOT, run
+from conftest import REPO_ROOT, downstream, run
 from reliability_pipeline import PIPELINE_PARAMS, built_pipeline, copy_repo, one_stage_per_group, pipeline_stages
 
 pytestmark = pytest.mark.slow
@@ -87,19 +87,6 @@ def test_stage_tracks_exactly_the_params_it_reads(traced_repo, spec, tmp_path):
 
 def stages_run(output: str) -> set[str]:
     return set(re.findall(r"^Running stage '([^']+)':", output, re.MULTILINE))
-
-
-def downstream(names: set[str], repo: Path) -> set[str]:
-    """``names`` and every stage that depends on one of them, from ``dvc dag``."""
-    edges = re.findall(r'"([^"]+)" -> "([^"]+)"', run(["dvc", "dag", "--dot"], repo).stdout)
-    reached, frontier = set(names), list(names)
-    while frontier:
-        stage = frontier.pop()
-        for source, target in edges:
-            if source == stage and target not in reached:
-                reached.add(target)
-                frontier.append(target)
-    return reached
 
 
 @pytest.fixture

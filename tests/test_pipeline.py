@@ -9,13 +9,12 @@ from __future__ import annotations
 
 import csv
 import json
-import re
 from pathlib import Path
 
 import pytest
 import yaml
 
-from conftest import make_dvc_repo, run, tiny_params
+from conftest import downstream, make_dvc_repo, run, tiny_params
 
 pytestmark = pytest.mark.slow
 
@@ -26,6 +25,7 @@ LAM_TINY = {
     "labelled": {"n_trajectories": [2, 4], "max_steps": 10, "eval_every": 5, "patience": 2},
     "idm": {"embedding_dim": 16, "hidden_sizes": [16]},
     "decoder": {"hidden_sizes": [16]},
+    "policies": {"n_unlabelled": [8, 16], "n_labelled": [2, 4]},
 }
 
 
@@ -45,16 +45,7 @@ def would_run(repo: Path) -> set[str]:
     """The stages `dvc repro report` would run: those whose own deps or params changed
     (`dvc status`), and everything downstream of them in the DAG."""
     status = run(["dvc", "status", "--json", "--with-deps", "report"], repo).stdout
-    changed = set(json.loads(status)) - {GATE}
-    edges = re.findall(r'"([^"]+)" -> "([^"]+)"', run(["dvc", "dag", "--dot", "report"], repo).stdout)
-    reached, frontier = set(changed), list(changed)
-    while frontier:
-        stage = frontier.pop()
-        for source, target in edges:
-            if source == stage and target not in reached:
-                reached.add(target)
-                frontier.append(target)
-    return reached
+    return downstream(set(json.loads(status)) - {GATE}, repo, "report")
 
 
 def set_param(repo: Path, section: str, key: str, value) -> None:

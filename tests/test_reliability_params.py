@@ -57,6 +57,20 @@ BAD_PARAMS: list[tuple[str, dict[str, Any], list[str]]] = [
     ("lam-code-dim-zero", {"lam": {"code_dim": 0}}, ["lam.code_dim = 0", "greater than or equal to 1"]),
     ("lam-learning-rate-zero", {"lam": {"learning_rate": 0.0}}, ["lam.learning_rate = 0.0", "greater than 0"]),
     ("lam-unknown-key", {"lam": {"typo": 1}}, ["unknown key 'lam.typo' = 1", "allowed in lam:", "num_codes"]),
+    ("policy-mlp-learning-rate-zero", {"policy_mlp": {"learning_rate": 0.0}},
+     ["policy_mlp.learning_rate = 0.0", "greater than 0"]),
+    ("heads-do-not-divide-width", {"prompt_dtla": {"n_heads": 3}},
+     ["prompt_dtla.n_heads = 3 must divide prompt_dtla.embedding_dim = 128"]),
+    ("policy-l-without-decoder", {"policies": {"n_labelled": [3], "table5_n_labelled": 3}},
+     ["L = 3", "labelled.n_trajectories = [2, 4]", "allowed: one of those"]),
+    ("figure-n-not-in-grid", {"policies": {"figure_n_unlabelled": 7}},
+     ["policies.figure_n_unlabelled = 7 must be one of policies.n_unlabelled = [16]"]),
+    ("one-final-evaluation-episode", {"policies": {"final_eval_episodes": 1}},
+     ["policies.final_eval_episodes = 1", "greater than or equal to 2"]),
+    ("min-steps-above-max", {"prompt_dtla": {"min_train_steps": 50}},
+     ["min_train_steps = 50 must be <= train_steps = 20"]),
+    ("more-unlabelled-than-dataset", {"policies": {"n_unlabelled": [16, 100]}},
+     ["policies.n_unlabelled = [16, 100]", "dataset.n_trajectories = 48", "each value in 2..48"]),
 ]
 INVALID_YAML = "seeds: [0, 1\nexpert:\n  seed: 0\n"
 
@@ -233,7 +247,10 @@ WITHIN_SECONDS = 20  # python + torch start-up on a busy 2-core machine is 2-5 s
 # value in a section it does not read, which shows that it validates the whole file.
 STAGE_CASES = ["lam-num-codes-zero", "lam-code-dim-zero", "expert-learning-rate-zero",
                "more-labelled-than-dataset", "one-trajectory-per-task", "empty-seed-list",
-               "zero-evaluation-rollouts", "unknown-top-level-key", "invalid-yaml"]
+               "zero-evaluation-rollouts", "unknown-top-level-key", "invalid-yaml",
+               "policy-mlp-learning-rate-zero", "heads-do-not-divide-width", "policy-l-without-decoder",
+               "figure-n-not-in-grid", "one-final-evaluation-episode", "min-steps-above-max",
+               "more-unlabelled-than-dataset"]
 CASES = {name: (override, expected) for name, override, expected in BAD_PARAMS}
 CASES["invalid-yaml"] = (None, ["params.yaml is not valid YAML at line 2"])
 

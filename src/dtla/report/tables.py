@@ -219,7 +219,9 @@ def table2_rows(params: Params) -> list[tuple[str, str, Any, Any, str, str]]:
          "`prompt_dtla.stitched_trajectories`", ""),
         ("Transformer", "batch size", 128, tr.batch_size, "`prompt_dtla.batch_size`", ""),
         ("Transformer", "num eval rollouts", 50, pol.eval_episodes, "`policies.eval_episodes`", ""),
-        ("Transformer", "learning rate", 3e-4, tr.learning_rate, "`prompt_dtla.learning_rate`", ""),
+        ("Transformer", "learning rate", 3e-4, tr.learning_rate, "`prompt_dtla.learning_rate`",
+         "learns faster within our update budget (README); `prompt_dtla_paper` keeps "
+         f"{tr.paper_recipe_learning_rate:g}"),
         ("Transformer", "layer sizes", [128, 128], tr.feedforward_dim, "`prompt_dtla.feedforward_dim`",
          "read as the feedforward width (the paper does not say which layers)"),
         ("Transformer", "embedding dimension", 128, tr.embedding_dim, "`prompt_dtla.embedding_dim`", ""),
@@ -232,7 +234,9 @@ def table2_rows(params: Params) -> list[tuple[str, str, Any, Any, str, str]]:
          "CPU budget; small subsets are memorised within ~1.5k updates"),
         ("Transformer", "augmentation", "none", _augmentations(tr.augmentation), "`prompt_dtla.augmentation`",
          augmentation + "; `prompt_dtla_paper` is the paper's recipe without them"),
-        ("Policy MLP (A.2)", "num gradient updates", 25_000, mlp.train_steps, "`policy_mlp.train_steps`", "CPU budget"),
+        ("Policy MLP (A.2)", "num gradient updates", 25_000,
+         f"{mlp.min_train_steps} to {mlp.train_steps}: clip({mlp.steps_per_trajectory:g} N, {mlp.min_train_steps}, "
+         f"{mlp.train_steps})", "`policy_mlp.*train_steps`", "CPU budget; small subsets are memorised early"),
         ("Policy MLP (A.2)", "mlp sizes", None, mlp.hidden_sizes, "`policy_mlp.hidden_sizes`", ""),
         ("Policy MLP (A.2)", "dropout", None, mlp.dropout, "`policy_mlp.dropout`", ""),
         ("Policy MLP (A.2)", "weight decay", None, mlp.weight_decay, "`policy_mlp.weight_decay`", ""),
