@@ -151,8 +151,17 @@ def test_tables34_verdict_on_constructed_numbers():
     assert ": **reproduces**: VPT-BC is below the LA policy at 2 of 2 N and gains less" in line
     assert "N=50: +0.050, N=1000: +0.200" in line and "VPT-BC +0.200, LA policy +0.350" in line
     swapped = aggregate([{**r, "value": 1 - r["value"]} for r in rows])  # VPT-BC above, and LA loses more
-    assert "**does not reproduce**: VPT-BC is below the LA policy at 0 of 2 N and gains no less" in tables34_verdict(
-        swapped, 20, [50, 1000], "best_return")
+    assert ("**does not reproduce**: VPT-BC is below the LA policy at 0 of 2 N and gains as much or more"
+            in tables34_verdict(swapped, 20, [50, 1000], "best_return"))
+    # Below at one N of three (within noise) and scaling better: still not the paper's claim.
+    mostly = aggregate(rows + seeds("vpt_bc", "GoToDoorRandom", 100, "best_return", [0.9] * 3, table=3, n_labelled=20)
+                       + seeds("la_policy", "GoToDoorRandom", 100, "best_return", [0.3] * 3, table=4, n_labelled=20))
+    swapped_mostly = aggregate([{**r, "value": 1 - r["value"]} for r in rows]
+                               + seeds("vpt_bc", "GoToDoorRandom", 100, "best_return", [0.3] * 3, table=3, n_labelled=20)
+                               + seeds("la_policy", "GoToDoorRandom", 100, "best_return", [0.35] * 3, table=4, n_labelled=20))
+    assert "**reproduces in part**" in tables34_verdict(mostly, 20, [50, 100, 1000], "best_return")
+    assert "**does not reproduce**: VPT-BC is below the LA policy at 1 of 3 N" in tables34_verdict(
+        swapped_mostly, 20, [50, 100, 1000], "best_return")
     assert "not evaluated" in tables34_verdict(values, 10, [50, 1000], "best_return")
     text = render_tables(rows, Params())
     assert "| 20 | 1000 | 0.400 ± 0.000 (3) | — | 0.44 ± 0.01 | — | — |" in text  # Table 3

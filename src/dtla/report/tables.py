@@ -315,13 +315,13 @@ def tables34_verdict(values: dict[tuple, list[float]], n_labelled: int, ns: list
     scales_worse = len(both) > 1 and gain_vpt < gain_la
     if len(below) == len(both) and scales_worse:
         verdict = "**reproduces**"
-    elif not below and not scales_worse:
+    elif not scales_worse and 2 * len(below) < len(both):
         verdict = "**does not reproduce**"
     else:
         verdict = "**reproduces in part**"
     gaps = ", ".join(f"N={n}: {la[n] - vpt[n]:+.3f}" for n in both)
     return (f"{label}: {verdict}: VPT-BC is below the LA policy at {len(below)} of {len(both)} N and gains "
-            f"{'less' if scales_worse else 'no less'} (LA policy − VPT-BC: {gaps}; gain N={first}→{last}: "
+            f"{'less' if scales_worse else 'as much or more'} (LA policy − VPT-BC: {gaps}; gain N={first}→{last}: "
             f"VPT-BC {gain_vpt:+.3f}, LA policy {gain_la:+.3f}).")
 
 
