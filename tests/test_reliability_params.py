@@ -324,7 +324,7 @@ def damaged_input_cases():
 
 
 def damage_input(folder: Path, damage: str) -> None:
-    for path in sorted(folder.rglob("*")):
+    for path in sorted(p for p in folder.rglob("*") if p.is_file()):  # a folder may hold folders (data/lam)
         if damage == "missing":
             path.unlink()
         elif damage == "truncated":
