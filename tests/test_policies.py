@@ -18,7 +18,7 @@ from dtla.training.augmentation import TRAINING_COLOUR_IDS, augment, colour_tabl
 from dtla.training.evaluation import checkpoint_steps
 from dtla.training.parallel import map_jobs, threads_per_job
 from dtla.training.policies import MLPPolicy, train_policy_mlp
-from dtla.training.prompt_dtla import LabelledTrajectories, Segment, pack, predict, stitched_batch
+from dtla.training.prompt_dtla import LabelledTrajectories, PromptDTLAPolicy, Segment, pack, predict, stitched_batch
 from dtla.training.rollout import EpisodeSpec, GoalConditionedPolicy, OraclePolicy, run_episodes, score_episodes
 
 
@@ -130,6 +130,27 @@ def test_the_causal_mask_hides_the_future(row_length):
     assert not torch.allclose(before[0, 6:8], after[0, 6:8])
 
 
+def test_the_key_value_cache_predicts_what_the_whole_sequence_does():
+    """A rollout step through the cache = re-running the prompt and the history so far."""
+    model = PromptTransformer(TransformerConfig(latent_dim=4, embedding_dim=16, n_layers=2, n_heads=2,
+                                                feedforward_dim=16, max_timestep=8)).eval()
+    prompts = [segment(3, 1.0), None, segment(5, -1.0)]  # prompts of different lengths, and none
+    policy = PromptDTLAPolicy(model, torch.nn.Linear(4, 6), prompts)
+    policy.reset(np.array([0, 1, 2]))
+    history = observations(5 * 3, seed=7).reshape(5, 3, 9, 9, 3)  # (step, episode, ...)
+    predicted: list[torch.Tensor] = []
+    for t in range(5):
+        policy.act(history[t])
+        predicted.append(policy.previous[:, 0])  # no codes to snap to: the raw prediction
+        fed_back = torch.stack(predicted[:t]).numpy() if t else np.zeros((0, 3, 4), np.float32)
+        sequences = [[Segment(history[: t + 1, i], fed_back[:, i])] for i in range(3)]
+        sequences = [seq if prompt is None else [prompt, *seq] for seq, prompt in zip(sequences, prompts)]
+        tokens = pack(sequences, 4)
+        with torch.no_grad():
+            whole = predict(model, tokens)[tokens.ends[:, 0], tokens.ends[:, 1]]
+        assert torch.allclose(predicted[-1], whole, atol=1e-5)
+
+
 def test_training_sequences_stitch_trajectories_of_one_task():
     segments = [segment(2, float(task)) for task in range(4) for _ in range(3)]  # 4 tasks x 3
     groups = [np.arange(3 * task, 3 * task + 3) for task in range(4)]
@@ -176,6 +197,28 @@ class SpyPolicy:
     def act(self, *args):
         self.calls.append(("act", len(args)))
         return np.zeros(len(args[0]), dtype=np.int64)
+
+
+class RecordingPolicy(SpyPolicy):
+    """A policy that keeps the observations it is given (as Prompt-DTLA keeps its history)."""
+
+    def reset(self, episode_ids):
+        self.seen: list[np.ndarray] = []
+
+    def act(self, observations):
+        self.seen.append(observations)
+        return np.full(len(observations), 1 + len(self.seen) % 2)  # turn right, then left: never ends
+
+
+def test_what_a_policy_was_given_stays_what_it_saw():
+    """The rollout updates its observation buffer in place: a policy must never hold a view of it
+    (a Prompt-DTLA history of views once showed only the latest observation at every step)."""
+    specs = [EpisodeSpec(task, seed) for seed, task in enumerate(split_tasks(10, 0).heldout[:2])]
+    policy = RecordingPolicy()
+    trajectories = run_episodes(policy, specs, batch_size=2, max_steps=4)
+    for i, trajectory in enumerate(trajectories):
+        assert np.array_equal(np.stack([seen[i] for seen in policy.seen]), trajectory.observations[:4])
+    assert not np.array_equal(policy.seen[0], policy.seen[1])  # the agent turned
 
 
 def test_a_learned_policy_never_receives_the_target():

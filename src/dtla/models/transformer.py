@@ -41,10 +41,19 @@ class CausalSelfAttention(nn.Module):
         self.qkv = nn.Linear(config.embedding_dim, 3 * config.embedding_dim)
         self.out = nn.Linear(config.embedding_dim, config.embedding_dim)
 
-    def forward(self, x: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+    def heads(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Queries, keys and values of ``x`` (B, T, C), each (B, H, T, C/H)."""
         b, t, c = x.shape
         q, k, v = self.qkv(x).split(c, dim=2)  # (B, T, C) each
-        q, k, v = (z.view(b, t, self.n_heads, c // self.n_heads).transpose(1, 2) for z in (q, k, v))  # (B, H, T, C/H)
+        return tuple(z.view(b, t, self.n_heads, c // self.n_heads).transpose(1, 2) for z in (q, k, v))
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor | None = None,
+                keep: list[tuple[torch.Tensor, torch.Tensor]] | None = None) -> torch.Tensor:
+        """``keep``: a list the keys and values are appended to (to prefill a :class:`KVCache`)."""
+        b, t, c = x.shape
+        q, k, v = self.heads(x)
+        if keep is not None:
+            keep.append((k, v))
         # No dropout on the attention weights: on a CPU it costs more than the rest of the
         # attention; dropout 0.1 (Table 2) acts on the embeddings and both residual branches.
         if mask is None:
@@ -52,6 +61,18 @@ class CausalSelfAttention(nn.Module):
         else:
             y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)
         return self.out(y.transpose(1, 2).reshape(b, t, c))  # (B, T, C)
+
+    def extend(self, x: torch.Tensor, keys: torch.Tensor, values: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
+        """One new token per row (x: (B, 1, C)) at position ``lengths`` of the cached ``keys`` and
+        ``values`` (B, H, capacity, C/H), which it writes there; it attends to positions <= lengths."""
+        b, _, c = x.shape
+        q, k, v = self.heads(x)
+        rows = torch.arange(b, device=x.device)
+        keys[rows, :, lengths] = k[:, :, 0]
+        values[rows, :, lengths] = v[:, :, 0]
+        visible = torch.arange(keys.shape[2], device=x.device)[None] <= lengths[:, None]  # (B, capacity)
+        y = F.scaled_dot_product_attention(q, keys, values, attn_mask=visible[:, None, None])
+        return self.out(y.transpose(1, 2).reshape(b, 1, c))
 
 
 class Block(nn.Module):
@@ -66,9 +87,24 @@ class Block(nn.Module):
         )
         self.dropout = Dropout(config.dropout)
 
-    def forward(self, x: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
-        x = x + self.dropout(self.attention(self.ln_1(x), mask))
+    def forward(self, x: torch.Tensor, mask: torch.Tensor | None = None,
+                keep: list[tuple[torch.Tensor, torch.Tensor]] | None = None) -> torch.Tensor:
+        x = x + self.dropout(self.attention(self.ln_1(x), mask, keep))
         return x + self.feedforward(self.ln_2(x))
+
+    def extend(self, x: torch.Tensor, keys: torch.Tensor, values: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
+        x = x + self.dropout(self.attention.extend(self.ln_1(x), keys, values, lengths))
+        return x + self.feedforward(self.ln_2(x))
+
+
+@dataclass
+class KVCache:
+    """Each block's keys and values of the tokens seen so far, for token-by-token inference:
+    a rollout step then costs one token per episode instead of its whole sequence again."""
+
+    keys: list[torch.Tensor]  # per block, (B, H, capacity, C/H)
+    values: list[torch.Tensor]
+    lengths: torch.Tensor  # (B,) int64: tokens cached per row
 
 
 class PromptTransformer(nn.Module):
@@ -100,15 +136,60 @@ class PromptTransformer(nn.Module):
         trajectory: torch.Tensor,  # (B, T) int64, index of the token's trajectory
         sequence_ids: torch.Tensor | None = None,  # (B, T): packed rows; tokens attend within their sequence
     ) -> torch.Tensor:
+        return self._predict(self._run(observations, previous_latents, is_start, timesteps, trajectory, sequence_ids))
+
+    def _embed(self, observations, previous_latents, is_start, timesteps, trajectory) -> torch.Tensor:
         b, t = is_start.shape
         obs = self.observation(observations).view(b, t, -1)  # (B, T, C)
         start = is_start.unsqueeze(-1)
         latent = torch.where(start, self.start, self.previous_latent(self.latents.standardise(previous_latents)))
-        x = self.dropout(obs + latent + self.timestep(timesteps) + self.trajectory(trajectory))
+        return self.dropout(obs + latent + self.timestep(timesteps) + self.trajectory(trajectory))
+
+    def _run(self, observations, previous_latents, is_start, timesteps, trajectory, sequence_ids=None,
+             keep: list | None = None) -> torch.Tensor:
+        x = self._embed(observations, previous_latents, is_start, timesteps, trajectory)
+        t = x.shape[1]
         mask = None
         if sequence_ids is not None:  # causal within each packed sequence
             causal = torch.ones(t, t, dtype=torch.bool, device=x.device).tril()
             mask = ((sequence_ids[:, :, None] == sequence_ids[:, None, :]) & causal)[:, None]  # (B, 1, T, T)
         for block in self.blocks:
-            x = block(x, mask)
+            x = block(x, mask, keep)
+        return x
+
+    def _predict(self, x: torch.Tensor) -> torch.Tensor:
         return self.latents.restore(self.head(self.ln_f(x)))  # (B, T, latent_dim)
+
+    def empty_cache(self, batch_size: int, capacity: int) -> KVCache:
+        c, h = self.config.embedding_dim, self.config.n_heads
+        device = self.start.device
+
+        def zeros() -> torch.Tensor:
+            return torch.zeros(batch_size, h, capacity, c // h, device=device)
+
+        return KVCache([zeros() for _ in self.blocks], [zeros() for _ in self.blocks],
+                       torch.zeros(batch_size, dtype=torch.long, device=device))
+
+    def prefill(self, cache: KVCache, rows: torch.Tensor, lengths: torch.Tensor, observations: SparseObservations,
+                previous_latents: torch.Tensor, is_start: torch.Tensor, timesteps: torch.Tensor,
+                trajectory: torch.Tensor) -> None:
+        """Cache the tokens of right-padded sequences (one per row of the inputs, of ``lengths``
+        tokens) as rows ``rows`` of ``cache`` (positions past a row's length are overwritten later)."""
+        keep: list[tuple[torch.Tensor, torch.Tensor]] = []
+        self._run(observations, previous_latents, is_start, timesteps, trajectory, keep=keep)
+        t = is_start.shape[1]
+        for (k, v), keys, values in zip(keep, cache.keys, cache.values):
+            keys[rows, :, :t] = k
+            values[rows, :, :t] = v
+        cache.lengths[rows] = lengths
+
+    def step(self, cache: KVCache, observations: SparseObservations, previous_latents: torch.Tensor,
+             is_start: torch.Tensor, timesteps: torch.Tensor, trajectory: torch.Tensor) -> torch.Tensor:
+        """One new token per row (inputs as :meth:`forward`'s with T = 1) appended to ``cache``;
+        its predicted latent (B, latent_dim), equal to what :meth:`forward` predicts for the last
+        token of the whole sequence."""
+        x = self._embed(observations, previous_latents, is_start, timesteps, trajectory)  # (B, 1, C)
+        for block, keys, values in zip(self.blocks, cache.keys, cache.values):
+            x = block.extend(x, keys, values, cache.lengths)
+        cache.lengths += 1
+        return self._predict(x)[:, 0]

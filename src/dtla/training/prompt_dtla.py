@@ -170,30 +170,44 @@ def train_prompt_dtla(
 
 class PromptDTLAPolicy:
     """Algorithm 2 for a batch of episodes: each episode's prompt (or none), then its own history
-    with the latents predicted so far; the decoder maps each predicted latent to an action."""
+    with the latents predicted so far; the decoder maps each predicted latent to an action.
+
+    The prompts go through the transformer once per episode batch and every step adds one token
+    per episode to a key-value cache (:class:`KVCache`): the same predictions as re-running the
+    whole sequence each step (tests/test_policies.py), at a fraction of the cost.
+    """
 
     def __init__(self, model: PromptTransformer, decoder: nn.Module, prompts: Sequence[Segment | None]) -> None:
         self.model, self.decoder, self.prompts = model.eval(), decoder.eval(), prompts
         self.latent_dim = model.config.latent_dim
+        self.device = model.start.device
 
+    @torch.no_grad()
     def reset(self, episode_ids: np.ndarray) -> None:
-        self.batch_prompts = [self.prompts[i] for i in episode_ids]
-        self.history: list[list[np.ndarray]] = [[] for _ in episode_ids]
-        self.latents: list[list[np.ndarray]] = [[] for _ in episode_ids]
+        prompts = [self.prompts[i] for i in episode_ids]
+        prompted = [i for i, prompt in enumerate(prompts) if prompt is not None]
+        longest = max((len(prompts[i].observations) for i in prompted), default=0)
+        self.cache = self.model.empty_cache(len(prompts), longest + self.model.config.max_timestep)
+        if prompted:
+            tokens = pack([[prompts[i]] for i in prompted], self.latent_dim)
+            lengths = torch.tensor([len(prompts[i].observations) for i in prompted], device=self.device)
+            self.model.prefill(self.cache, torch.tensor(prompted, device=self.device), lengths,
+                               SparseObservations.from_numpy(tokens.observations).to(self.device),
+                               *(x.to(self.device) for x in (tokens.previous_latents, tokens.is_start,
+                                                             tokens.timesteps, tokens.trajectory)))
+        # The episode's own trajectory follows its prompt: trajectory index 1, or 0 without one.
+        self.trajectory = torch.tensor([[int(p is not None)] for p in prompts], device=self.device)
+        self.previous = torch.zeros(len(prompts), 1, self.latent_dim, device=self.device)
+        self.timestep = 0
 
     @torch.no_grad()
     def act(self, observations: np.ndarray) -> np.ndarray:
-        sequences = []
-        for i, obs in enumerate(observations):
-            self.history[i].append(obs)
-            current = Segment(np.stack(self.history[i]),
-                              np.array(self.latents[i], dtype=np.float32).reshape(-1, self.latent_dim))
-            prompt = self.batch_prompts[i]
-            sequences.append([current] if prompt is None else [prompt, current])
-        tokens = pack(sequences, self.latent_dim)
-        predicted = predict(self.model, tokens)  # (B, T, D)
-        last = predicted[torch.from_numpy(tokens.ends[:, 0]), torch.from_numpy(tokens.ends[:, 1])]  # (B, D)
-        last = self.model.latents.snap(last).cpu()  # a latent action is a code (README, deviations)
-        for i, z in enumerate(last.numpy()):
-            self.latents[i].append(z)
-        return self.decoder(last).argmax(dim=1).numpy()
+        b = len(observations)
+        full = lambda value, dtype: torch.full((b, 1), value, dtype=dtype, device=self.device)  # noqa: E731
+        predicted = self.model.step(self.cache, SparseObservations.from_numpy(observations).to(self.device),
+                                    self.previous, full(self.timestep == 0, torch.bool),
+                                    full(self.timestep, torch.long), self.trajectory)
+        latent = self.model.latents.snap(predicted)  # a latent action is a code (README, deviations)
+        self.previous = latent[:, None]
+        self.timestep += 1
+        return self.decoder(latent.cpu()).argmax(dim=1).numpy()

@@ -115,7 +115,9 @@ def _run_batch(policy, batch, episode_ids, envs: BatchedGoToDoor, task_index, ma
     targets = np.array([spec.task.target_door for spec in batch]) if goal_conditioned else None
     active = np.ones(len(batch), dtype=bool)
     for _ in range(max_steps):
-        chosen = np.asarray(policy.act(current, targets) if goal_conditioned else policy.act(current))
+        # A copy: ``current`` changes in place below, and a policy may keep what it was given.
+        given = current.copy()
+        chosen = np.asarray(policy.act(given, targets) if goal_conditioned else policy.act(given))
         stepped, reward, terminated, truncated = envs.step(chosen)
         for i in np.flatnonzero(active):
             observations[i].append(stepped[i])
