@@ -8,32 +8,24 @@ from __future__ import annotations
 
 import torch
 
-from dtla.config import resolve_device
 from dtla.stages import run_stage
-from dtla.stages.policy_stage import SeedResult, check_grid, load_subset, parse_grid_point, run_policy_stage, train_store, cpu_state
-from dtla.training.evaluation import Evaluator, evaluation_plan
-from dtla.training.policies import MLPPolicy, train_policy_mlp
+from dtla.stages.policy_stage import MLPStage, SeedResult, load_subset
+from dtla.training.evaluation import Evaluator
+from dtla.training.policies import MLPPolicy
 
 
 @run_stage
 def main() -> None:
-    params, n_unlabelled, _ = parse_grid_point(__doc__.splitlines()[0], labelled=False)
-    check_grid(params, n_unlabelled, params.policies.n_unlabelled)
-    config = params.policy_mlp
-    store = train_store()
-    device = resolve_device(params.device)
-    plan = evaluation_plan(params, config.steps_for(n_unlabelled))
+    stage = MLPStage.from_command_line(__doc__.splitlines()[0], labelled=False)
 
     def job(seed: int) -> SeedResult:
-        data = load_subset(store, params, seed, n_unlabelled)
+        data = load_subset(stage.store, stage.params, seed, stage.n_unlabelled)
         actions = torch.from_numpy(data.store.actions.astype("int64"))
-        evaluator = Evaluator(plan, lambda model, env, specs, prompt: MLPPolicy(model))
-        model = train_policy_mlp(data.observations, actions, config, seed, plan.checkpoint_steps, evaluator,
-                                 device)
-        return SeedResult(seed, "bc", config.model_dump(), cpu_state(model), data.summary(),
-                          {None: evaluator.summary()})
+        evaluator = Evaluator(stage.plan, lambda model, env, specs, prompt: MLPPolicy(model))
+        model = stage.train(data, actions, seed, evaluator)
+        return stage.seed_result(seed, "bc", model, data, {None: evaluator.summary()})
 
-    run_policy_stage("bc", params, n_unlabelled, None, job)
+    stage.run("bc", job)
 
 
 if __name__ == "__main__":

@@ -27,7 +27,9 @@ from dtla.models.mlp import ActionDecoder
 from dtla.stages import outputs as out
 from dtla.stages.decoder import load_lam  # noqa: F401  (re-exported for the policy stages)
 from dtla.training.checkpoints import load_checkpoint, save_checkpoint
+from dtla.training.evaluation import EvaluationPlan, evaluation_plan
 from dtla.training.parallel import map_jobs
+from dtla.training.policies import train_policy_mlp
 
 
 def parse_grid_point(description: str, labelled: bool) -> tuple[Params, int, int | None]:
@@ -39,6 +41,40 @@ def parse_grid_point(description: str, labelled: bool) -> tuple[Params, int, int
     args = parser.parse_args()
     params = load_params()
     return params, args.n_unlabelled, getattr(args, "n_labelled", None)
+
+
+@dataclass(frozen=True)
+class MLPStage:
+    """What a BC / VPT-BC / LA-policy stage needs before its seeds run: its grid point (checked),
+    the training data, the device and the evaluation plan of its budget."""
+
+    params: Params
+    n_unlabelled: int
+    n_labelled: int | None
+    store: TrajectoryStore
+    device: str
+    plan: EvaluationPlan
+
+    @staticmethod
+    def from_command_line(description: str, labelled: bool) -> MLPStage:
+        params, n_unlabelled, n_labelled = parse_grid_point(description, labelled)
+        check_grid(params, n_unlabelled, params.policies.n_unlabelled, n_labelled)
+        return MLPStage(params, n_unlabelled, n_labelled, train_store(), resolve_device(params.device),
+                        evaluation_plan(params, params.policy_mlp.steps_for(n_unlabelled)))
+
+    def train(self, data: SubsetData, targets: torch.Tensor, seed: int,
+              on_checkpoint: Callable[[int, torch.nn.Module], None]) -> torch.nn.Module:
+        """The shared MLP recipe (``policy_mlp``) on the subset's observations -> ``targets``."""
+        return train_policy_mlp(data.observations, targets, self.params.policy_mlp, seed,
+                                self.plan.checkpoint_steps, on_checkpoint, self.device)
+
+    def seed_result(self, seed: int, kind: str, model: torch.nn.Module, data: SubsetData,
+                    evaluations: dict[int | None, dict], extra: dict[str, Any] | None = None) -> SeedResult:
+        return SeedResult(seed, kind, self.params.policy_mlp.model_dump(), cpu_state(model), data.summary(),
+                          evaluations, extra or {})
+
+    def run(self, stage: str, job: Callable[[int], SeedResult]) -> None:
+        run_policy_stage(stage, self.params, self.n_unlabelled, self.n_labelled, job)
 
 
 def check_grid(params: Params, n_unlabelled: int, allowed_n: list[int], n_labelled: int | None = None) -> None:

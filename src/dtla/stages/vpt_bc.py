@@ -10,36 +10,28 @@ from __future__ import annotations
 
 import torch
 
-from dtla.config import resolve_device
 from dtla.stages import run_stage
-from dtla.stages.policy_stage import (SeedResult, check_grid, load_idm, load_subset, parse_grid_point,
-                                      run_policy_stage, train_store, cpu_state)
+from dtla.stages.policy_stage import MLPStage, SeedResult, load_idm, load_subset
 from dtla.training.action_models import predict
-from dtla.training.evaluation import Evaluator, evaluation_plan
-from dtla.training.policies import MLPPolicy, train_policy_mlp
+from dtla.training.evaluation import Evaluator
+from dtla.training.policies import MLPPolicy
 
 
 @run_stage
 def main() -> None:
-    params, n_unlabelled, n_labelled = parse_grid_point(__doc__.splitlines()[0], labelled=True)
-    check_grid(params, n_unlabelled, params.policies.n_unlabelled, n_labelled)
-    config = params.policy_mlp
-    store = train_store()
-    device = resolve_device(params.device)
-    plan = evaluation_plan(params, config.steps_for(n_unlabelled))
+    stage = MLPStage.from_command_line(__doc__.splitlines()[0], labelled=True)
 
     def job(seed: int) -> SeedResult:
-        data = load_subset(store, params, seed, n_unlabelled)
-        idm = load_idm(seed, n_labelled)
+        data = load_subset(stage.store, stage.params, seed, stage.n_unlabelled)
+        idm = load_idm(seed, stage.n_labelled)
         labels = predict(idm, [torch.from_numpy(data.observations), torch.from_numpy(data.next_observations)])
         label_accuracy = float((labels.numpy() == data.store.actions).mean())
-        evaluator = Evaluator(plan, lambda model, env, specs, prompt: MLPPolicy(model))
-        model = train_policy_mlp(data.observations, labels, config, seed, plan.checkpoint_steps, evaluator,
-                                 device)
-        return SeedResult(seed, "vpt_bc", config.model_dump(), cpu_state(model), data.summary(),
-                          {n_labelled: evaluator.summary()}, {"idm_label_accuracy": label_accuracy})
+        evaluator = Evaluator(stage.plan, lambda model, env, specs, prompt: MLPPolicy(model))
+        model = stage.train(data, labels, seed, evaluator)
+        return stage.seed_result(seed, "vpt_bc", model, data, {stage.n_labelled: evaluator.summary()},
+                                 {"idm_label_accuracy": label_accuracy})
 
-    run_policy_stage("vpt_bc", params, n_unlabelled, n_labelled, job)
+    stage.run("vpt_bc", job)
 
 
 if __name__ == "__main__":

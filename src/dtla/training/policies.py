@@ -9,7 +9,7 @@ or MSE on latent actions (LA policy, as LAPO). A callback scores the checkpoints
 
 from __future__ import annotations
 
-from typing import Callable
+from typing import Callable, TypeVar
 
 import numpy as np
 import torch
@@ -21,6 +21,8 @@ from dtla.envs import N_ACTIONS
 from dtla.models.observation import SparseObservations
 from dtla.models.policy import ObservationMLP
 from dtla.training.augmentation import augment
+
+M = TypeVar("M", bound=nn.Module)
 
 
 def adamw(model: nn.Module, learning_rate: float, weight_decay: float) -> torch.optim.AdamW:
@@ -50,14 +52,27 @@ def train_policy_mlp(
     model.to(device)
     targets = targets.to(device)
     optimiser = adamw(model, config.learning_rate, config.weight_decay)
-    pending = list(checkpoint_steps)
-    for step in range(1, checkpoint_steps[-1] + 1):
-        model.train()
+
+    def batch_loss() -> torch.Tensor:
         rows = rng.integers(len(observations), size=config.batch_size)
         batch = augment(observations[rows], np.arange(len(rows)), len(rows), config.augmentation, rng)
         output = model.standardised(SparseObservations.from_numpy(batch).to(device))
         target = targets[torch.from_numpy(rows).to(device)]
-        loss = F.mse_loss(output, target) if regression else F.cross_entropy(output, target)
+        return F.mse_loss(output, target) if regression else F.cross_entropy(output, target)
+
+    return train_with_checkpoints(model, optimiser, batch_loss, checkpoint_steps, on_checkpoint)
+
+
+def train_with_checkpoints(
+    model: M, optimiser: torch.optim.Optimizer, batch_loss: Callable[[], torch.Tensor],
+    checkpoint_steps: list[int], on_checkpoint: Callable[[int, nn.Module], None],
+) -> M:
+    """``checkpoint_steps[-1]`` updates on ``batch_loss()`` (train mode), calling
+    ``on_checkpoint(step, model)`` in eval mode at each checkpoint step."""
+    pending = list(checkpoint_steps)
+    for step in range(1, checkpoint_steps[-1] + 1):
+        model.train()
+        loss = batch_loss()
         optimiser.zero_grad(set_to_none=True)
         loss.backward()
         optimiser.step()

@@ -22,7 +22,7 @@ from dtla.config import PromptDTLAConfig
 from dtla.models.observation import SparseObservations, reference_room
 from dtla.models.transformer import PromptTransformer
 from dtla.training.augmentation import augment
-from dtla.training.policies import adamw
+from dtla.training.policies import adamw, train_with_checkpoints
 
 _PAD_OBSERVATION = reference_room()
 # Tokens per packed training row: about four stitched sequences of ~16 tokens.
@@ -145,9 +145,8 @@ def train_prompt_dtla(
     model.latents.fit(torch.from_numpy(np.concatenate([s.latents for s in data.segments])))
     model.to(device)
     optimiser = adamw(model, config.learning_rate, config.weight_decay)
-    pending = list(checkpoint_steps)
-    for step in range(1, checkpoint_steps[-1] + 1):
-        model.train()
+
+    def batch_loss() -> torch.Tensor:
         tokens = pack(stitched_batch(data, config.batch_size, config.stitched_trajectories, rng),
                       model.config.latent_dim, PACKED_ROW_LENGTH)
         b, t = tokens.is_start.shape
@@ -157,15 +156,9 @@ def train_prompt_dtla(
         predicted = predict(model, tokens, observations)  # (B, T, D)
         standardise = model.latents.standardise
         error = ((standardise(predicted) - standardise(tokens.targets.to(device))) ** 2).mean(dim=-1)  # (B, T)
-        loss = error[tokens.has_target.to(device)].mean()
-        optimiser.zero_grad(set_to_none=True)
-        loss.backward()
-        optimiser.step()
-        if step == pending[0]:
-            pending.pop(0)
-            model.eval()
-            on_checkpoint(step, model)
-    return model.eval()
+        return error[tokens.has_target.to(device)].mean()
+
+    return train_with_checkpoints(model, optimiser, batch_loss, checkpoint_steps, on_checkpoint)
 
 
 class PromptDTLAPolicy:
