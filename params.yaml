@@ -90,7 +90,7 @@ policies:                 # shared by BC, VPT-BC, LA policy and Prompt-DTLA (Tab
   eval_episodes: 50
   final_eval_episodes: 500   # the final checkpoint, per env: the numbers the README quotes
   eval_seed: 0
-  num_workers: 2          # seeds of one grid point train side by side
+  num_workers: 3          # seeds of one grid point train side by side (all 3 at once: README)
   figure_n_unlabelled: 1000   # the Prompt-DTLA of reports/figures/rollout_new.png
 
 policy_mlp:               # BC, VPT-BC and LA policy share this recipe (README, deviations)
@@ -113,7 +113,7 @@ prompt_dtla:              # the causal transformer (paper section 3, Table 2)
   embedding_dim: 128
   feedforward_dim: 128
   dropout: 0.1
-  learning_rate: 1.0e-3   # paper: 3e-4 (README, deviations)
+  learning_rate: 2.0e-3   # paper: 3e-4 (README, deviations)
   weight_decay: 0.0
   batch_size: 128
   train_steps: 6000       # steps = clip(steps_per_trajectory * N, min_train_steps, train_steps); paper: 50k

@@ -197,7 +197,7 @@ class PoliciesConfig(Section):
     # The final checkpoint is also scored on this many episodes per env (unbiased, quoted).
     final_eval_episodes: Annotated[int, Field(ge=2, le=100_000)] = 500
     eval_seed: Seed = 0
-    # Seeds of one grid point train side by side in this many processes (2 cores here).
+    # Seeds of one grid point train side by side in this many processes.
     num_workers: Annotated[int, Field(ge=1, le=64)] = 2
     # The N whose Prompt-DTLA the rollout figure shows (one of n_unlabelled).
     figure_n_unlabelled: Annotated[int, Field(ge=2)] = 1000
