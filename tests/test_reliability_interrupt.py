@@ -56,16 +56,21 @@ def load(path: Path) -> None:
         TrajectoryStore.load(path)
 
 
-@pytest.mark.parametrize("name", ["model.pt", "train.npz"])
-def test_writer_killed_before_its_rename_leaves_no_final_file(tmp_path, name):
-    target = tmp_path / "out" / name
-    writer = subprocess.Popen([sys.executable, "-c", WRITER, str(target)], stdout=subprocess.PIPE, text=True)
+def kill_when_it_says(script: str, path, line: str) -> int:
+    """Run ``script`` on ``path``, SIGKILL it once it prints ``line``; its return code."""
+    writer = subprocess.Popen([sys.executable, "-c", script, str(path)], stdout=subprocess.PIPE, text=True)
     try:
-        assert writer.stdout.readline().strip() == "written"
+        assert writer.stdout.readline().strip() == line
     finally:
         writer.kill()
         writer.wait()
-    assert writer.returncode == -signal.SIGKILL
+    return writer.returncode
+
+
+@pytest.mark.parametrize("name", ["model.pt", "train.npz"])
+def test_writer_killed_before_its_rename_leaves_no_final_file(tmp_path, name):
+    target = tmp_path / "out" / name
+    assert kill_when_it_says(WRITER, target, "written") == -signal.SIGKILL
     assert not target.exists()
     leftovers = [path.name for path in target.parent.iterdir()]
     assert len(leftovers) == 1 and leftovers[0].startswith(f".{name}.") and leftovers[0].endswith(".tmp")
@@ -106,12 +111,7 @@ def old_folder(tmp_path: Path) -> Path:
 
 def test_folder_writer_killed_halfway_leaves_the_old_folder_whole(tmp_path):
     folder = old_folder(tmp_path)
-    writer = subprocess.Popen([sys.executable, "-c", FOLDER_WRITER, str(folder)], stdout=subprocess.PIPE, text=True)
-    try:
-        assert writer.stdout.readline().strip() == "half written"
-    finally:
-        writer.kill()
-        writer.wait()
+    kill_when_it_says(FOLDER_WRITER, folder, "half written")
     assert {path.name: path.read_text() for path in folder.iterdir()} == {
         "train.npz": "old", "prompts.npz": "old", "stale.npz": "old"}
 
