@@ -10,7 +10,8 @@ Run from anywhere; it measures the committed state of a repository (default: thi
 The repository is ``git clone``d into a scratch folder, whose DVC cache and run-cache are
 empty, so ``dvc repro`` runs every stage; the clone imports its own ``src/`` (``PYTHONPATH``).
 While it runs, the process tree under ``dvc`` is sampled every 0.2 s (peak resident memory per
-stage), and DVC's progress lines ("Running stage 'x':", "Updating lock file") time each stage.
+stage), and DVC's progress lines ("Running stage 'x':" to "Updating lock file" or the next stage) time
+each stage.
 A stage's CPU time is the growth of ``dvc``'s reaped-children CPU over the stage (exact: DVC
 waits for each stage's processes); ``mean_busy_cores`` is the whole tree's CPU time over the
 wall-clock. Then small timed loops of the real training functions run on the clone's data.
@@ -96,11 +97,20 @@ def measure_repro(cwd: Path, targets: list[str], env: dict[str, str], log_path: 
 
     sampler = threading.Thread(target=sample, daemon=True)
     sampler.start()
+    def finish(now: float) -> None:
+        stage = current.pop()
+        stage.wall_s = now - stage.started
+        stage.cpu_s = _children_cpu(dvc) - cpu_at_start[0]
+
     with open(log_path, "w") as log:
         for line in process.stdout:
             log.write(line)
             now = time.perf_counter() - started
             if match := STAGE_START.match(line):
+                # DVC writes the lock of a run of matrix stages (lam@0, lam@1, ...) once, after
+                # the last: a stage also ends where the next one starts.
+                if current:
+                    finish(now)
                 stage = StageRecord(name=match.group(1), started=now)
                 record.stages.append(stage)
                 current[:] = [stage]
@@ -108,9 +118,9 @@ def measure_repro(cwd: Path, targets: list[str], env: dict[str, str], log_path: 
             elif line.startswith("> ") and current and not current[0].cmd:
                 current[0].cmd = line[2:].strip()
             elif STAGE_END.match(line) and current:
-                stage = current.pop()
-                stage.wall_s = now - stage.started
-                stage.cpu_s = _children_cpu(dvc) - cpu_at_start[0]
+                finish(now)
+        if current:
+            finish(time.perf_counter() - started)
     # Reaping dvc here gives the CPU time of the whole tree (every process was waited for).
     _, status, usage = os.wait4(process.pid, 0)
     record.wall_s = time.perf_counter() - started

@@ -1,4 +1,5 @@
-"""``scripts/benchmark.py`` times one ``dvc repro`` in a fresh clone (issue 7), here of two tiny stages."""
+"""``scripts/benchmark.py`` times one ``dvc repro`` in a fresh clone (issue 7), here of a few tiny stages
+(matrix stages among them, whose lock DVC writes once, after the last)."""
 
 from __future__ import annotations
 
@@ -16,17 +17,19 @@ pytestmark = pytest.mark.slow
 def test_benchmark_times_a_repro_in_a_fresh_clone(tmp_path):
     repo = make_dvc_repo(tmp_path / "repo", PIPELINE_PARAMS)
     output = run([sys.executable, str(REPO_ROOT / "scripts" / "benchmark.py"), "--repo", str(repo),
-                  "--stages", "tasks_figure"], tmp_path).stdout
+                  "--stages", "tasks_figure", "decoder"], tmp_path).stdout
     assert "mean busy cores" in output
     assert not (repo / "data").exists()  # the clone ran, not the repository
 
     summary = json.loads((repo / "reports" / "metrics" / "benchmark.json").read_text())
     stages = summary["repro"]["stages"]
-    assert [stage["name"] for stage in stages] == ["validate_params", "tasks_figure"]  # DVC's order
+    names = [stage["name"] for stage in stages]
+    assert names[:2] == ["validate_params", "tasks_figure"]  # DVC's order
+    assert {"expert", "dataset", "lam@0", "decoder@0-2", "decoder@0-4"} <= set(names)
     assert stages[1]["cmd"] == "python -m dtla.stages.tasks_figure"
     total = summary["dvc_repro_wall_s"]
     assert 0 < sum(stage["wall_s"] for stage in stages) <= total
-    assert all(stage["cpu_s"] > 0 for stage in stages)
+    assert all(stage["wall_s"] > 0 and stage["cpu_s"] > 0 for stage in stages), stages
     assert stages[1]["peak_rss_mib"] > 50  # python, numpy and matplotlib
     assert 0 < summary["mean_busy_cores"] <= summary["machine"]["cpu_cores"]
     assert summary["throughput"]["env_steps_per_s"] > 100
