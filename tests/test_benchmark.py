@@ -24,13 +24,15 @@ def test_benchmark_times_a_repro_in_a_fresh_clone(tmp_path):
     summary = json.loads((repo / "reports" / "metrics" / "benchmark.json").read_text())
     stages = summary["repro"]["stages"]
     names = [stage["name"] for stage in stages]
-    assert names[:2] == ["validate_params", "tasks_figure"]  # DVC's order
-    assert {"expert", "dataset", "lam@0", "decoder@0-2", "decoder@0-4"} <= set(names)
-    assert stages[1]["cmd"] == "python -m dtla.stages.tasks_figure"
+    assert names[0] == "validate_params"  # DVC's order: every stage depends on it
+    assert set(names) == {"validate_params", "tasks_figure", "expert", "dataset", "lam@0", "decoder@0-2",
+                          "decoder@0-4"}
+    figure = stages[names.index("tasks_figure")]
+    assert figure["cmd"] == "python -m dtla.stages.tasks_figure"
     total = summary["dvc_repro_wall_s"]
     assert 0 < sum(stage["wall_s"] for stage in stages) <= total
     assert all(stage["wall_s"] > 0 and stage["cpu_s"] > 0 for stage in stages), stages
-    assert stages[1]["peak_rss_mib"] > 50  # python, numpy and matplotlib
+    assert figure["peak_rss_mib"] > 50  # python, numpy and matplotlib
     assert 0 < summary["mean_busy_cores"] <= summary["machine"]["cpu_cores"]
     assert summary["throughput"]["env_steps_per_s"] > 100
 
