@@ -114,12 +114,13 @@ prompt_dtla:              # the causal transformer (paper section 3, Table 2)
   embedding_dim: 128
   feedforward_dim: 128
   dropout: 0.1
-  learning_rate: 3.0e-4   # Table 2 (params.yaml: 1e-3 with augmentation, README deviations)
+  learning_rate: 3.0e-4   # Table 2 (params.yaml: 2e-3 with augmentation, README deviations)
   weight_decay: 0.0
   batch_size: 128
   train_steps: 50000      # paper A.2: 50k transformer updates for every N
   min_train_steps: 50000
   steps_per_trajectory: 1000.0   # large: every N reaches train_steps
+  stitch_across_tasks: false  # the paper stitches trajectories of one task
   augmentation:           # off: the paper trains without it
     colour_permutation: false
     rotation: false

@@ -119,6 +119,7 @@ prompt_dtla:              # the causal transformer (paper section 3, Table 2)
   train_steps: 6000       # steps = clip(steps_per_trajectory * N, min_train_steps, train_steps); paper: 50k
   min_train_steps: 1500
   steps_per_trajectory: 6.0
+  stitch_across_tasks: true   # K trajectories of one target door, recoloured into one room (README)
   augmentation:
     colour_permutation: true
     rotation: false

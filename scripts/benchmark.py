@@ -8,7 +8,9 @@ Run from anywhere; it measures the committed state of a repository (default: thi
     python scripts/benchmark.py --stages lam@0           # dvc repro of these targets (and their upstream)
 
 The repository is ``git clone``d into a scratch folder, whose DVC cache and run-cache are
-empty, so ``dvc repro`` runs every stage; the clone imports its own ``src/`` (``PYTHONPATH``).
+empty, and ``dvc repro --force`` runs every stage (``--force`` for the ``cache: false`` outputs
+committed to git, which a fresh clone already holds); the clone imports its own ``src/``
+(``PYTHONPATH``).
 While it runs, the process tree under ``dvc`` is sampled every 0.2 s (peak resident memory per
 stage), and DVC's progress lines ("Running stage 'x':" to "Updating lock file" or the next stage) time
 each stage.
@@ -76,7 +78,7 @@ def measure_repro(cwd: Path, targets: list[str], env: dict[str, str], log_path: 
     """Run ``dvc repro [targets]`` in ``cwd``; time, sample and attribute resources to stages."""
     record = ReproRecord()
     started = time.perf_counter()
-    process = subprocess.Popen(["dvc", "repro", *targets], cwd=cwd, env=env, text=True,
+    process = subprocess.Popen(["dvc", "repro", "--force", *targets], cwd=cwd, env=env, text=True,
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     dvc = psutil.Process(process.pid)
     current: list[StageRecord] = []  # the running stage, if any (shared with the sampler)

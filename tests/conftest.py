@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import os
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -63,8 +64,6 @@ def run(cmd: list[str], cwd: Path, check: bool = True, env: dict[str, str] | Non
 
 def downstream(names: set[str], repo: Path, target: str | None = None) -> set[str]:
     """``names`` and every stage that depends on one of them, from ``dvc dag`` (of ``target``)."""
-    import re
-
     dag = ["dvc", "dag", "--dot"] + ([target] if target else [])
     edges = re.findall(r'"([^"]+)" -> "([^"]+)"', run(dag, repo).stdout)
     reached, frontier = set(names), list(names)

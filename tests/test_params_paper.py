@@ -41,6 +41,7 @@ PAPER_VALUES: dict[str, Any] = {
     "policy_mlp.augmentation.rotation": False,
     "prompt_dtla.augmentation.colour_permutation": False,
     "prompt_dtla.augmentation.rotation": False,
+    "prompt_dtla.stitch_across_tasks": False,  # Algorithm 1: trajectories of one task
     "prompt_dtla.learning_rate": 3.0e-4,  # Table 2
     "prompt_dtla.n_heads": 4,  # Table 2 says 3, which does not divide the width 128
     "prompt_dtla.embedding_dim": 128,

@@ -10,7 +10,7 @@ import torch
 import dtla  # noqa: F401  (registers the environments)
 from dtla.config import AugmentationConfig, PolicyMLPConfig
 from dtla.data.subsets import policy_subset
-from dtla.envs import all_tasks, split_tasks
+from dtla.envs import Task, all_tasks, split_tasks
 from dtla.envs.batched import BatchedGoToDoor
 from dtla.models.observation import SparseObservations, one_hot_planes, GridEmbedding, reference_room
 from dtla.models.transformer import PromptTransformer, TransformerConfig
@@ -154,10 +154,45 @@ def test_the_key_value_cache_predicts_what_the_whole_sequence_does():
 def test_training_sequences_stitch_trajectories_of_one_task():
     segments = [segment(2, float(task)) for task in range(4) for _ in range(3)]  # 4 tasks x 3
     groups = [np.arange(3 * task, 3 * task + 3) for task in range(4)]
-    batch = stitched_batch(LabelledTrajectories(segments, groups), 64, 2, np.random.default_rng(0))
+    batch = stitched_batch(segments, groups, 64, 2, np.random.default_rng(0))
     for first, second in batch:
         assert first.latents[0, 0] == second.latents[0, 0]  # the same task
         assert first is not second  # two different trajectories
+
+
+DOOR_AND_BALL = [(4, 0), (8, 4), (4, 8), (0, 4), (4, 4)]  # top, right, bottom, left doors; the ball
+
+
+def room_segment(task: Task, seed: int, latent: float) -> Segment:
+    """Three observations of one room from different starts, with two latents."""
+    obs = BatchedGoToDoor("random").reset([task] * 3, [seed, seed + 1, seed + 2])
+    return Segment(obs, np.full((2, 4), latent, dtype=np.float32))
+
+
+def test_stitching_across_tasks_makes_one_task_of_two_with_the_same_target_door():
+    red_top = Task(("red", "green", "blue", "yellow"), 0)
+    purple_top = Task(("purple", "orange", "red", "green"), 0)
+    blue_right = Task(("yellow", "blue", "green", "red"), 1)
+    segments = [room_segment(task, 10 * i, float(i)) for i, task in enumerate((red_top, purple_top, blue_right))]
+    data = LabelledTrajectories(segments, [np.array([0]), np.array([1]), np.array([2])])
+    # Grouped by the door the ball names, read from the observations: top (0, 1) and right (2).
+    assert [g.tolist() for g in data.target_door_groups()] == [[0, 1], [2]]
+    batch = stitched_batch(segments, data.target_door_groups(), 32, 2, np.random.default_rng(0), across_tasks=True)
+    for prompt, current in batch:
+        assert prompt.latents[0, 0] != current.latents[0, 0]  # two trajectories of different tasks ...
+        room = current.observations[0, :, :, 1]
+        for obs in prompt.observations:  # ... the first recoloured into the second's room
+            assert [obs[x, y, 1] for x, y in DOOR_AND_BALL] == [room[x, y] for x, y in DOOR_AND_BALL]
+        original = segments[int(prompt.latents[0, 0])]
+        assert (prompt.observations[..., [0, 2]] == original.observations[..., [0, 2]]).all()  # tiles, states
+        others = np.ones((9, 9), dtype=bool)
+        others[tuple(np.array(DOOR_AND_BALL).T)] = False
+        assert (prompt.observations[:, others, 1] == original.observations[:, others, 1]).all()  # walls, agent
+        assert (prompt.latents == original.latents).all()  # latents: colours never change in a transition
+    # Red top (red, green, blue, yellow) into purple top's room (purple, orange, red, green), by hand:
+    red_into_purple = [seq[0] for seq in batch if seq[0].latents[0, 0] == 0.0][0]
+    assert [red_into_purple.observations[0][x, y, 1] for x, y in DOOR_AND_BALL] == [3, 6, 0, 1, 3]
+    # (purple 3, orange 6, red 0, green 1; the ball purple like its top door)
 
 
 # --- fitting and acting ------------------------------------------------------------------------
@@ -180,7 +215,8 @@ def test_checkpoints_are_spread_evenly_and_end_at_the_last_step():
 
 
 def test_threads_go_to_the_last_round_and_results_keep_job_order():
-    assert threads_per_job(3, 2) == [1, 1, 2] and threads_per_job(4, 2) == [1, 1, 1, 1]
+    assert threads_per_job(3, 2, cores=2) == [1, 1, 2] and threads_per_job(4, 2, cores=2) == [1, 1, 1, 1]
+    assert threads_per_job(1, 3, cores=2) == [2] and threads_per_job(2, 4, cores=8) == [2, 2]
     assert map_jobs(lambda x: x * x, [3, 1, 2], workers=2) == [9, 1, 4]
 
 

@@ -259,6 +259,9 @@ class PromptDTLAConfig(TrainingBudget):
     weight_decay: Annotated[float, Field(ge=0.0, le=10.0)] = 0.0
     batch_size: Annotated[int, Field(ge=1, le=8192)] = 128
     augmentation: AugmentationConfig = AugmentationConfig()
+    # Stitch trajectories of any tasks with the same target door, recoloured into one room
+    # (the colour symmetry: README, deviations); false: only trajectories of one task.
+    stitch_across_tasks: bool = True
     # The paper's recipe, the row beside ours: Table 2's learning rate, no augmentation, at these N.
     paper_recipe_n_unlabelled: list[Annotated[int, Field(ge=2)]] = [1000]
     paper_recipe_learning_rate: LearningRate = 3.0e-4

@@ -234,6 +234,10 @@ def table2_rows(params: Params) -> list[tuple[str, str, Any, Any, str, str]]:
          "CPU budget; small subsets are memorised within ~1.5k updates"),
         ("Transformer", "augmentation", "none", _augmentations(tr.augmentation), "`prompt_dtla.augmentation`",
          augmentation + "; `prompt_dtla_paper` is the paper's recipe without them"),
+        ("Transformer", "stitched trajectories from", "one task", "tasks with the same target door, recoloured into one room"
+         if tr.stitch_across_tasks else "one task", "`prompt_dtla.stitch_across_tasks`",
+         "GoToDoor's colour symmetry makes them trajectories of one task, a deviation (README); "
+         "`prompt_dtla_paper` stitches within tasks"),
         ("Policy MLP (A.2)", "num gradient updates", 25_000,
          f"{mlp.min_train_steps} to {mlp.train_steps}: clip({mlp.steps_per_trajectory:g} N, {mlp.min_train_steps}, "
          f"{mlp.train_steps})", "`policy_mlp.*train_steps`", "CPU budget; small subsets are memorised early"),
@@ -408,7 +412,7 @@ def render_table5(rows: list[dict[str, Any]], params: Params) -> str:
         "",
         _returns_note(params) + f" VPT-BC and the LA policy are Tables 3-4's rows at L = {n_labelled}; Prompt-DTLA "
         "uses the action decoder of the same L. *Prompt-DTLA, paper's recipe* is trained as the paper describes, "
-        "without our augmentations (the paper's column shows its Prompt-DTLA).",
+        "without our augmentations and stitching within tasks only (the paper's column shows its Prompt-DTLA).",
         "",
         "| unlabelled trajectories (N) | method | GoToDoorRandom best (ours) | final (ours) | best (paper) "
         "| GoToDoorNew best (ours) | final (ours) | best (paper) |",

@@ -8,8 +8,8 @@ the decoder of ``decoder@<seed>-<L>`` (L = ``policies.table5_n_labelled``) maps 
 predicted latent to an action. The final checkpoint is also scored with a same-room
 wrong-target prompt (stage ``control_prompts``) and with no prompt.
 
-``--recipe paper`` is the paper's recipe, the row beside ours: Table 2's learning rate and
-no augmentation; everything else as ours.
+``--recipe paper`` is the paper's recipe, the row beside ours: Table 2's learning rate, no
+augmentation, trajectories stitched within tasks only; everything else as ours.
 """
 
 from __future__ import annotations
@@ -75,7 +75,8 @@ def main() -> None:
     config = params.prompt_dtla
     if args.recipe == "paper":
         config = config.model_copy(update={"learning_rate": config.paper_recipe_learning_rate,
-                                           "augmentation": AugmentationConfig(colour_permutation=False, rotation=False)})
+                                           "augmentation": AugmentationConfig(colour_permutation=False, rotation=False),
+                                           "stitch_across_tasks": False})
     n_labelled, latent_kind = params.policies.table5_n_labelled, params.decoder.latent
     store = train_store()
     device = resolve_device(params.device)

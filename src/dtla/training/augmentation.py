@@ -9,6 +9,10 @@
 
 One draw per *sample*, applied to all of its observations: a stitched Prompt-DTLA sequence
 stays two trajectories of one (new) task.
+
+The colour symmetry also makes one task of two: a trajectory recoloured door by door into
+another room with the same target door (:func:`recolour_room`) is an expert trajectory of that
+room's task (README, Prompt-DTLA: stitching across tasks).
 """
 
 from __future__ import annotations
@@ -18,11 +22,12 @@ from minigrid.core.constants import OBJECT_TO_IDX
 
 from dtla.config import AugmentationConfig
 from dtla.envs.colours import constants
-from dtla.envs.gotodoor import AGENT_TILE
-from dtla.envs.tasks import TRAINING_COLOURS
+from dtla.envs.gotodoor import AGENT_TILE, CENTRE
+from dtla.envs.tasks import DOOR_POSITIONS, TRAINING_COLOURS
 
 TRAINING_COLOUR_IDS = np.array([constants.COLOR_TO_IDX[c] for c in TRAINING_COLOURS])
-_COLOURED_TILES = np.array([OBJECT_TO_IDX["door"], OBJECT_TO_IDX["ball"]])
+_BALL_TILE = OBJECT_TO_IDX["ball"]
+_COLOURED_TILES = np.array([OBJECT_TO_IDX["door"], _BALL_TILE])
 _N_COLOURS = 8
 
 
@@ -41,6 +46,29 @@ def permute_colours(observations: np.ndarray, tables: np.ndarray) -> np.ndarray:
     coloured = np.isin(tile, _COLOURED_TILES)
     recoloured = np.take_along_axis(tables, colour.reshape(len(colour), -1).astype(np.int64), axis=1)
     out[..., 1] = np.where(coloured, recoloured.reshape(colour.shape), colour)
+    return out
+
+
+def door_colours(observation: np.ndarray) -> np.ndarray:
+    """The colour ids of the four doors (top, right, bottom, left) of a (9, 9, 3) observation."""
+    return np.array([observation[x, y, 1] for x, y in DOOR_POSITIONS])
+
+
+def target_door(observation: np.ndarray) -> int:
+    """The door whose colour the ball has: the task's target, read from the observation."""
+    matches = np.flatnonzero(door_colours(observation) == observation[CENTRE][1])
+    if len(matches) != 1:
+        raise ValueError(f"an observation's ball matches {len(matches)} doors, not one")
+    return int(matches[0])
+
+
+def recolour_room(observations: np.ndarray, doors_to: np.ndarray) -> np.ndarray:
+    """(T, 9, 9, 3) observations of one room, its doors recoloured to ``doors_to`` (top, right,
+    bottom, left) and the ball to its target door's new colour: the same trajectory in that room."""
+    out = observations.copy()
+    x, y = np.array(DOOR_POSITIONS).T
+    out[:, x, y, 1] = doors_to
+    out[..., 1][out[..., 0] == _BALL_TILE] = doors_to[target_door(observations[0])]
     return out
 
 

@@ -1,8 +1,8 @@
 """Run the seeds of one grid point side by side (issue: use both cores).
 
 On these small models two one-thread processes beat one two-thread process by 1.4-1.7x, so
-each job gets its own process and one thread; a last round with fewer jobs than workers (the
-third seed on two cores) gives its jobs the spare threads. Processes are forked, so a worker
+each job gets its own process and one thread; fewer jobs than workers (one seed alone, or
+the third seed on two cores) share out the spare threads, up to the machine's cores. Processes are forked, so a worker
 starts in milliseconds and shares the parent's loaded data; the parent runs no torch op
 before forking. Each job seeds itself, so results do not depend on scheduling.
 """
@@ -10,19 +10,22 @@ before forking. Each job seeds itself, so results do not depend on scheduling.
 from __future__ import annotations
 
 import multiprocessing
+import os
 from typing import Any, Callable, Sequence
 
 import torch
 
 
-def threads_per_job(n_jobs: int, workers: int) -> list[int]:
-    """Torch threads for each job, in submission order."""
-    workers = max(1, min(workers, n_jobs))
-    last_round = n_jobs % workers
-    threads = [1] * n_jobs
-    if last_round:
-        for i in range(n_jobs - last_round, n_jobs):
-            threads[i] = workers // last_round
+def threads_per_job(n_jobs: int, workers: int, cores: int | None = None) -> list[int]:
+    """Torch threads for each job, in submission order: the ``workers`` threads shared by the
+    jobs running at once (fewer jobs than workers, or a last short round, get the spare ones),
+    never more than the machine's ``cores``."""
+    cores = cores or os.cpu_count() or 1
+    processes = max(1, min(workers, n_jobs))
+    threads = [max(1, min(workers // processes, cores))] * n_jobs
+    last_round = n_jobs % processes
+    for i in range(n_jobs - last_round, n_jobs):
+        threads[i] = max(1, min(workers // last_round, cores))
     return threads
 
 

@@ -21,7 +21,7 @@ from torch import nn
 from dtla.config import PromptDTLAConfig
 from dtla.models.observation import SparseObservations, reference_room
 from dtla.models.transformer import PromptTransformer
-from dtla.training.augmentation import augment
+from dtla.training.augmentation import augment, door_colours, recolour_room, target_door
 from dtla.training.policies import adamw, train_with_checkpoints
 
 _PAD_OBSERVATION = reference_room()
@@ -105,13 +105,20 @@ def pack(sequences: Sequence[Sequence[Segment]], latent_dim: int, row_length: in
                   torch.from_numpy(sequence_ids) if row_length is not None else None, ends)
 
 
+def model_inputs(tokens: Tokens, device: torch.device | str, observations: np.ndarray | None = None) -> tuple:
+    """The transformer's inputs for ``tokens`` on ``device``: observations (``observations``
+    replaces ``tokens.observations``, e.g. augmented), previous latents, start flags, timesteps
+    and trajectory indices."""
+    obs = tokens.observations if observations is None else observations
+    return (SparseObservations.from_numpy(obs).to(device),
+            *(x.to(device) for x in (tokens.previous_latents, tokens.is_start, tokens.timesteps, tokens.trajectory)))
+
+
 def predict(model: PromptTransformer, tokens: Tokens, observations: np.ndarray | None = None) -> torch.Tensor:
     """(B, T, D) predicted latents; ``observations`` replaces ``tokens.observations`` (augmented)."""
-    obs = tokens.observations if observations is None else observations
     device = model.start.device
     ids = tokens.sequence_ids.to(device) if tokens.sequence_ids is not None else None
-    return model(SparseObservations.from_numpy(obs).to(device), tokens.previous_latents.to(device),
-                 tokens.is_start.to(device), tokens.timesteps.to(device), tokens.trajectory.to(device), ids)
+    return model(*model_inputs(tokens, device, observations), ids)
 
 
 @dataclass
@@ -121,12 +128,36 @@ class LabelledTrajectories:
     segments: list[Segment]
     task_groups: list[np.ndarray]  # trajectory indices of each task (>= K each)
 
+    def target_door_groups(self) -> list[np.ndarray]:
+        """Trajectory indices by target door (read from each first observation), any task."""
+        doors = np.array([target_door(s.observations[0]) for s in self.segments])
+        return [np.flatnonzero(doors == door) for door in range(4) if (doors == door).any()]
 
-def stitched_batch(data: LabelledTrajectories, batch_size: int, k: int, rng: np.random.Generator) -> list[list[Segment]]:
-    """``batch_size`` sequences, each K distinct trajectories of one random task (Algorithm 1, 16-19)."""
-    groups = [g for g in data.task_groups if len(g) >= k]
+
+def stitched_batch(
+    segments: Sequence[Segment], groups: Sequence[np.ndarray], batch_size: int, k: int, rng: np.random.Generator,
+    across_tasks: bool = False,
+) -> list[list[Segment]]:
+    """``batch_size`` sequences of K distinct trajectories of one random group (Algorithm 1, 16-19).
+
+    ``groups`` are tasks; or, ``across_tasks``, trajectories of any task with the same target
+    door, the first K - 1 recoloured into the last one's room, which makes them K trajectories
+    of the last one's task (the colour symmetry; README, Prompt-DTLA).
+    """
+    groups = [g for g in groups if len(g) >= k]
     tasks = rng.integers(len(groups), size=batch_size)
-    return [[data.segments[i] for i in rng.choice(groups[task], size=k, replace=False)] for task in tasks]
+    batch = [[segments[i] for i in rng.choice(groups[task], size=k, replace=False)] for task in tasks]
+    if across_tasks:
+        batch = [[_into_room(s, seq[-1]) for s in seq[:-1]] + [seq[-1]] for seq in batch]
+    return batch
+
+
+def _into_room(segment: Segment, of: Segment) -> Segment:
+    """``segment`` recoloured into the room of ``of`` (whose target door must be the same)."""
+    doors_to = door_colours(of.observations[0])
+    if (door_colours(segment.observations[0]) == doors_to).all():
+        return segment
+    return Segment(recolour_room(segment.observations, doors_to), segment.latents)
 
 
 def train_prompt_dtla(
@@ -139,16 +170,19 @@ def train_prompt_dtla(
     device: str = "cpu",
 ) -> PromptTransformer:
     """MSE between predicted and LAM latents (standardised) at every token that has one
-    (Algorithm 1, line 21)."""
+    (Algorithm 1, line 21); sequences stitched within tasks, or across tasks with the same
+    target door (``config.stitch_across_tasks``)."""
     torch.manual_seed(seed)
     rng = np.random.default_rng([seed, 2])
     model.latents.fit(torch.from_numpy(np.concatenate([s.latents for s in data.segments])))
     model.to(device)
     optimiser = adamw(model, config.learning_rate, config.weight_decay)
+    groups = data.target_door_groups() if config.stitch_across_tasks else data.task_groups
 
     def batch_loss() -> torch.Tensor:
-        tokens = pack(stitched_batch(data, config.batch_size, config.stitched_trajectories, rng),
-                      model.config.latent_dim, PACKED_ROW_LENGTH)
+        sequences = stitched_batch(data.segments, groups, config.batch_size, config.stitched_trajectories, rng,
+                                   config.stitch_across_tasks)
+        tokens = pack(sequences, model.config.latent_dim, PACKED_ROW_LENGTH)
         b, t = tokens.is_start.shape
         sample_of_row = np.repeat(np.arange(b), t)
         observations = augment(tokens.observations.reshape(b * t, 9, 9, 3), sample_of_row, b,
@@ -185,9 +219,7 @@ class PromptDTLAPolicy:
             tokens = pack([[prompts[i]] for i in prompted], self.latent_dim)
             lengths = torch.tensor([len(prompts[i].observations) for i in prompted], device=self.device)
             self.model.prefill(self.cache, torch.tensor(prompted, device=self.device), lengths,
-                               SparseObservations.from_numpy(tokens.observations).to(self.device),
-                               *(x.to(self.device) for x in (tokens.previous_latents, tokens.is_start,
-                                                             tokens.timesteps, tokens.trajectory)))
+                               *model_inputs(tokens, self.device))
         # The episode's own trajectory follows its prompt: trajectory index 1, or 0 without one.
         self.trajectory = torch.tensor([[int(p is not None)] for p in prompts], device=self.device)
         self.previous = torch.zeros(len(prompts), 1, self.latent_dim, device=self.device)
