@@ -116,7 +116,7 @@ prompt_dtla:              # the causal transformer (paper section 3, Table 2)
   learning_rate: 2.0e-3   # paper: 3e-4 (README, deviations)
   weight_decay: 0.0
   batch_size: 128
-  train_steps: 6000       # steps = clip(steps_per_trajectory * N, min_train_steps, train_steps); paper: 50k
+  train_steps: 4500       # steps = clip(steps_per_trajectory * N, min_train_steps, train_steps); paper: 50k
   min_train_steps: 1500
   steps_per_trajectory: 6.0
   stitch_across_tasks: true   # K trajectories of one target door, recoloured into one room (README)
