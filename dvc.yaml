@@ -68,10 +68,24 @@ stages:
       - reports/metrics/dataset.json:
           cache: false
 
+  minari_export:
+    # The dataset as Minari datasets (minari.load_dataset with MINARI_DATASETS_PATH=data/minari).
+    cmd: python -m dtla.stages.minari_export
+    deps:
+      - data/params_valid.txt
+      - data/dataset
+      - src/dtla/envs
+      - src/dtla/data
+      - src/dtla/stages/outputs.py
+      - src/dtla/stages/minari_export.py
+    params:
+      - env.max_steps
+    outs:
+      - data/minari
+
   lam:
-    matrix:
-      seed: ${seeds}
-    cmd: python -m dtla.stages.lam --seed ${item.seed}
+    # Every seed's LAM, side by side (lam.num_workers processes).
+    cmd: python -m dtla.stages.lam
     deps:
       - data/params_valid.txt
       - data/dataset
@@ -83,30 +97,32 @@ stages:
       - src/dtla/models/quantiser.py
       - src/dtla/training/lam.py
       - src/dtla/training/checkpoints.py
+      - src/dtla/training/parallel.py
       - src/dtla/stages/outputs.py
       - src/dtla/stages/lam.py
     params:
+      - seeds
       - device
       - lam
     outs:
-      - data/lam/seed_${item.seed}
-    metrics:
-      - reports/metrics/lam/seed_${item.seed}.json:
+      - data/lam
+      - reports/metrics/lam:
           cache: false
     plots:
-      - reports/lam/seed_${item.seed}/plots/metrics:
+      - reports/lam:
           cache: false
           x: step
 
+  # Table 1: one stage per labelled size n, every seed inside (labelled.num_workers at a time).
+  # A stage tracks its own n (in its cmd), not the list: a new n adds stages, reruns none.
   decoder:
     matrix:
-      seed: ${seeds}
       n: ${labelled.n_trajectories}
-    cmd: python -m dtla.stages.decoder --seed ${item.seed} --n-labelled ${item.n}
+    cmd: python -m dtla.stages.decoder --n-labelled ${item.n}
     deps:
       - data/params_valid.txt
       - data/dataset
-      - data/lam/seed_${item.seed}
+      - data/lam
       - src/dtla/models/encoder.py
       - src/dtla/models/inverse_dynamics.py
       - src/dtla/models/lam.py
@@ -116,24 +132,29 @@ stages:
       - src/dtla/training/action_models.py
       - src/dtla/training/checkpoints.py
       - src/dtla/training/lam.py
+      - src/dtla/training/parallel.py
       - src/dtla/stages/outputs.py
       - src/dtla/stages/action_stage.py
       - src/dtla/stages/decoder.py
     params:
+      - seeds
       - device
-      - labelled
+      - labelled.validation_fraction
+      - labelled.max_steps
+      - labelled.eval_every
+      - labelled.patience
+      - labelled.batch_size
+      - labelled.num_workers
       - decoder
     outs:
-      - data/decoder/seed_${item.seed}_n${item.n}
-    metrics:
-      - reports/metrics/table1/decoder_seed${item.seed}_n${item.n}.json:
+      - data/decoder/n${item.n}
+      - reports/metrics/table1/decoder_n${item.n}:
           cache: false
 
   idm:
     matrix:
-      seed: ${seeds}
       n: ${labelled.n_trajectories}
-    cmd: python -m dtla.stages.idm --seed ${item.seed} --n-labelled ${item.n}
+    cmd: python -m dtla.stages.idm --n-labelled ${item.n}
     deps:
       - data/params_valid.txt
       - data/dataset
@@ -143,17 +164,23 @@ stages:
       - src/dtla/models/observation.py
       - src/dtla/training/action_models.py
       - src/dtla/training/checkpoints.py
+      - src/dtla/training/parallel.py
       - src/dtla/stages/outputs.py
       - src/dtla/stages/action_stage.py
       - src/dtla/stages/idm.py
     params:
+      - seeds
       - device
-      - labelled
+      - labelled.validation_fraction
+      - labelled.max_steps
+      - labelled.eval_every
+      - labelled.patience
+      - labelled.batch_size
+      - labelled.num_workers
       - idm
     outs:
-      - data/idm/seed_${item.seed}_n${item.n}
-    metrics:
-      - reports/metrics/table1/idm_seed${item.seed}_n${item.n}.json:
+      - data/idm/n${item.n}
+      - reports/metrics/table1/idm_n${item.n}:
           cache: false
 
   # --- the policy half (Tables 3-5, Figure 2): one stage per grid point, every seed inside ---
@@ -227,7 +254,7 @@ stages:
     deps:
       - data/params_valid.txt
       - data/dataset
-      - data/idm
+      - data/idm/n${item.l}
       - src/dtla/envs
       - src/dtla/data
       - src/dtla/models
@@ -262,6 +289,7 @@ stages:
           cache: false
 
   la_policy:
+    # Trains the latent policy; la_policy_eval@<L>-<N> scores it with the decoder of each L.
     matrix:
       n: ${policies.n_unlabelled}
     cmd: python -m dtla.stages.la_policy --n-unlabelled ${item.n}
@@ -269,18 +297,16 @@ stages:
       - data/params_valid.txt
       - data/dataset
       - data/lam
-      - data/decoder
       - src/dtla/envs
       - src/dtla/data
       - src/dtla/models
       - src/dtla/training/action_models.py
       - src/dtla/training/augmentation.py
-      - src/dtla/training/evaluation.py
       - src/dtla/training/checkpoints.py
+      - src/dtla/training/evaluation.py
       - src/dtla/training/lam.py
       - src/dtla/training/parallel.py
       - src/dtla/training/policies.py
-      - src/dtla/training/rollout.py
       - src/dtla/stages/outputs.py
       - src/dtla/stages/decoder.py
       - src/dtla/stages/policy_stage.py
@@ -288,10 +314,40 @@ stages:
     params:
       - seeds
       - device
+      - decoder.latent
+      - policies.min_trajectories_per_task
+      - policies.eval_checkpoints
+      - policies.num_workers
+      - policy_mlp
+    outs:
+      - data/policies/la_policy_n${item.n}
+
+  la_policy_eval:
+    matrix:
+      l: ${policies.n_labelled}
+      n: ${policies.n_unlabelled}
+    cmd: python -m dtla.stages.la_policy_eval --n-labelled ${item.l} --n-unlabelled ${item.n}
+    deps:
+      - data/params_valid.txt
+      - data/dataset
+      - data/policies/la_policy_n${item.n}
+      - data/decoder/n${item.l}
+      - src/dtla/envs
+      - src/dtla/data
+      - src/dtla/models
+      - src/dtla/training/checkpoints.py
+      - src/dtla/training/evaluation.py
+      - src/dtla/training/parallel.py
+      - src/dtla/training/policies.py
+      - src/dtla/training/rollout.py
+      - src/dtla/stages/outputs.py
+      - src/dtla/stages/policy_stage.py
+      - src/dtla/stages/la_policy_eval.py
+    params:
+      - seeds
+      - device
       - env
       - dataset.new_tasks
-      - decoder.latent
-      - policies.n_labelled
       - policies.min_trajectories_per_task
       - policies.eval_checkpoints
       - policies.eval_episodes
@@ -300,9 +356,9 @@ stages:
       - policies.num_workers
       - policy_mlp
     outs:
-      - data/policies/la_policy_n${item.n}
+      - data/policies/la_policy_l${item.l}_n${item.n}
     metrics:
-      - reports/metrics/policies/la_policy_n${item.n}.json:
+      - reports/metrics/policies/la_policy_l${item.l}_n${item.n}.json:
           cache: false
 
   prompt_dtla:
@@ -313,7 +369,7 @@ stages:
       - data/params_valid.txt
       - data/dataset
       - data/lam
-      - data/decoder
+      - data/decoder/n${policies.table5_n_labelled}
       - data/control_prompts
       - src/dtla/envs
       - src/dtla/data
@@ -371,7 +427,7 @@ stages:
       - data/params_valid.txt
       - data/dataset
       - data/lam
-      - data/decoder
+      - data/decoder/n${policies.table5_n_labelled}
       - data/policies/prompt_dtla_n${policies.figure_n_unlabelled}
       - src/dtla/envs
       - src/dtla/data
@@ -381,6 +437,7 @@ stages:
       - src/dtla/stages/decoder.py
       - src/dtla/stages/policy_stage.py
       - src/dtla/stages/prompt_dtla.py
+      - src/dtla/api.py
       - src/dtla/stages/rollout_figure.py
     params:
       - env

@@ -56,7 +56,7 @@ lam:                      # latent action model (paper section 3, Table 2; READM
   batch_size: 128
   max_grad_norm: 2.0      # LAPO
   log_every: 20
-  num_threads: 1
+  num_workers: 1           # one process (one GPU)
 
 labelled:                 # Table 1's labelled subsets and the rule decoder and IDM share
   n_trajectories: [10, 15, 20, 50, 75]
@@ -65,7 +65,7 @@ labelled:                 # Table 1's labelled subsets and the rule decoder and 
   eval_every: 50
   patience: 200          # = max_steps / eval_every: all 10k updates run, the best checkpoint is kept
   batch_size: 128
-  num_threads: 1
+  num_workers: 1           # one process (one GPU)
 
 decoder:                  # action decoder p(a | z) (Table 2)
   hidden_sizes: [128, 128]
@@ -121,6 +121,7 @@ prompt_dtla:              # the causal transformer (paper section 3, Table 2)
   min_train_steps: 50000
   steps_per_trajectory: 1000.0   # large: every N reaches train_steps
   stitch_across_tasks: false  # the paper stitches trajectories of one task
+  bf16_autocast: true       # training's matrix products in bf16 (README, Prompt-DTLA speed)
   augmentation:           # off: the paper trains without it
     colour_permutation: false
     rotation: false

@@ -55,7 +55,7 @@ lam:                      # latent action model (paper section 3, Table 2; READM
   batch_size: 128
   max_grad_norm: 2.0      # LAPO
   log_every: 20
-  num_threads: 1
+  num_workers: 3           # seeds side by side, one process each (README)
 
 labelled:                 # Table 1's labelled subsets and the rule decoder and IDM share
   n_trajectories: [10, 15, 20, 50, 75]
@@ -64,7 +64,7 @@ labelled:                 # Table 1's labelled subsets and the rule decoder and 
   eval_every: 50
   patience: 4
   batch_size: 128
-  num_threads: 1
+  num_workers: 3           # seeds side by side, one process each (README)
 
 decoder:                  # action decoder p(a | z) (Table 2)
   hidden_sizes: [128, 128]
@@ -120,6 +120,7 @@ prompt_dtla:              # the causal transformer (paper section 3, Table 2)
   min_train_steps: 1500
   steps_per_trajectory: 6.0
   stitch_across_tasks: true   # K trajectories of one target door, recoloured into one room (README)
+  bf16_autocast: true       # training's matrix products in bf16 (README, Prompt-DTLA speed)
   augmentation:
     colour_permutation: true
     rotation: false

@@ -135,6 +135,42 @@ def measure_repro(cwd: Path, targets: list[str], env: dict[str, str], log_path: 
     return record
 
 
+SWEEP_PARAM = "lam.num_codes=30"  # the README's sweep point
+# The code before the speed-up (issue: three times faster), timed beside the current one.
+BASELINE_REF = "014fb1b807113e0458a1531f01094859392efca2"
+
+
+def out_path_prompt_model(root: Path) -> Path:
+    """Seed 0's Prompt-DTLA at N = 1,000 (present after a full run)."""
+    return Path("data/policies") / f"prompt_dtla_n{BREAKDOWN_N}" / f"seed_{BREAKDOWN_SEED}.pt"
+
+
+def breakdown_in(code: Path, inputs: Path, env: dict[str, str]) -> dict[str, float]:
+    """:func:`update_breakdown` of the code in the clone ``code`` (its params.yaml), in a subprocess."""
+    result = subprocess.run([sys.executable, __file__, "--breakdown", str(inputs)], cwd=code, text=True,
+                            env={**env, "PYTHONPATH": str(code / "src")}, capture_output=True)
+    if result.returncode != 0:
+        raise SystemExit(f"update breakdown in {code} failed:\n{result.stderr}")
+    return json.loads(result.stdout.strip().splitlines()[-1])
+
+
+def measure_sweep(cwd: Path, env: dict[str, str], log_path: Path) -> dict[str, object]:
+    """``dvc exp run -S lam.num_codes=30`` after the full run, in the same clone and cache: its
+    wall-clock and the stages it ran (the run is committed first: ``dvc exp run`` needs a commit)."""
+    subprocess.run(["git", "add", "-A"], cwd=cwd, check=True, capture_output=True)
+    subprocess.run(["git", "-c", "user.name=benchmark", "-c", "user.email=benchmark@localhost", "commit", "-qm",
+                    "benchmark: the full run"], cwd=cwd, check=True, capture_output=True)
+    started = time.perf_counter()
+    result = subprocess.run(["dvc", "exp", "run", "-S", SWEEP_PARAM], cwd=cwd, env=env, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    wall = time.perf_counter() - started
+    log_path.write_text(result.stdout)
+    if result.returncode != 0:
+        raise SystemExit(f"dvc exp run failed with exit code {result.returncode}; its output is in {log_path}")
+    ran = [line.split("'")[1] for line in result.stdout.splitlines() if STAGE_START.match(line)]
+    return {"params": SWEEP_PARAM, "wall_s": wall, "stages_run": ran}
+
+
 def _rss(process: psutil.Process) -> int:
     try:
         return process.memory_info().rss
@@ -150,11 +186,11 @@ def training_steps(stage: StageRecord, params, root: Path) -> int | None:
     if group == "expert":
         return params.expert.total_env_steps
     if group == "lam":
-        return params.lam.train_steps
+        return params.lam.train_steps * len(params.seeds)
     if group in ("decoder", "idm"):
-        seed, n = re.search(r"--seed (\d+) --n-labelled (\d+)", stage.cmd).groups()
-        metrics = root / "reports/metrics/table1" / f"{group}_seed{seed}_n{n}.json"
-        return json.loads(metrics.read_text())["steps_run"] if metrics.is_file() else None
+        n = re.search(r"--n-labelled (\d+)", stage.cmd).group(1)
+        files = [root / "reports/metrics/table1" / f"{group}_n{n}" / f"seed_{seed}.json" for seed in params.seeds]
+        return sum(json.loads(f.read_text())["steps_run"] for f in files) if all(f.is_file() for f in files) else None
     budgets = {"bc": params.policy_mlp, "vpt_bc": params.policy_mlp, "la_policy": params.policy_mlp,
                "prompt_dtla": params.prompt_dtla, "prompt_dtla_paper": params.prompt_dtla}
     if group in budgets and n_unlabelled:
@@ -255,6 +291,161 @@ def policy_mlp_steps_per_second(params, store, steps: int = 200) -> float:
     return steps / (time.perf_counter() - started)
 
 
+BREAKDOWN_N, BREAKDOWN_SEED, BREAKDOWN_UPDATES = 1000, 0, 40
+WARMUP_UPDATES = 30
+BREAKDOWN_PHASES = ("batch assembly", "forward", "backward", "optimiser")
+FORWARD_PARTS = ("sparse observations", "embedding", "attention", "feedforward", "head and loss")
+
+
+def prompt_dtla_inputs(root: Path, path: Path) -> None:
+    """Save Prompt-DTLA's training inputs at N = 1,000 (seed 0, labelled by its LAM) to ``path``,
+    so that another version of the code can time its update on the same data."""
+    import numpy as np
+
+    os.chdir(root)
+    from dtla.config import load_params
+    from dtla.stages.policy_stage import load_lam, load_subset, train_store
+    from dtla.stages.prompt_dtla import label_store
+
+    params = load_params()
+    data = load_subset(train_store(), params, BREAKDOWN_SEED, BREAKDOWN_N)
+    latents = label_store(load_lam(BREAKDOWN_SEED), data.store, params.decoder.latent)
+    np.savez(path, observations=data.store.observations, lengths=data.store.lengths, latents=latents,
+             task_index=data.store.task_index, latent_dim=latents.shape[1])
+
+
+def update_breakdown(inputs: Path) -> dict[str, float]:
+    """Milliseconds per phase of one Prompt-DTLA update (batch 128, one thread), timed over
+    ``BREAKDOWN_UPDATES`` updates of the real training functions of the code on ``sys.path``
+    (this clone's, or a baseline's: the old API is timed the old way); the forward's parts from
+    the profiler's ``record_function`` labels, where the code has them."""
+    import numpy as np
+    import torch
+
+    from dtla.config import load_params
+    from dtla.models.transformer import PromptTransformer, TransformerConfig
+    from dtla.training import prompt_dtla as pd
+    from dtla.training.policies import adamw
+
+    torch.set_num_threads(1)
+    torch.manual_seed(0)
+    params = load_params()
+    config = params.prompt_dtla
+    saved = np.load(inputs)
+    ends = np.cumsum(saved["lengths"] + 1)
+    observations = np.split(saved["observations"], ends[:-1])
+    latent_ends = np.cumsum(saved["lengths"])
+    latents = np.split(saved["latents"], latent_ends[:-1])
+    segments = [pd.Segment(o, z) for o, z in zip(observations, latents)]
+    _, inverse = np.unique(saved["task_index"], return_inverse=True)
+    data = pd.LabelledTrajectories(segments, [np.flatnonzero(inverse == k) for k in range(inverse.max() + 1)])
+    model = PromptTransformer(TransformerConfig(
+        latent_dim=int(saved["latent_dim"]), embedding_dim=config.embedding_dim, n_layers=config.n_layers,
+        n_heads=config.n_heads, feedforward_dim=config.feedforward_dim, dropout=config.dropout,
+        max_timestep=params.env.max_steps + 1, max_trajectories=config.stitched_trajectories))
+    model.latents.fit(torch.from_numpy(np.concatenate(latents)))
+    optimiser = adamw(model, config.learning_rate, config.weight_decay)
+    rng = np.random.default_rng(0)
+    bf16 = getattr(config, "bf16_autocast", False)
+    if hasattr(pd, "BatchAssembler"):
+        assembler = pd.BatchAssembler(data, config.stitched_trajectories, config.stitch_across_tasks)
+
+        def assemble():
+            return assembler.batch(config.batch_size, config.augmentation, rng), None
+    else:  # the code before the batch assembler
+        from dtla.training.augmentation import augment
+        groups = data.target_door_groups() if config.stitch_across_tasks else data.task_groups
+
+        def assemble():
+            sequences = pd.stitched_batch(data.segments, groups, config.batch_size, config.stitched_trajectories,
+                                          rng, config.stitch_across_tasks)
+            tokens = pd.pack(sequences, model.config.latent_dim, pd.PACKED_ROW_LENGTH)
+            b, t = tokens.is_start.shape
+            obs = augment(tokens.observations.reshape(b * t, 9, 9, 3), np.repeat(np.arange(b), t), b,
+                          config.augmentation, rng).reshape(tokens.observations.shape)
+            return tokens, obs
+
+    def update(times: dict[str, float] | None) -> None:
+        clock = [time.perf_counter()]
+
+        def tick(phase: str) -> None:
+            now = time.perf_counter()
+            if times is not None:
+                times[phase] = times.get(phase, 0.0) + (now - clock[0]) * 1000
+            clock[0] = now
+
+        model.train()
+        tokens, obs = assemble()
+        tick("batch assembly")
+        if hasattr(pd, "training_loss"):
+            loss = pd.training_loss(model, tokens, bf16)
+        else:  # the code before: its stage's loss, written out there
+            predicted = model(*pd.model_inputs(tokens, "cpu", obs), tokens.sequence_ids)
+            standardise = model.latents.standardise
+            error = ((standardise(predicted) - standardise(tokens.targets)) ** 2).mean(dim=-1)
+            loss = error[tokens.has_target].mean()
+        tick("forward")
+        optimiser.zero_grad(set_to_none=True)
+        loss.backward()
+        tick("backward")
+        optimiser.step()
+        tick("optimiser")
+
+    for _ in range(WARMUP_UPDATES):
+        update(None)
+    times: dict[str, float] = {}
+    for _ in range(BREAKDOWN_UPDATES):
+        update(times)
+    result = {phase: times[phase] / BREAKDOWN_UPDATES for phase in BREAKDOWN_PHASES}
+    result["total"] = sum(result.values())
+    with torch.profiler.profile(activities=[torch.profiler.ProfilerActivity.CPU]) as profile:
+        for _ in range(10):
+            update(None)
+    labelled = {e.key: e.cpu_time_total for e in profile.key_averages() if e.key in FORWARD_PARTS}
+    if len(labelled) == len(FORWARD_PARTS):  # the forward's share of each part, in milliseconds
+        share = result["forward"] / sum(labelled.values())
+        result.update({f"forward: {part}": labelled[part] * share for part in FORWARD_PARTS})
+    return result
+
+
+def evaluation_breakdown(root: Path) -> dict[str, float]:
+    """Seconds of one Prompt-DTLA checkpoint evaluation (2 x 50 episodes) and of the final one
+    (2 envs x 500 episodes x 3 prompt kinds), with the final N = 1,000 model of seed 0."""
+    import torch
+
+    os.chdir(root)
+    from dtla.api import load_policy_model  # noqa: F401  (the trained model, as the API loads it)
+    from dtla.config import Paths, load_params
+    from dtla.data.trajectories import TrajectoryStore
+    from dtla.envs import ENV_NAMES
+    from dtla.stages import outputs as out
+    from dtla.stages.policy_stage import load_decoder, load_lam
+    from dtla.stages.prompt_dtla import assign_prompts, label_store, segments
+    from dtla.training.evaluation import Evaluator, evaluation_plan
+    from dtla.training.prompt_dtla import PromptDTLAPolicy
+
+    torch.set_num_threads(1)
+    params = load_params()
+    lam, decoder = load_lam(BREAKDOWN_SEED), load_decoder(BREAKDOWN_SEED, params.policies.table5_n_labelled)
+    model = load_policy_model("prompt_dtla", BREAKDOWN_N, None, BREAKDOWN_SEED)
+    pools = {kind: {env: (segments(s, label_store(lam, s, params.decoder.latent)), s.task_index)
+                    for env, s in ((env, TrajectoryStore.load(path(env))) for env in ENV_NAMES)}
+             for kind, path in (("right", Paths.prompt_trajectories), ("wrong", out.control_prompts))}
+
+    def make_policy(model, env, specs, kind):
+        prompts = [None] * len(specs) if kind == "none" else assign_prompts(env, specs, *pools[kind][env],
+                                                                            params.policies.eval_seed)
+        return PromptDTLAPolicy(model, decoder, prompts)
+
+    evaluator = Evaluator(evaluation_plan(params, params.prompt_dtla.steps_for(BREAKDOWN_N)), make_policy)
+    started = time.perf_counter()
+    evaluator(1, model)
+    checkpoint = time.perf_counter() - started
+    started = time.perf_counter()
+    evaluator.summary(("right", "wrong", "none"))
+    return {"checkpoint evaluation (s)": checkpoint, "final evaluation (s)": time.perf_counter() - started}
+
+
 def micro_benchmarks(root: Path) -> dict[str, float]:
     """Throughputs measured in the clone (its code, its params, its data)."""
     os.chdir(root)
@@ -317,7 +508,8 @@ def render(summary: dict) -> str:
         f"- CPU time of the whole process tree: {repro['cpu_s']:.1f} s; "
         f"mean busy cores {summary['mean_busy_cores']:.2f} of {host['cpu_cores']}",
         f"- peak resident memory of the tree (dvc included): {repro['peak_rss_mib']:.0f} MiB",
-        "",
+        *_bars(summary),
+        *_breakdown_lines(summary),
         "## Throughput (timed loops of the real functions, in the clone)",
         "",
         "| measurement | value |",
@@ -343,6 +535,47 @@ def render(summary: dict) -> str:
     return "\n".join(lines)
 
 
+def _bars(summary: dict) -> list[str]:
+    lines = []
+    if summary.get("prompt_dtla_update_core_ms") is not None:
+        lines.append(f"- `prompt_dtla@{BREAKDOWN_N}`: {summary['prompt_dtla_update_core_ms']:.1f} core-ms per update "
+                     f"(wall-clock x cores / updates, evaluation included), "
+                     f"{summary['prompt_dtla_update_cpu_ms']:.1f} CPU-ms")
+    if summary.get("sweep"):
+        sweep = summary["sweep"]
+        lines.append(f"- the README's sweep point, `dvc exp run -S {sweep['params']}` after the full run (same clone "
+                     f"and cache): **{sweep['wall_s']:.1f} s** ({sweep['wall_s'] / 60:.1f} min), "
+                     f"{len(sweep['stages_run'])} stages: {', '.join(f'`{n}`' for n in sweep['stages_run'])}")
+    return lines + [""]
+
+
+def _breakdown_lines(summary: dict) -> list[str]:
+    breakdowns = summary.get("update_breakdown_ms") or {}
+    if not breakdowns:
+        return []
+    labels = list(breakdowns)
+    phases = [p for p in breakdowns[labels[-1]] if p != "total"]
+    lines = [
+        f"## Where a Prompt-DTLA update goes (N = {BREAKDOWN_N:,}, batch 128, one thread, ms)",
+        "",
+        f"Mean over {BREAKDOWN_UPDATES} updates of the real training functions on the same data (seed 0's LAM "
+        "latents), each code version on its own params.yaml; the forward's parts from `record_function` "
+        "labels in the model (profiled separately, scaled to the forward's time; the old code has none).",
+        "",
+        "| phase | " + " | ".join(labels) + " |",
+        "|---|" + "---:|" * len(labels),
+    ]
+    for phase in [*phases, "total"]:
+        cells = [f"{b[phase]:.2f}" if phase in b else "" for b in breakdowns.values()]
+        name = f"**{phase}**" if phase == "total" else phase
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    evaluation = summary.get("evaluation_breakdown_s") or {}
+    if evaluation:
+        lines += ["", "Evaluation of the final N = 1,000 model (seed 0, one thread, key-value cache): "
+                  + "; ".join(f"{k} {v:.2f}" for k, v in evaluation.items()) + "."]
+    return lines + [""]
+
+
 def _number(value: float) -> str:
     return f"{value:,.0f}" if value >= 100 else f"{value:.3g}"
 
@@ -354,7 +587,14 @@ def main() -> None:
     parser.add_argument("--stages", nargs="*", default=[], help="dvc repro targets (default: the whole DAG)")
     parser.add_argument("--output-dir", type=Path, help="where reports/ goes (default: the measured repository)")
     parser.add_argument("--keep", action="store_true", help="keep the scratch clone (its path is printed)")
+    parser.add_argument("--baseline-ref", default=BASELINE_REF,
+                        help="the git revision whose Prompt-DTLA update is timed beside this one's ('before')")
+    parser.add_argument("--no-sweep", action="store_true", help="skip the README's sweep point after the run")
+    parser.add_argument("--breakdown", type=Path, help=argparse.SUPPRESS)  # internal: time one code version
     args = parser.parse_args()
+    if args.breakdown:  # run in a subprocess, with that code version on PYTHONPATH
+        print(json.dumps(update_breakdown(args.breakdown)))
+        return None
     repo = args.repo.resolve()
     out_dir = (args.output_dir or repo / "reports").resolve()
     params_file = args.params.resolve() if args.params else None
@@ -379,7 +619,19 @@ def main() -> None:
             stage.training_steps = training_steps(stage, params, root)
             if stage.training_steps is not None and stage.wall_s > 0:
                 stage.steps_per_s = stage.training_steps / stage.wall_s
+        breakdowns, evaluation, sweep = {}, {}, None
+        if (root / out_path_prompt_model(root)).is_file():
+            inputs = scratch / "prompt_dtla_inputs.npz"
+            prompt_dtla_inputs(root, inputs)
+            baseline = scratch / "baseline"
+            subprocess.run(["git", "clone", "-q", "--no-hardlinks", str(repo), str(baseline)], check=True)
+            subprocess.run(["git", "checkout", "-q", args.baseline_ref], cwd=baseline, check=True)
+            for label, code in ((f"before ({args.baseline_ref[:7]})", baseline), ("after (this commit)", root)):
+                breakdowns[label] = breakdown_in(code, inputs, env)
+            evaluation = evaluation_breakdown(root)
         micro = micro_benchmarks(root)
+        if not args.no_sweep and not args.stages:
+            sweep = measure_sweep(root, env, scratch / "sweep.log")
         finished = True
     finally:
         if args.keep or not finished:
@@ -388,9 +640,21 @@ def main() -> None:
             os.chdir(REPO)
             shutil.rmtree(scratch, ignore_errors=True)
 
+    cores = os.cpu_count() or 1
+    prompt_stage = next((st for st in repro.stages if st.name == f"prompt_dtla@{BREAKDOWN_N}"), None)
     summary = {
         "dvc_repro_wall_s": round(repro.wall_s, 1),
         "mean_busy_cores": round(repro.cpu_s / repro.wall_s, 2),
+        "lam_sweep_wall_s": round(sweep["wall_s"], 1) if sweep else None,
+        # Core-time per update of prompt_dtla@1000 (wall-clock x cores / updates: evaluation,
+        # start-up and idle cores included), and its CPU time per update.
+        "prompt_dtla_update_core_ms": round(prompt_stage.wall_s * cores / prompt_stage.training_steps * 1000, 1)
+        if prompt_stage and prompt_stage.training_steps else None,
+        "prompt_dtla_update_cpu_ms": round(prompt_stage.cpu_s / prompt_stage.training_steps * 1000, 1)
+        if prompt_stage and prompt_stage.training_steps else None,
+        "sweep": sweep,
+        "update_breakdown_ms": breakdowns,
+        "evaluation_breakdown_s": evaluation,
         "date": time.strftime("%Y-%m-%d"),
         "params": str(params_file.name if params_file else "params.yaml"),
         "targets": args.stages,

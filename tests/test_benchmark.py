@@ -25,8 +25,7 @@ def test_benchmark_times_a_repro_in_a_fresh_clone(tmp_path):
     stages = summary["repro"]["stages"]
     names = [stage["name"] for stage in stages]
     assert names[0] == "validate_params"  # DVC's order: every stage depends on it
-    assert set(names) == {"validate_params", "tasks_figure", "expert", "dataset", "lam@0", "decoder@0-2",
-                          "decoder@0-4"}
+    assert set(names) == {"validate_params", "tasks_figure", "expert", "dataset", "lam", "decoder@2", "decoder@4"}
     figure = stages[names.index("tasks_figure")]
     assert figure["cmd"] == "python -m dtla.stages.tasks_figure"
     total = summary["dvc_repro_wall_s"]

@@ -5,7 +5,7 @@ pipeline under :mod:`params_tracer`, which records every params path the stage r
 set must be covered by the keys the stage lists under ``params:`` in ``dvc.yaml`` (else a
 change of a value it reads would not rerun it), and every listed key must be read (else a
 change would rerun it for nothing). The paths interpolated into the stage's own ``matrix:``
-(``seeds`` for ``lam@<seed>``) are exempt: they name the stage and are read only to check the
+(``labelled.n_trajectories`` for ``decoder@<n>``) are exempt: they name the stage and are read only to check the
 command line. Then DVC itself: ``dvc exp run -S lam.num_codes=...`` reruns the LAMs and what
 depends on them, not the expert, the dataset or the IDMs; an unchanged params file reruns
 nothing. A stage added to ``dvc.yaml`` joins both tests by itself.
@@ -107,6 +107,6 @@ def test_a_lam_param_reruns_the_lams_and_their_dependants_only(committed_repo):
     ran = stages_run(run(["dvc", "exp", "run", "-S", f"lam.num_codes={num_codes}"], committed_repo).stdout)
     # The gate tracks the whole file; its output, a constant stamp, reruns nobody.
     assert ran == {GATE} | downstream(lams, committed_repo)
-    assert {"decoder@0-2", "report"} <= ran
+    assert {"decoder@2", "report"} <= ran
     assert not ran & {"expert", "dataset", "tasks_figure"}
     assert not {name for name in ran if name.split("@")[0] in {"idm", "bc", "vpt_bc"}}

@@ -15,6 +15,7 @@ import pytest
 import yaml
 
 from conftest import downstream, make_dvc_repo, run, tiny_params
+from reliability_pipeline import copy_repo
 
 pytestmark = pytest.mark.slow
 
@@ -97,13 +98,13 @@ def test_repro_through_report_fills_tables_3_to_5(built):
 def test_subsets_are_the_same_for_every_method(built):
     subsets = {path.stem: json.loads(path.read_text())["seeds"]["0"]["subset"]
                for path in (built / "reports/metrics/policies").glob("*_n16.json")}
-    assert len(subsets) == 6 and len({json.dumps(s, sort_keys=True) for s in subsets.values()}) == 1
+    assert len(subsets) == 7 and len({json.dumps(s, sort_keys=True) for s in subsets.values()}) == 1
 
 
 def test_lam_param_change_reruns_the_lam_and_downstream_only(built):
     set_param(built, "lam", "num_codes", 6)
     try:
-        assert would_run(built) == {"lam@0", "decoder@0-2", "decoder@0-4", "la_policy@8", "la_policy@16",
+        assert would_run(built) == {"lam", "decoder@2", "decoder@4", "la_policy@8", "la_policy@16", "la_policy_eval@2-8", "la_policy_eval@2-16", "la_policy_eval@4-8", "la_policy_eval@4-16",
                                     "prompt_dtla@8", "prompt_dtla@16", "prompt_dtla_paper@16", "report"}
     finally:
         set_param(built, "lam", "num_codes", 8)
@@ -120,18 +121,39 @@ def test_prompt_dtla_param_reruns_only_prompt_dtla_and_the_report(built):
 def test_decoder_param_change_reruns_no_lam(built):
     set_param(built, "decoder", "learning_rate", 1.0e-3)
     try:
-        assert would_run(built) == {"decoder@0-2", "decoder@0-4", "la_policy@8", "la_policy@16",
-                                    "prompt_dtla@8", "prompt_dtla@16", "prompt_dtla_paper@16", "report"}
+        # The LA policy trains on the LAM's latents; only its evaluation reads a decoder.
+        assert would_run(built) == {"decoder@2", "decoder@4", "la_policy_eval@2-8", "la_policy_eval@2-16",
+                                    "la_policy_eval@4-8", "la_policy_eval@4-16", "prompt_dtla@8", "prompt_dtla@16",
+                                    "prompt_dtla_paper@16", "report"}
     finally:
         set_param(built, "decoder", "learning_rate", 3.0e-4)
+
+
+def test_table5_labelled_size_reruns_only_what_reads_it(built):
+    set_param(built, "policies", "table5_n_labelled", 2)
+    try:
+        assert would_run(built) == {"prompt_dtla@8", "prompt_dtla@16", "prompt_dtla_paper@16", "report"}
+    finally:
+        set_param(built, "policies", "table5_n_labelled", 4)
+
+
+def test_a_new_table1_grid_point_reruns_only_the_report(built, tmp_path):
+    """A labelled size that no policy uses: once its new decoder and IDM stages are built, only
+    the report is out of date (``dvc status`` sees a changed folder only once it exists)."""
+    repo = copy_repo(built, tmp_path / "repo")
+    run(["dvc", "repro"], repo)  # the stages outside report's DAG too (the figures, the Minari export)
+    set_param(repo, "labelled", "n_trajectories", [2, 4, 6])
+    run(["dvc", "repro", "-s", "decoder@6", "idm@6"], repo)
+    status = json.loads(run(["dvc", "status", "--json"], repo).stdout)
+    assert set(status) - {GATE} == {"report"}, status
 
 
 def test_decoder_without_its_lam_stops_with_one_line(tmp_path):
     """A missing LAM model is refused before any work: one line, exit code 2."""
     (tmp_path / "params.yaml").write_text(yaml.safe_dump(tiny_params(LAM_TINY), sort_keys=False))
-    result = run(["python", "-m", "dtla.stages.decoder", "--seed", "0", "--n-labelled", "2"], tmp_path, check=False)
+    result = run(["python", "-m", "dtla.stages.decoder", "--n-labelled", "2"], tmp_path, check=False)
     assert result.returncode == 2
     assert result.stderr.strip() == ("error: model file data/lam/seed_0/model.pt is missing: "
                                      "run the stage that makes it (`dvc repro`)")
-    bad_grid = run(["python", "-m", "dtla.stages.idm", "--seed", "0", "--n-labelled", "3"], tmp_path, check=False)
+    bad_grid = run(["python", "-m", "dtla.stages.idm", "--n-labelled", "3"], tmp_path, check=False)
     assert bad_grid.returncode == 2 and "--n-labelled 3 is not in params.yaml's list [2, 4]" in bad_grid.stderr

@@ -18,7 +18,9 @@ from dtla.training.augmentation import TRAINING_COLOUR_IDS, augment, colour_tabl
 from dtla.training.evaluation import checkpoint_steps
 from dtla.training.parallel import map_jobs, threads_per_job
 from dtla.training.policies import MLPPolicy, train_policy_mlp
-from dtla.training.prompt_dtla import LabelledTrajectories, PromptDTLAPolicy, Segment, pack, predict, stitched_batch
+from dtla.models.mlp import Dropout
+from dtla.training.prompt_dtla import (BatchAssembler, LabelledTrajectories, PromptDTLAPolicy, Segment, _into_room,
+                                       pack, predict, stitched_batch)
 from dtla.training.rollout import EpisodeSpec, GoalConditionedPolicy, OraclePolicy, run_episodes, score_episodes
 
 
@@ -193,6 +195,72 @@ def test_stitching_across_tasks_makes_one_task_of_two_with_the_same_target_door(
     red_into_purple = [seq[0] for seq in batch if seq[0].latents[0, 0] == 0.0][0]
     assert [red_into_purple.observations[0][x, y, 1] for x, y in DOOR_AND_BALL] == [3, 6, 0, 1, 3]
     # (purple 3, orange 6, red 0, green 1; the ball purple like its top door)
+
+
+def room_data(n_per_task: int = 3) -> tuple[list[Segment], LabelledTrajectories]:
+    """Trajectories of four rooms (two share the target door), several starts each, real latents."""
+    tasks = [Task(("red", "green", "blue", "yellow"), 0), Task(("purple", "orange", "red", "green"), 0),
+             Task(("yellow", "blue", "green", "red"), 1), Task(("green", "red", "orange", "blue"), 1)]
+    rng = np.random.default_rng(5)
+    segments = []
+    for i, task in enumerate(tasks):
+        for k in range(n_per_task):
+            length = int(rng.integers(2, 7))  # observations of one room, several start cells
+            obs = BatchedGoToDoor("random").reset([task] * length, rng.integers(1 << 30, size=length))
+            segments.append(Segment(obs, rng.normal(size=(length - 1, 4)).astype(np.float32)))
+    groups = [np.arange(n_per_task * i, n_per_task * (i + 1)) for i in range(len(tasks))]
+    return segments, LabelledTrajectories(segments, groups)
+
+
+@pytest.mark.parametrize("across_tasks", [False, True])
+def test_the_batch_assembler_lays_out_what_stitching_and_packing_do(across_tasks):
+    """The array-arithmetic batch = stitched_batch's sequences (recoloured into the last room
+    across tasks), colour-permuted per sequence, then pack(): every field, token by token."""
+    segments, data = room_data()
+    assembler = BatchAssembler(data, 2, across_tasks, row_length=16)
+    rng = np.random.default_rng(0)
+    chosen = assembler.sample(40, rng)
+    tables = assembler.colour_tables(chosen, AugmentationConfig(colour_permutation=True, rotation=False), rng)
+    tokens = assembler.tokens(chosen, tables)
+    groups = data.target_door_groups() if across_tasks else data.task_groups
+    for first, last in chosen:  # K distinct trajectories of one group
+        assert first != last and any(first in g and last in g for g in groups)
+    sequences = []
+    for row, table in zip(chosen, tables[:, -1]):  # the last segment's table: the permutation alone
+        seq = [segments[i] for i in row]
+        if across_tasks:
+            seq = [_into_room(s, seq[-1]) for s in seq[:-1]] + [seq[-1]]
+        sequences.append([Segment(permute_colours(s.observations, np.tile(table, (len(s.observations), 1))),
+                                  s.latents) for s in seq])
+    expected = pack(sequences, 4, row_length=16)
+    real = expected.sequence_ids.numpy() >= 0
+    assert (tokens.observations[real] == expected.observations[real]).all()  # padding is not augmented
+    for field in ("previous_latents", "is_start", "timesteps", "trajectory", "targets", "has_target", "sequence_ids"):
+        assert torch.equal(getattr(tokens, field), getattr(expected, field)), field
+    assert (tokens.ends == expected.ends).all()
+
+
+def test_the_batch_assembler_samples_every_pair_of_a_group_evenly():
+    segments, data = room_data(n_per_task=3)
+    assembler = BatchAssembler(data, 2, across_tasks=False)
+    pairs = assembler.sample(12_000, np.random.default_rng(1))
+    # 4 tasks x 6 ordered pairs of distinct trajectories: 24 pairs, each 1/24 of the draws.
+    counts = np.unique(pairs[:, 0] * 100 + pairs[:, 1], return_counts=True)[1]
+    assert len(counts) == 24 and abs(counts / 12_000 - 1 / 24).max() < 0.01
+
+
+def test_dropout_masks_are_fixed_by_torch_seed_and_drop_about_p():
+    x = torch.ones(100_000)
+
+    def masked(seed: int) -> torch.Tensor:
+        torch.manual_seed(seed)
+        return Dropout(0.25).train()(x)
+
+    assert torch.equal(masked(0), masked(0)) and not torch.equal(masked(0), masked(1))
+    kept = masked(0)
+    assert abs((kept == 0).float().mean().item() - 0.25) < 0.01
+    assert torch.allclose(kept[kept > 0], torch.tensor(1 / 0.75))  # the kept are scaled by 1 / (1 - p)
+    assert torch.equal(Dropout(0.25).eval()(x), x)
 
 
 # --- fitting and acting ------------------------------------------------------------------------

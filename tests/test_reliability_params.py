@@ -71,6 +71,9 @@ BAD_PARAMS: list[tuple[str, dict[str, Any], list[str]]] = [
      ["min_train_steps = 50 must be <= train_steps = 20"]),
     ("more-unlabelled-than-dataset", {"policies": {"n_unlabelled": [16, 100]}},
      ["policies.n_unlabelled = [16, 100]", "dataset.n_trajectories = 48", "each value in 2..48"]),
+    ("one-trajectory-per-task-for-the-paper-recipe", {"policies": {"min_trajectories_per_task": 1}},
+     ["policies.min_trajectories_per_task = 1", "prompt_dtla.stitched_trajectories = 2",
+      "paper_recipe_n_unlabelled", "allowed: min_trajectories_per_task >= 2"]),
 ]
 INVALID_YAML = "seeds: [0, 1\nexpert:\n  seed: 0\n"
 
@@ -250,7 +253,8 @@ STAGE_CASES = ["lam-num-codes-zero", "lam-code-dim-zero", "expert-learning-rate-
                "zero-evaluation-rollouts", "unknown-top-level-key", "invalid-yaml",
                "policy-mlp-learning-rate-zero", "heads-do-not-divide-width", "policy-l-without-decoder",
                "figure-n-not-in-grid", "one-final-evaluation-episode", "min-steps-above-max",
-               "more-unlabelled-than-dataset"]
+               "more-unlabelled-than-dataset", "one-trajectory-per-task-for-the-paper-recipe",
+               "expert-learning-rate-negative"]
 CASES = {name: (override, expected) for name, override, expected in BAD_PARAMS}
 CASES["invalid-yaml"] = (None, ["params.yaml is not valid YAML at line 2"])
 

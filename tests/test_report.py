@@ -239,10 +239,10 @@ def test_report_reads_only_the_current_grid_and_names_missing_files(tmp_path, mo
     report_stage.main()
     first = {path: path.read_bytes() for path in outputs}
     tables = first[Path("reports/tables.md")].decode()
-    assert "`reports/metrics/table1/idm_seed1_n20.json`" in tables
+    assert "`reports/metrics/table1/idm_n20/seed_1.json`" in tables
     assert "`reports/metrics/policies/prompt_dtla_paper_n1000.json`" in tables
     assert "`reports/metrics/policies/bc_n1000.json`" not in tables
-    assert "warning: reports/metrics/table1/idm_seed1_n20.json is missing" in capsys.readouterr().err
+    assert "warning: reports/metrics/table1/idm_n20/seed_1.json is missing" in capsys.readouterr().err
     assert json.loads(first[Path("reports/metrics/headline.json")])["table5/GoToDoorRandom/bc/best_return"] == 0.65
 
     # Stale files of another grid (n = 75, seed 5, N = 500) in the same folders change nothing.

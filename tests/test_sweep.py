@@ -61,6 +61,6 @@ def test_queued_sweep_runs_both_values(repo):
     show = json.loads(run(["dvc", "exp", "show", "--json"], repo).stdout)
     finished = [rev for rev in experiments(show) if rev.get("data") and not rev.get("error")]
     assert sorted(num_codes(rev) for rev in finished) == sorted(SWEEP)
-    for rev in finished:  # each experiment trained its LAM with its own number of codes
+    for rev in finished:  # each experiment ran through to the report's headline metrics
         metrics = rev["data"]["metrics"]
-        assert any(path.startswith("reports/metrics/lam/") for path in metrics), sorted(metrics)
+        assert "reports/metrics/headline.json" in metrics, sorted(metrics)

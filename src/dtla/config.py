@@ -131,7 +131,8 @@ class LAMConfig(Section):
     batch_size: Annotated[int, Field(ge=2, le=8192)] = 128
     max_grad_norm: Annotated[float, Field(gt=0.0)] = 2.0
     log_every: PositiveInt = 20
-    num_threads: Annotated[int, Field(ge=1, le=64)] = 1
+    # The seeds' LAMs train side by side in this many processes (one thread each).
+    num_workers: Annotated[int, Field(ge=1, le=64)] = 3
 
 
 class LabelledConfig(Section):
@@ -145,7 +146,8 @@ class LabelledConfig(Section):
     eval_every: PositiveInt = 50
     patience: PositiveInt = 4
     batch_size: Annotated[int, Field(ge=1, le=8192)] = 128
-    num_threads: Annotated[int, Field(ge=1, le=64)] = 1
+    # The seeds of one labelled size train side by side in this many processes.
+    num_workers: Annotated[int, Field(ge=1, le=64)] = 3
 
     @model_validator(mode="after")
     def _distinct_sizes(self) -> LabelledConfig:
@@ -262,6 +264,10 @@ class PromptDTLAConfig(TrainingBudget):
     # Stitch trajectories of any tasks with the same target door, recoloured into one room
     # (the colour symmetry: README, deviations); false: only trajectories of one task.
     stitch_across_tasks: bool = True
+    # Matrix products of training in bf16 under torch.autocast (fp32 weights, optimiser,
+    # attention and loss; evaluation in fp32): 6x faster products where the CPU has AMX or
+    # AVX512-BF16 (README, Prompt-DTLA speed); false: fp32 throughout.
+    bf16_autocast: bool = True
     # The paper's recipe, the row beside ours: Table 2's learning rate, no augmentation, at these N.
     paper_recipe_n_unlabelled: list[Annotated[int, Field(ge=2)]] = [1000]
     paper_recipe_learning_rate: LearningRate = 3.0e-4
@@ -342,6 +348,15 @@ class Params(Section):
         if pol.table5_n_labelled not in pol.n_labelled:
             raise ValueError(
                 f"policies.table5_n_labelled = {pol.table5_n_labelled} must be one of policies.n_labelled = {pol.n_labelled}"
+            )
+        k = self.prompt_dtla.stitched_trajectories
+        if self.prompt_dtla.paper_recipe_n_unlabelled and pol.min_trajectories_per_task < k:
+            # The paper's recipe stitches K trajectories of one task: a subset must hold them.
+            raise ValueError(
+                f"policies.min_trajectories_per_task = {pol.min_trajectories_per_task} leaves tasks with fewer "
+                f"than prompt_dtla.stitched_trajectories = {k} trajectories, which the paper's recipe "
+                f"(prompt_dtla.paper_recipe_n_unlabelled) stitches within one task; allowed: "
+                f"min_trajectories_per_task >= {k}, or paper_recipe_n_unlabelled = []"
             )
         return self
 

@@ -11,6 +11,7 @@ the reference.
 
 from __future__ import annotations
 
+import functools
 from typing import Sequence
 
 import numpy as np
@@ -27,24 +28,35 @@ _STEP = np.array(DIR_TO_VEC)  # (4, 2) the cell ahead, per heading
 _APPROACH = np.array([door_approach_cell(d) for d in range(4)])  # (4, 2)
 
 
+@functools.cache
+def _reference(variant: str) -> GoToDoorEnv:
+    return GoToDoorEnv(variant=variant)
+
+
+@functools.lru_cache(maxsize=1 << 16)
+def start_state(variant: str, task: Task, seed: int) -> tuple[np.ndarray, tuple[int, int], int]:
+    """The reference env's start from (task, seed): the room without its agent, the agent's cell
+    and heading. Kept: evaluation starts the same episodes at every checkpoint."""
+    env = _reference(variant)
+    obs, _ = env.reset(seed=seed, options={"task": task})
+    x, y = env.agent_pos
+    room = obs.copy()
+    room[x, y] = (_EMPTY, 0, 0)
+    room.flags.writeable = False
+    return room, (int(x), int(y)), int(env.agent_dir)
+
+
 class BatchedGoToDoor:
     """B episodes of one variant stepped together. ``reset`` takes (task, seed) per episode."""
 
     def __init__(self, variant: str = "random", max_steps: int = 30) -> None:
-        self.reference = GoToDoorEnv(variant=variant, max_steps=max_steps)
+        self.variant = variant
         self.max_steps = max_steps
 
     def reset(self, tasks: Sequence[Task], seeds: Sequence[int]) -> np.ndarray:
         """Start every episode as the reference env would; (B, 9, 9, 3) observations."""
-        rooms, positions, headings = [], [], []
-        for task, seed in zip(tasks, seeds):
-            obs, _ = self.reference.reset(seed=int(seed), options={"task": task})
-            x, y = self.reference.agent_pos
-            room = obs.copy()
-            room[x, y] = (_EMPTY, 0, 0)  # the room without its agent
-            rooms.append(room)
-            positions.append((x, y))
-            headings.append(self.reference.agent_dir)
+        starts = [start_state(self.variant, task, int(seed)) for task, seed in zip(tasks, seeds)]
+        rooms, positions, headings = zip(*starts)
         self.rooms = np.stack(rooms)  # (B, 9, 9, 3), the ball in place
         self.ball = self.rooms[:, CENTRE[0], CENTRE[1]].copy()  # (B, 3) the ball's encoding
         self.position = np.array(positions, dtype=np.int64)  # (B, 2)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Sequence
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -48,9 +49,11 @@ class ActionDecoder(nn.Module):
 
 
 class Dropout(nn.Module):
-    """``nn.Dropout`` with a cheaper mask: 16 random bits per element, two elements per 32-bit
-    draw. On a CPU, ``torch.bernoulli_`` made a fifth of a transformer step; this is ~3x
-    cheaper. The drop probability is ``p`` rounded to a multiple of 1/65536."""
+    """``nn.Dropout`` with a cheaper mask: one 16-bit draw per element from NumPy's PCG64 on a
+    CPU (a quarter of the time of torch's generator, whose draws made a tenth of a transformer
+    update), torch's generator elsewhere. The drop probability is ``p`` rounded to a multiple
+    of 1/65536. The NumPy generator is seeded from torch's at the first training call, so
+    ``torch.manual_seed`` still fixes every mask."""
 
     def __init__(self, p: float = 0.0) -> None:
         super().__init__()
@@ -58,14 +61,18 @@ class Dropout(nn.Module):
             raise ValueError(f"dropout p = {p}; allowed: 0 <= p < 1")
         self.threshold = round(p * 65536) - 32768  # keep where the int16 draw >= this
         self.scale = 1.0 / (1.0 - (self.threshold + 32768) / 65536)
+        self._generator: np.random.Generator | None = None
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if not self.training or self.threshold == -32768:
             return x
-        n = x.numel()
-        bits = torch.randint(-(2**31), 2**31 - 1, ((n + 1) // 2,), dtype=torch.int32, device=x.device)
-        keep = bits.view(torch.int16)[:n].view(x.shape) >= self.threshold
-        return x * keep * self.scale
+        if x.device.type == "cpu":
+            if self._generator is None:
+                self._generator = np.random.default_rng(int(torch.randint(2**62, (1,))))
+            bits = torch.from_numpy(self._generator.integers(-32768, 32768, size=x.shape, dtype=np.int16))
+        else:
+            bits = torch.randint(-32768, 32768, x.shape, dtype=torch.int16, device=x.device)
+        return x * ((bits >= self.threshold) * self.scale)
 
 
 class LatentStandardiser(nn.Module):

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 from torch import nn
+from torch.profiler import record_function
 
 from dtla.models.mlp import Dropout, LatentStandardiser
 from dtla.models.observation import GridEmbedding, SparseObservations
@@ -56,10 +57,13 @@ class CausalSelfAttention(nn.Module):
             keep.append((k, v))
         # No dropout on the attention weights: on a CPU it costs more than the rest of the
         # attention; dropout 0.1 (Table 2) acts on the embeddings and both residual branches.
-        if mask is None:
-            y = F.scaled_dot_product_attention(q, k, v, is_causal=True)
-        else:
-            y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)
+        # In fp32 under a bf16 autocast: the CPU's attention kernel is 5x slower in bf16.
+        with torch.autocast(x.device.type, enabled=False):
+            q, k, v = q.float(), k.float(), v.float()
+            if mask is None:
+                y = F.scaled_dot_product_attention(q, k, v, is_causal=True)
+            else:
+                y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)
         return self.out(y.transpose(1, 2).reshape(b, t, c))  # (B, T, C)
 
     def extend(self, x: torch.Tensor, keys: torch.Tensor, values: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
@@ -89,8 +93,11 @@ class Block(nn.Module):
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor | None = None,
                 keep: list[tuple[torch.Tensor, torch.Tensor]] | None = None) -> torch.Tensor:
-        x = x + self.dropout(self.attention(self.ln_1(x), mask, keep))
-        return x + self.feedforward(self.ln_2(x))
+        # The labels name the parts in a profile (scripts/benchmark.py); they cost nothing otherwise.
+        with record_function("attention"):
+            x = x + self.dropout(self.attention(self.ln_1(x), mask, keep))
+        with record_function("feedforward"):
+            return x + self.feedforward(self.ln_2(x))
 
     def extend(self, x: torch.Tensor, keys: torch.Tensor, values: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
         x = x + self.dropout(self.attention.extend(self.ln_1(x), keys, values, lengths))
@@ -135,9 +142,13 @@ class PromptTransformer(nn.Module):
         timesteps: torch.Tensor,  # (B, T) int64, restarting per trajectory
         trajectory: torch.Tensor,  # (B, T) int64, index of the token's trajectory
         sequence_ids: torch.Tensor | None = None,  # (B, T): packed rows; tokens attend within their sequence
+        standardised: bool = False,  # predict the latents standardised (the training loss's space)
     ) -> torch.Tensor:
-        return self._predict(self._run(observations, previous_latents, is_start, timesteps, trajectory, sequence_ids))
+        x = self._run(observations, previous_latents, is_start, timesteps, trajectory, sequence_ids)
+        with record_function("head and loss"):
+            return self.head(self.ln_f(x)) if standardised else self._predict(x)
 
+    @record_function("embedding")
     def _embed(self, observations, previous_latents, is_start, timesteps, trajectory) -> torch.Tensor:
         b, t = is_start.shape
         obs = self.observation(observations).view(b, t, -1)  # (B, T, C)

@@ -4,41 +4,42 @@ Both stages take the seed's n labelled trajectories of ``data/dataset/train.npz`
 train / validation by :func:`dtla.training.action_models.labelled_split`), fit one model by
 the same rule, and score it on every transition of the held-out prompt files of both envs
 (``data/dataset/prompts_<env>.npz``: trajectories of held-out tasks, never trained on).
-Each writes its model and ``reports/metrics/table1/<kind>_seed<s>_n<n>.json``.
+Each stage is one n and fits every seed (``labelled.num_workers`` at a time); it writes
+``data/<kind>/n<n>/seed_<s>.pt`` and ``reports/metrics/table1/<kind>_n<n>/seed_<s>.json``.
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import dataclass
 from typing import Callable, Sequence
 
 import torch
 from torch import nn
 
-from dtla.atomic import write_json
-from dtla.config import LabelledConfig, Params, Paths, load_params
+from dtla.atomic import atomic_dir, write_json
+from dtla.config import LabelledConfig, Params, Paths, load_params, resolve_device
 from dtla.data.trajectories import TrajectoryStore
 from dtla.envs import ENV_NAMES
 from dtla.stages import outputs as out
 from dtla.training.action_models import FitResult, TransitionSet, accuracy, labelled_split
 from dtla.training.checkpoints import save_checkpoint
+from dtla.training.parallel import map_jobs
 
 
 # Table 1's method names in reports/results.csv.
 METHODS = {"decoder": "lam_decoder", "idm": "vpt_idm"}
 
 
-def parse_grid_point(description: str) -> tuple[Params, int, int]:
-    """``--seed`` and ``--n-labelled`` from the command line, checked against params.yaml."""
+def parse_grid_point(description: str) -> tuple[Params, int]:
+    """``--n-labelled`` from the command line, checked against params.yaml."""
     parser = argparse.ArgumentParser(description=description)
-    parser.add_argument("--seed", type=int, required=True)
     parser.add_argument("--n-labelled", type=int, required=True)
     args = parser.parse_args()
     params = load_params()
-    out.check_in_grid("seed", args.seed, params.seeds)
     out.check_in_grid("n-labelled", args.n_labelled, params.labelled.n_trajectories)
-    return params, args.seed, args.n_labelled
+    return params, args.n_labelled
 
 
 def load_table1_data(
@@ -54,7 +55,17 @@ def load_table1_data(
     return train, validation, tests, len(store)
 
 
-def finish(
+@dataclass
+class SeedModel:
+    """One seed's fitted model and its metrics, handed back by a seed's job."""
+
+    seed: int
+    model_config: dict
+    state_dict: dict[str, torch.Tensor]
+    metrics: dict
+
+
+def score(
     kind: str,
     seed: int,
     n_labelled: int,
@@ -64,11 +75,10 @@ def finish(
     tests: dict[str, TransitionSet],
     n_train: int,
     n_validation: int,
-    started: float,
     n_unlabelled: int | None = None,
     extra: dict | None = None,
-) -> None:
-    """Score on each env's held-out transitions; write the model and the metrics."""
+) -> SeedModel:
+    """Score on each env's held-out transitions: the seed's model and its metrics."""
     scores = {env: accuracy(fit.model, test_inputs[env], tests[env].actions) for env in tests}
     # Tidy rows of reports/results.csv (the report stage only gathers them).
     results = [
@@ -76,8 +86,8 @@ def finish(
          "n_unlabelled": n_unlabelled, "seed": seed, "metric": "accuracy", "value": value}
         for env, value in scores.items()
     ]
-    save_checkpoint(out.action_model(kind, seed, n_labelled), kind, model_config, fit.model.state_dict())
-    write_json(out.table1_metrics(kind, seed, n_labelled), {
+    state = {name: tensor.detach().cpu() for name, tensor in fit.model.state_dict().items()}
+    return SeedModel(seed, model_config, state, {
         "kind": kind,
         "seed": seed,
         "n_labelled": n_labelled,
@@ -91,9 +101,26 @@ def finish(
         "test_transitions": {env: len(t) for env, t in tests.items()},
         **(extra or {}),
     })
-    seconds = time.perf_counter() - started
-    summary = ", ".join(f"{env} {value:.4f}" for env, value in scores.items())
-    print(
-        f"{kind}@{seed}-{n_labelled}: {seconds:.0f} s, {n_train} + {n_validation} labelled transitions, "
-        f"best step {fit.best_step}/{fit.steps_run}, held-out accuracy {summary}"
-    )
+
+
+def run_table1_stage(kind: str, params: Params, n_labelled: int, job: Callable[[int], SeedModel]) -> None:
+    """Fit every seed's model side by side (``labelled.num_workers``); write the models and the
+    metrics, each folder atomically."""
+    started = time.perf_counter()
+    # CUDA cannot be used in forked workers: on a GPU the seeds run one after another.
+    workers = 1 if resolve_device(params.device) == "cuda" else params.labelled.num_workers
+    results = map_jobs(job, params.seeds, workers)
+    with atomic_dir(out.action_model_dir(kind, n_labelled)) as folder:
+        for result in results:
+            save_checkpoint(folder / out.action_model(kind, result.seed, n_labelled).name, kind,
+                            result.model_config, result.state_dict)
+    with atomic_dir(out.table1_metrics_dir(kind, n_labelled)) as folder:
+        for result in results:
+            write_json(folder / out.table1_metrics(kind, result.seed, n_labelled).name, result.metrics)
+    for result in results:
+        m = result.metrics
+        summary = ", ".join(f"{env} {value:.4f}" for env, value in m["accuracy"].items())
+        print(f"{kind}@{n_labelled} seed {result.seed}: {m['train_transitions']} + {m['validation_transitions']} "
+              f"labelled transitions, best step {m['best_step']}/{m['steps_run']}, held-out accuracy {summary}")
+    print(f"{kind}@{n_labelled}: {time.perf_counter() - started:.0f} s, {len(results)} seeds "
+          f"-> {out.action_model_dir(kind, n_labelled)}")

@@ -1,14 +1,12 @@
-"""Stage ``decoder@<seed>-<n>``: the action decoder p(a | z) on the seed's LAM (paper Algorithm 1, lines 9-14).
+"""Stage ``decoder@<n>``: the action decoder p(a | z) on each seed's LAM (paper Algorithm 1, lines 9-14).
 
-The n labelled trajectories are labelled with latents by ``data/lam/seed_<seed>/model.pt``,
+Each seed's n labelled trajectories are labelled with latents by ``data/lam/seed_<seed>/model.pt``,
 and an MLP learns the true action from the latent (``decoder.latent``: the quantised code,
 as in Algorithm 1, or the latent before quantisation). Scored on the held-out transitions of
 both envs (Table 1); also records which true actions each latent code stands for there.
 """
 
 from __future__ import annotations
-
-import time
 
 import numpy as np
 import torch
@@ -19,7 +17,7 @@ from dtla.models.lam import LatentActionModel
 from dtla.models.mlp import ActionDecoder
 from dtla.stages import run_stage
 from dtla.stages import outputs as out
-from dtla.stages.action_stage import finish, load_table1_data, parse_grid_point
+from dtla.stages.action_stage import SeedModel, load_table1_data, parse_grid_point, run_table1_stage, score
 from dtla.training.action_models import TransitionSet, code_action_counts, fit_classifier
 from dtla.training.checkpoints import load_checkpoint
 from dtla.training.lam import encode_transitions
@@ -40,29 +38,30 @@ def label(lam: LatentActionModel, transitions: TransitionSet, latent: str) -> tu
 
 @run_stage
 def main() -> None:
-    params, seed, n_labelled = parse_grid_point(__doc__.splitlines()[0])
+    params, n_labelled = parse_grid_point(__doc__.splitlines()[0])
     config, labelled = params.decoder, params.labelled
     resolve_device(params.device)  # validated; the decoder is small enough for the CPU
-    lam = load_lam(seed)
-    train, validation, tests, n_dataset = load_table1_data(n_labelled, labelled, seed)
-    torch.set_num_threads(labelled.num_threads)
-    started = time.perf_counter()
 
-    train_z, _ = label(lam, train, config.latent)
-    validation_z, _ = label(lam, validation, config.latent)
-    test_inputs, code_counts = {}, {}
-    for env, test in tests.items():
-        test_z, codes = label(lam, test, config.latent)
-        test_inputs[env] = [test_z]
-        code_counts[env] = code_action_counts(codes, test.actions.numpy(), N_ACTIONS)
-    torch.manual_seed(seed)
-    decoder = ActionDecoder(lam.config.code_dim, config.hidden_sizes, N_ACTIONS)
-    decoder.fit_standardisation(train_z)
-    fit = fit_classifier(decoder, [train_z], train.actions, [validation_z], validation.actions,
-                         labelled, config.learning_rate, seed)
-    finish("decoder", seed, n_labelled, fit,
-           {"latent_dim": lam.config.code_dim, **config.model_dump()}, test_inputs, tests,
-           len(train), len(validation), started, n_unlabelled=n_dataset, extra={"code_action_counts": code_counts})
+    def job(seed: int) -> SeedModel:
+        lam = load_lam(seed)
+        train, validation, tests, n_dataset = load_table1_data(n_labelled, labelled, seed)
+        train_z, _ = label(lam, train, config.latent)
+        validation_z, _ = label(lam, validation, config.latent)
+        test_inputs, code_counts = {}, {}
+        for env, test in tests.items():
+            test_z, codes = label(lam, test, config.latent)
+            test_inputs[env] = [test_z]
+            code_counts[env] = code_action_counts(codes, test.actions.numpy(), N_ACTIONS)
+        torch.manual_seed(seed)
+        decoder = ActionDecoder(lam.config.code_dim, config.hidden_sizes, N_ACTIONS)
+        decoder.fit_standardisation(train_z)
+        fit = fit_classifier(decoder, [train_z], train.actions, [validation_z], validation.actions,
+                             labelled, config.learning_rate, seed)
+        return score("decoder", seed, n_labelled, fit, {"latent_dim": lam.config.code_dim, **config.model_dump()},
+                     test_inputs, tests, len(train), len(validation), n_unlabelled=n_dataset,
+                     extra={"code_action_counts": code_counts})
+
+    run_table1_stage("decoder", params, n_labelled, job)
 
 
 if __name__ == "__main__":

@@ -1,46 +1,59 @@
-"""Stage ``la_policy@<N>``: the Latent Action Policy (LAPO-style; Table 4).
+"""Stage ``la_policy@<N>``: train the Latent Action Policy (LAPO-style; Table 4).
 
 The seed's LAM (trained on all 10k trajectories) labels the N trajectories with latents
 (``decoder.latent``: the same kind of latent the action decoders were trained on); the MLP
-of ``bc`` regresses the latent from the observation (MSE, as LAPO); at run time the decoder
-of ``decoder@<seed>-<L>`` maps it to an action. The latent policy does not depend on L, so
-one is trained per seed and evaluated with the decoder of every L in ``policies.n_labelled``.
+of ``bc`` regresses the latent from the observation (MSE, as LAPO). The latent policy does
+not depend on L, so one is trained per seed, and its ``policies.eval_checkpoints``
+checkpoints are kept (``data/policies/la_policy_n<N>/seed_<s>_checkpoints.pt``): stage
+``la_policy_eval@<L>-<N>`` scores them with the decoder of L. Training apart from the
+evaluation per L, each stage depends on exactly the models it loads.
 """
 
 from __future__ import annotations
 
+import time
+
 import torch
 
+from dtla.atomic import atomic_dir
+from dtla.config import resolve_device
 from dtla.stages import run_stage
+from dtla.stages import outputs as out
 from dtla.stages.decoder import label
-from dtla.stages.policy_stage import MLPStage, SeedResult, load_decoder, load_lam, load_subset
+from dtla.stages.policy_stage import cpu_state, load_lam, load_subset, parse_grid_point, policy_workers, train_store
 from dtla.training.action_models import TransitionSet
-from dtla.training.evaluation import Evaluator
-from dtla.training.policies import MLPPolicy
+from dtla.training.checkpoints import save_checkpoint
+from dtla.training.evaluation import checkpoint_steps
+from dtla.training.parallel import map_jobs
+from dtla.training.policies import train_policy_mlp
 
 
 @run_stage
 def main() -> None:
-    stage = MLPStage.from_command_line(__doc__.splitlines()[0], labelled=False)
-    params = stage.params
+    params, n_unlabelled, _ = parse_grid_point(__doc__.splitlines()[0], labelled=False)
+    out.check_in_grid("n-unlabelled", n_unlabelled, params.policies.n_unlabelled)
+    config = params.policy_mlp
+    steps = checkpoint_steps(config.steps_for(n_unlabelled), params.policies.eval_checkpoints)
+    store = train_store()
+    started = time.perf_counter()
 
-    def job(seed: int) -> SeedResult:
-        data = load_subset(stage.store, params, seed, stage.n_unlabelled)
+    def job(seed: int) -> dict[str, dict[str, torch.Tensor]]:
+        data = load_subset(store, params, seed, n_unlabelled)
         transitions = TransitionSet(torch.from_numpy(data.observations), torch.from_numpy(data.next_observations),
                                     torch.zeros(len(data.observations), dtype=torch.long))
         latents, _ = label(load_lam(seed), transitions, params.decoder.latent)
-        decoders = {l: load_decoder(seed, l) for l in params.policies.n_labelled}
-        evaluators = {l: Evaluator(stage.plan, lambda model, env, specs, prompt, d=d: MLPPolicy(model, d))
-                      for l, d in decoders.items()}
+        kept: dict[str, dict[str, torch.Tensor]] = {}
+        train_policy_mlp(data.observations, latents, config, seed, steps,
+                         lambda step, model: kept.__setitem__(str(step), cpu_state(model)), resolve_device(params.device))
+        return kept
 
-        def on_checkpoint(step: int, model: torch.nn.Module) -> None:
-            for evaluator in evaluators.values():
-                evaluator(step, model)
-
-        model = stage.train(data, latents, seed, on_checkpoint)
-        return stage.seed_result(seed, "la_policy", model, data, {l: e.summary() for l, e in evaluators.items()})
-
-    stage.run("la_policy", job)
+    results = map_jobs(job, params.seeds, policy_workers(params))
+    with atomic_dir(out.la_policy_checkpoints(n_unlabelled, 0).parent) as folder:
+        for seed, kept in zip(params.seeds, results):
+            save_checkpoint(folder / out.la_policy_checkpoints(n_unlabelled, seed).name, "la_policy_checkpoints",
+                            config.model_dump(), kept)
+    print(f"la_policy@{n_unlabelled}: {time.perf_counter() - started:.0f} s, {len(results)} seeds x "
+          f"{len(steps)} checkpoints -> {out.la_policy_checkpoints(n_unlabelled, 0).parent}")
 
 
 if __name__ == "__main__":

@@ -18,8 +18,11 @@ TABLE1_METRICS = Paths.metrics / "table1"
 LAM_METRICS = Paths.metrics / "lam"
 
 
+LAM_MODELS = Paths.data / "lam"
+
+
 def lam_model(seed: int) -> Path:
-    return Paths.data / "lam" / f"seed_{seed}" / "model.pt"
+    return LAM_MODELS / f"seed_{seed}" / "model.pt"
 
 
 def lam_live_dir(seed: int) -> Path:
@@ -31,13 +34,21 @@ def lam_metrics(seed: int) -> Path:
     return LAM_METRICS / f"seed_{seed}.json"
 
 
+def action_model_dir(kind: str, n_labelled: int) -> Path:
+    """The output folder of stage ``<kind>@<n>`` (``kind``: ``decoder`` or ``idm``): every seed's model."""
+    return Paths.data / kind / f"n{n_labelled}"
+
+
 def action_model(kind: str, seed: int, n_labelled: int) -> Path:
-    """``kind`` is ``decoder`` or ``idm``."""
-    return Paths.data / kind / f"seed_{seed}_n{n_labelled}" / "model.pt"
+    return action_model_dir(kind, n_labelled) / f"seed_{seed}.pt"
+
+
+def table1_metrics_dir(kind: str, n_labelled: int) -> Path:
+    return TABLE1_METRICS / f"{kind}_n{n_labelled}"
 
 
 def table1_metrics(kind: str, seed: int, n_labelled: int) -> Path:
-    return TABLE1_METRICS / f"{kind}_seed{seed}_n{n_labelled}.json"
+    return table1_metrics_dir(kind, n_labelled) / f"seed_{seed}.json"
 
 
 def check_in_grid(name: str, value: int, allowed: list[int]) -> None:
@@ -77,6 +88,11 @@ def policy_model(stage: str, n_unlabelled: int, n_labelled: int | None, seed: in
     return POLICY_MODELS / policy_stage_name(stage, n_unlabelled, n_labelled) / f"seed_{seed}.pt"
 
 
+def la_policy_checkpoints(n_unlabelled: int, seed: int) -> Path:
+    """Every evaluation checkpoint of one seed's latent policy (stage ``la_policy@<N>``)."""
+    return POLICY_MODELS / f"la_policy_n{n_unlabelled}" / f"seed_{seed}_checkpoints.pt"
+
+
 def control_prompts(env_name: str) -> Path:
     """Same-room, wrong-target demonstrations for the Prompt-DTLA controls."""
     return CONTROL_PROMPTS / f"{env_name}.npz"
@@ -87,7 +103,7 @@ def policy_grid(params: Params) -> list[tuple[str, int, int | None]]:
     pol = params.policies
     grid: list[tuple[str, int, int | None]] = [("bc", n, None) for n in pol.n_unlabelled]
     grid += [("vpt_bc", n, l) for l in pol.n_labelled for n in pol.n_unlabelled]
-    grid += [("la_policy", n, None) for n in pol.n_unlabelled]
+    grid += [("la_policy", n, l) for l in pol.n_labelled for n in pol.n_unlabelled]
     grid += [("prompt_dtla", n, None) for n in pol.n_unlabelled]
     grid += [("prompt_dtla_paper", n, None) for n in params.prompt_dtla.paper_recipe_n_unlabelled]
     return grid
@@ -97,3 +113,16 @@ def policy_metrics_files(params: Params) -> list[Path]:
     """The metrics file of every policy stage of the current DAG."""
     return [policy_metrics(stage, n, l) for stage, n, l in policy_grid(params)]
 
+
+
+# --- Minari export: the dataset for offline-RL code outside this repository -------------------
+MINARI_DIR = Paths.data / "minari"  # MINARI_DATASETS_PATH for minari.load_dataset
+
+
+def minari_datasets() -> dict[str, tuple[Path, str]]:
+    """Minari dataset id (``namespace/name-vN``) -> (the trajectory file it holds, its env)."""
+    return {
+        "dtla/gotodoor-random-expert-v0": (Paths.train_trajectories, "GoToDoorRandom"),
+        "dtla/gotodoor-random-prompts-v0": (Paths.prompt_trajectories("GoToDoorRandom"), "GoToDoorRandom"),
+        "dtla/gotodoor-new-prompts-v0": (Paths.prompt_trajectories("GoToDoorNew"), "GoToDoorNew"),
+    }

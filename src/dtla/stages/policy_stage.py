@@ -154,9 +154,7 @@ def run_policy_stage(
 ) -> None:
     """Run ``job`` for every seed side by side; write the models and the metrics atomically."""
     started = time.perf_counter()
-    # CUDA cannot be used in forked workers: on a GPU the seeds run one after another.
-    workers = 1 if resolve_device(params.device) == "cuda" else params.policies.num_workers
-    results = map_jobs(job, params.seeds, workers)
+    results = map_jobs(job, params.seeds, policy_workers(params))
     model_dir = out.policy_model(stage, n_unlabelled, n_labelled, 0).parent
     with atomic_dir(model_dir) as folder:
         for result in results:
@@ -177,6 +175,12 @@ def run_policy_stage(
     summary = ", ".join(f"{env}{'' if l is None else f' L={l}'} {np.mean(v):.3f}" for (env, l), v in finals.items())
     print(f"{out.policy_stage_name(stage, n_unlabelled, n_labelled)}: {time.perf_counter() - started:.0f} s, "
           f"{len(results)} seeds; final return (mean over seeds) {summary}")
+
+
+def policy_workers(params: Params) -> int:
+    """Processes for a grid point's seeds. CUDA cannot be used in forked workers: on a GPU the
+    seeds run one after another."""
+    return 1 if resolve_device(params.device) == "cuda" else params.policies.num_workers
 
 
 def cpu_state(model: torch.nn.Module) -> dict[str, torch.Tensor]:

@@ -17,19 +17,14 @@ import torch
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from dtla.api import open_policy, play_episodes  # noqa: E402
 from dtla.atomic import atomic_path  # noqa: E402
 from dtla.config import Paths, load_params  # noqa: E402
 from dtla.data.trajectories import TrajectoryStore  # noqa: E402
 from dtla.envs import ACTION_NAMES, ENV_IDS, Task  # noqa: E402
-from dtla.models.transformer import PromptTransformer, TransformerConfig  # noqa: E402
-from dtla.stages import outputs as out  # noqa: E402
 from dtla.stages import run_stage  # noqa: E402
-from dtla.stages.policy_stage import load_decoder, load_lam  # noqa: E402
-from dtla.stages.prompt_dtla import assign_prompts, label_store, segments  # noqa: E402
-from dtla.training.checkpoints import load_checkpoint  # noqa: E402
+from dtla.stages.prompt_dtla import assign_prompts  # noqa: E402
 from dtla.training.evaluation import evaluation_plan  # noqa: E402
-from dtla.training.prompt_dtla import PromptDTLAPolicy  # noqa: E402
-from dtla.training.rollout import run_episodes  # noqa: E402
 
 ENV, SEED, CANDIDATES, MIN_STEPS = "GoToDoorNew", 0, 50, 4
 FIGURE = Paths.figures / "rollout_new.png"
@@ -51,24 +46,17 @@ def replay(door_colours: np.ndarray, target_door: int, reset_seed: int, actions:
 def main() -> None:
     params = load_params()
     n = params.policies.figure_n_unlabelled
-    payload = load_checkpoint(out.policy_model("prompt_dtla", n, None, SEED), "prompt_dtla")
-    config = {k: v for k, v in payload["config"].items() if k in TransformerConfig.__dataclass_fields__}
-    model = PromptTransformer(TransformerConfig(**config))
-    model.load_state_dict(payload["state_dict"])
-    lam, decoder = load_lam(SEED), load_decoder(SEED, params.policies.table5_n_labelled)
+    policy = open_policy("prompt_dtla", n, params.policies.table5_n_labelled, SEED, latent=params.decoder.latent)
     prompts = TrajectoryStore.load(Paths.prompt_trajectories(ENV))
     specs = evaluation_plan(params, 1).final_specs[ENV][:CANDIDATES]
-    pool = segments(prompts, label_store(lam, prompts, params.decoder.latent))
-    assigned = assign_prompts(ENV, specs, pool, prompts.task_index, params.policies.eval_seed)
+    # The evaluation's choice of prompt per episode (its pool indexed by trajectory).
+    assigned = assign_prompts(ENV, specs, list(range(len(prompts))), prompts.task_index, params.policies.eval_seed)
     torch.set_num_threads(1)
-    episodes = run_episodes(PromptDTLAPolicy(model.eval(), decoder, assigned), specs, batch_size=len(specs),
-                            max_steps=params.env.max_steps)
+    episodes, _ = play_episodes(policy, specs, [prompts.trajectory(k).observations for k in assigned],
+                                params.env.max_steps)
     solved = [i for i, e in enumerate(episodes) if e.episode_return > 0]
     shown = next((i for i in solved if episodes[i].length >= MIN_STEPS), solved[0] if solved else 0)
-    episode, prompt = episodes[shown], assigned[shown]
-    # The prompt's own record (reset seed, actions) to replay it: the first pool entry equal to it.
-    k = next(i for i, s in enumerate(pool) if s is prompt)
-    demo = prompts.trajectory(k)
+    episode, demo = episodes[shown], prompts.trajectory(assigned[shown])
     rows = [("prompt (expert demonstration, same task, another start)", replay(demo.door_colours, demo.target_door,
                                                                               demo.reset_seed, demo.actions), demo.actions),
             (f"Prompt-DTLA (N = {n}, seed {SEED}), evaluation episode {shown}: return {episode.episode_return:.2f} "

@@ -17,11 +17,12 @@ from typing import Callable, Sequence
 import numpy as np
 import torch
 from torch import nn
+from torch.profiler import record_function
 
-from dtla.config import PromptDTLAConfig
+from dtla.config import AugmentationConfig, PromptDTLAConfig
 from dtla.models.observation import SparseObservations, reference_room
 from dtla.models.transformer import PromptTransformer
-from dtla.training.augmentation import augment, door_colours, recolour_room, target_door
+from dtla.training.augmentation import colour_tables, door_colours, permute_colours, recolour_room, rotate, target_door
 from dtla.training.policies import adamw, train_with_checkpoints
 
 _PAD_OBSERVATION = reference_room()
@@ -110,15 +111,19 @@ def model_inputs(tokens: Tokens, device: torch.device | str, observations: np.nd
     replaces ``tokens.observations``, e.g. augmented), previous latents, start flags, timesteps
     and trajectory indices."""
     obs = tokens.observations if observations is None else observations
-    return (SparseObservations.from_numpy(obs).to(device),
+    with record_function("sparse observations"):
+        sparse = SparseObservations.from_numpy(obs).to(device)
+    return (sparse,
             *(x.to(device) for x in (tokens.previous_latents, tokens.is_start, tokens.timesteps, tokens.trajectory)))
 
 
-def predict(model: PromptTransformer, tokens: Tokens, observations: np.ndarray | None = None) -> torch.Tensor:
-    """(B, T, D) predicted latents; ``observations`` replaces ``tokens.observations`` (augmented)."""
+def predict(model: PromptTransformer, tokens: Tokens, observations: np.ndarray | None = None,
+            standardised: bool = False) -> torch.Tensor:
+    """(B, T, D) predicted latents (``standardised``: as the model's standardiser maps them);
+    ``observations`` replaces ``tokens.observations`` (augmented)."""
     device = model.start.device
     ids = tokens.sequence_ids.to(device) if tokens.sequence_ids is not None else None
-    return model(*model_inputs(tokens, device, observations), ids)
+    return model(*model_inputs(tokens, device, observations), ids, standardised=standardised)
 
 
 @dataclass
@@ -160,6 +165,128 @@ def _into_room(segment: Segment, of: Segment) -> Segment:
     return Segment(recolour_room(segment.observations, doors_to), segment.latents)
 
 
+class BatchAssembler:
+    """Training batches of stitched sequences laid out as packed tokens, by array arithmetic.
+
+    The same tokens as :func:`stitched_batch` + :func:`pack` + :func:`augment` (tests), without
+    a Python loop over sequences or segments: every trajectory's observations and latents are
+    flattened once, and a batch is one gather of its tokens' rows. Recolouring a trajectory into
+    another room is a map of colours (the four doors of a room have four different colours, and
+    the ball shares its target door's), so it and the colour permutation become one colour
+    table per segment, applied to the gathered tokens in one pass; padding is not augmented
+    (no real token sees it).
+    """
+
+    def __init__(self, data: LabelledTrajectories, k: int, across_tasks: bool, row_length: int = PACKED_ROW_LENGTH):
+        segments = data.segments
+        self.k, self.across_tasks, self.row_length = k, across_tasks, row_length
+        groups = data.target_door_groups() if across_tasks else data.task_groups
+        self.groups = [g for g in groups if len(g) >= k]
+        if not self.groups:
+            raise ValueError(f"no group holds the {k} trajectories a training sequence stitches")
+        self.lengths = np.array([len(s.observations) for s in segments])  # T + 1 each
+        self.first = np.concatenate([[0], np.cumsum(self.lengths)[:-1]])
+        self.observations = np.concatenate([s.observations for s in segments])  # (O, 9, 9, 3)
+        self.latent_dim = segments[0].latents.shape[1]
+        # Row o holds z_j for observation o = o_j (zeros at each final observation, which has none).
+        self.latents = np.zeros((len(self.observations), self.latent_dim), dtype=np.float32)
+        self.latents[np.concatenate([f + np.arange(len(s.latents)) for f, s in zip(self.first, segments)])] = (
+            np.concatenate([s.latents for s in segments]))
+        self.doors = np.stack([door_colours(s.observations[0]) for s in segments]).astype(np.int64)  # (N, 4)
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> np.ndarray:
+        """(batch_size, K) trajectory indices: K distinct ones of one random group per sequence
+        (Algorithm 1, 16-19)."""
+        sizes = np.array([len(g) for g in self.groups])
+        group = rng.integers(len(self.groups), size=batch_size)
+        # K distinct positions in each group: the i-th drawn among the n - i not yet taken,
+        # then moved past the taken ones (smallest first), which keeps every K-subset equally likely.
+        draws = np.floor(rng.random((batch_size, self.k)) * (sizes[group, None] - np.arange(self.k))).astype(np.int64)
+        positions = np.zeros_like(draws)
+        for i in range(self.k):
+            position = draws[:, i].copy()
+            taken = np.sort(positions[:, :i], axis=1)
+            for j in range(i):
+                position += position >= taken[:, j]
+            positions[:, i] = position
+        offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+        return np.concatenate(self.groups)[offsets[group, None] + positions]
+
+    def colour_tables(self, trajectories: np.ndarray, augmentation: AugmentationConfig,
+                      rng: np.random.Generator) -> np.ndarray:
+        """(B, K, 8) colour maps: each segment into its sequence's last room (across tasks),
+        then the sequence's colour permutation (if augmented)."""
+        b, k = trajectories.shape
+        tables = np.tile(np.arange(8), (b, k, 1))
+        if self.across_tasks:
+            rows = np.arange(b)[:, None, None]
+            segment = np.arange(k)[None, :, None]
+            tables[rows, segment, self.doors[trajectories]] = self.doors[trajectories[:, -1]][:, None, :]
+        if augmentation.colour_permutation:
+            permutation = colour_tables(b, rng)  # (B, 8)
+            tables = np.take_along_axis(permutation[:, None, :], tables, axis=2)
+        return tables
+
+    def tokens(self, trajectories: np.ndarray, tables: np.ndarray, quarter_turns: np.ndarray | None = None) -> Tokens:
+        """The packed tokens of (B, K) trajectories, each segment recoloured by its (8,) table
+        of ``tables`` (B, K, 8) and each sequence turned ``quarter_turns`` (B,) clockwise."""
+        b, k = trajectories.shape
+        segment_lengths = self.lengths[trajectories]  # (B, K)
+        placements = np.array(_placements(segment_lengths.sum(axis=1), self.row_length))  # (B, 2) row, offset
+        rows, width = int(placements[:, 0].max()) + 1, int((placements[:, 1] + segment_lengths.sum(axis=1)).max())
+        flat_lengths = segment_lengths.reshape(-1)  # segments in sequence order
+        n = int(flat_lengths.sum())
+        segment_of = np.repeat(np.arange(b * k), flat_lengths)  # each token's segment
+        segment_starts = np.concatenate([[0], np.cumsum(flat_lengths)[:-1]])
+        position = np.arange(n) - segment_starts[segment_of]  # timestep within its trajectory
+        sequence_of = segment_of // k
+        sequence_starts = segment_starts[::k]
+        column = placements[sequence_of, 1] + np.arange(n) - sequence_starts[sequence_of]
+        destination = placements[sequence_of, 0] * width + column  # flat index of a (rows, width) grid
+        source = self.first[trajectories.reshape(-1)][segment_of] + position
+        last = position == flat_lengths[segment_of] - 1
+
+        observations = permute_colours(self.observations[source], tables.reshape(b * k, 8)[segment_of])
+        if quarter_turns is not None:
+            observations = rotate(observations, quarter_turns[sequence_of])
+        grid = np.broadcast_to(_PAD_OBSERVATION, (rows * width, 9, 9, 3)).copy()
+        grid[destination] = observations
+
+        def laid_out(values: np.ndarray, fill=0) -> np.ndarray:
+            out = np.full((rows * width, *values.shape[1:]), fill, dtype=values.dtype)
+            out[destination] = values
+            return out.reshape(rows, width, *values.shape[1:])
+
+        targets = np.where(last[:, None], 0.0, self.latents[source]).astype(np.float32)
+        previous = np.where((position == 0)[:, None], 0.0, self.latents[source - 1]).astype(np.float32)
+        ends = np.stack([placements[:, 0], placements[:, 1] + segment_lengths.sum(axis=1) - 1], axis=1)
+        return Tokens(grid.reshape(rows, width, 9, 9, 3), torch.from_numpy(laid_out(previous)),
+                      torch.from_numpy(laid_out(position == 0, False)), torch.from_numpy(laid_out(position)),
+                      torch.from_numpy(laid_out(segment_of % k)), torch.from_numpy(laid_out(targets)),
+                      torch.from_numpy(laid_out(~last, False)), torch.from_numpy(laid_out(sequence_of, -1)),
+                      ends.astype(np.int64))
+
+    def batch(self, batch_size: int, augmentation: AugmentationConfig, rng: np.random.Generator) -> Tokens:
+        """A training batch: sampled, recoloured, augmented and packed."""
+        trajectories = self.sample(batch_size, rng)
+        tables = self.colour_tables(trajectories, augmentation, rng)
+        turns = rng.integers(4, size=batch_size) if augmentation.rotation else None
+        return self.tokens(trajectories, tables, turns)
+
+
+def training_loss(model: PromptTransformer, tokens: Tokens, bf16_autocast: bool) -> torch.Tensor:
+    """Algorithm 1, line 21: the MSE between predicted and LAM latents, both standardised, at
+    every token that has a target. With ``bf16_autocast`` the matrix products run in bf16
+    (fp32 weights, attention and loss: README, Prompt-DTLA speed)."""
+    device = model.start.device
+    with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16_autocast):
+        predicted = predict(model, tokens, standardised=True)  # (B, T, D)
+    with record_function("head and loss"):
+        target = model.latents.standardise(tokens.targets.to(device))
+        error = ((predicted.float() - target) ** 2).mean(dim=-1)  # (B, T)
+        return error[tokens.has_target.to(device)].mean()
+
+
 def train_prompt_dtla(
     model: PromptTransformer,
     data: LabelledTrajectories,
@@ -177,20 +304,10 @@ def train_prompt_dtla(
     model.latents.fit(torch.from_numpy(np.concatenate([s.latents for s in data.segments])))
     model.to(device)
     optimiser = adamw(model, config.learning_rate, config.weight_decay)
-    groups = data.target_door_groups() if config.stitch_across_tasks else data.task_groups
+    assembler = BatchAssembler(data, config.stitched_trajectories, config.stitch_across_tasks)
 
     def batch_loss() -> torch.Tensor:
-        sequences = stitched_batch(data.segments, groups, config.batch_size, config.stitched_trajectories, rng,
-                                   config.stitch_across_tasks)
-        tokens = pack(sequences, model.config.latent_dim, PACKED_ROW_LENGTH)
-        b, t = tokens.is_start.shape
-        sample_of_row = np.repeat(np.arange(b), t)
-        observations = augment(tokens.observations.reshape(b * t, 9, 9, 3), sample_of_row, b,
-                               config.augmentation, rng).reshape(tokens.observations.shape)
-        predicted = predict(model, tokens, observations)  # (B, T, D)
-        standardise = model.latents.standardise
-        error = ((standardise(predicted) - standardise(tokens.targets.to(device))) ** 2).mean(dim=-1)  # (B, T)
-        return error[tokens.has_target.to(device)].mean()
+        return training_loss(model, assembler.batch(config.batch_size, config.augmentation, rng), config.bf16_autocast)
 
     return train_with_checkpoints(model, optimiser, batch_loss, checkpoint_steps, on_checkpoint)
 

@@ -1,0 +1,214 @@
+"""``dtla.load_policy`` and ``python -m dtla.play`` on a tiny trained grid.
+
+One tiny `dvc repro` of BC, the LA policy (trained and scored) and Prompt-DTLA (and what they need). Through the
+API each reproduces the returns its stage's evaluation reported on the same episodes, and
+Prompt-DTLA acts as the evaluation's batched rollouts do, step for step; ``python -m
+dtla.play`` runs, writes a GIF, and stops with one line on each kind of bad input.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from conftest import make_dvc_repo, run, tiny_params
+
+pytestmark = pytest.mark.slow
+
+from dtla import api, play  # noqa: E402
+from dtla.config import Paths, load_params  # noqa: E402
+from dtla.data.trajectories import TrajectoryStore  # noqa: E402
+from dtla.envs import ENV_NAMES  # noqa: E402
+from dtla.stages import outputs as out  # noqa: E402
+from dtla.stages.policy_stage import load_decoder, load_lam  # noqa: E402
+from dtla.stages.prompt_dtla import assign_prompts, label_store, segments  # noqa: E402
+from dtla.training.evaluation import evaluation_plan  # noqa: E402
+from dtla.training.prompt_dtla import PromptDTLAPolicy  # noqa: E402
+from dtla.training.rollout import run_episodes, score_episodes  # noqa: E402
+
+torch.set_num_threads(1)  # as the stages: the machine's cores are shared
+N = 16
+# BC trains long enough to solve some of the 32 final episodes (a reproduced return of 0 would
+# prove little); one L; the smallest LAM and transformer.
+API_TINY = {
+    "seeds": [0],
+    "lam": {"train_steps": 6, "warmup_steps": 2, "log_every": 3, "batch_size": 16, "num_codes": 8,
+            "code_dim": 8, "embedding_dim": 16, "hidden_sizes": [16]},
+    "labelled": {"n_trajectories": [4], "max_steps": 10, "eval_every": 5, "patience": 2},
+    "decoder": {"hidden_sizes": [16]},
+    "policies": {"final_eval_episodes": 32},
+    "policy_mlp": {"train_steps": 300, "min_train_steps": 300},
+    "prompt_dtla": {"embedding_dim": 16, "n_heads": 2, "feedforward_dim": 16},
+}
+# (method, L of its decoder) of the policies built; Table 5's L is 4 in the tiny params.
+BUILT = [("bc", None), ("la_policy", 4), ("prompt_dtla", 4)]
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory) -> Path:
+    repo = make_dvc_repo(tmp_path_factory.mktemp("api") / "repo", tiny_params(API_TINY))
+    # The LA policy is trained by la_policy@N and scored, per L, by la_policy_eval@L-N.
+    run(["dvc", "repro", *(f"{method}@{N}" if l is None or method != "la_policy" else f"la_policy_eval@{l}-{N}"
+                           for method, l in BUILT)], repo)
+    return repo
+
+
+@pytest.fixture
+def in_repo(built, monkeypatch) -> Path:
+    monkeypatch.chdir(built)
+    return built
+
+
+def prompts_for(env: str, specs) -> list[np.ndarray]:
+    """The evaluation's prompt for each episode (its choice, by trajectory index), observations only."""
+    store = TrajectoryStore.load(Paths.prompt_trajectories(env))
+    chosen = assign_prompts(env, specs, list(range(len(store))), store.task_index, load_params().policies.eval_seed)
+    return [store.trajectory(k).observations for k in chosen]
+
+
+@pytest.mark.parametrize("method, n_labelled", BUILT)
+def test_load_policy_reproduces_the_stage_evaluation(in_repo, method, n_labelled):
+    params = load_params()
+    plan = evaluation_plan(params, 1)
+    policy = api.load_policy(method, N, seed=0)
+    assert (policy.n_labelled, policy.prompted) == (n_labelled, method == "prompt_dtla")
+    metrics = out.policy_metrics(method, N, n_labelled if method == "la_policy" else None)
+    reported = json.loads(metrics.read_text())["seeds"]["0"]["evaluations"][str(n_labelled)]
+    for env in ENV_NAMES:
+        specs = plan.final_specs[env]
+        prompts = prompts_for(env, specs) if policy.prompted else None
+        scores = score_episodes(api.play_episodes(policy, specs, prompts, params.env.max_steps)[0])
+        final = reported["envs"][env]
+        assert scores.episodes == 32
+        assert (scores.return_mean, scores.return_stderr, scores.success_rate) == pytest.approx(
+            (final["final_return"], final["final_return_stderr"], final["final_success_rate"]), abs=1e-9)
+
+
+def test_some_reproduced_return_is_not_zero(in_repo):
+    # Else the test above would hold for any policy that never succeeds.
+    bc = json.loads(out.policy_metrics("bc", N).read_text())["seeds"]["0"]["evaluations"]["None"]["envs"]
+    assert max(scores["final_return"] for scores in bc.values()) > 0
+
+
+def test_prompt_dtla_acts_as_the_evaluation_step_for_step(in_repo):
+    """The API labels a prompt given as observations; the stage labels its whole prompt file."""
+    params = load_params()
+    env = "GoToDoorRandom"
+    specs = evaluation_plan(params, 1).final_specs[env]
+    store = TrajectoryStore.load(Paths.prompt_trajectories(env))
+    lam = load_lam(0)
+    pool = segments(store, label_store(lam, store, params.decoder.latent))
+    policy = api.load_policy("prompt_dtla", N)
+    reference = PromptDTLAPolicy(policy.model, load_decoder(0, 4),
+                                 assign_prompts(env, specs, pool, store.task_index, params.policies.eval_seed))
+    expected = run_episodes(reference, specs, batch_size=len(specs), max_steps=params.env.max_steps)
+    played, _ = api.play_episodes(policy, specs, prompts_for(env, specs), params.env.max_steps)
+    for ours, theirs in zip(played, expected, strict=True):
+        np.testing.assert_array_equal(ours.actions, theirs.actions)
+        np.testing.assert_array_equal(ours.observations, theirs.observations)
+        assert ours.optimal_return == theirs.optimal_return
+
+
+def test_policy_acts_on_one_observation_or_a_batch(in_repo):
+    policy = api.load_policy("bc", N)
+    observation = TrajectoryStore.load(Paths.prompt_trajectories("GoToDoorNew")).observations[0]
+    policy.reset(n_episodes=1)
+    action = policy.act(observation)
+    assert isinstance(action, int) and 0 <= action < 6
+    policy.reset(n_episodes=3)
+    assert policy.act(np.stack([observation] * 3)).tolist() == [action] * 3
+    with pytest.raises(api.PromptError, match="2 observations for 3 episodes"):
+        policy.act(np.stack([observation] * 2))
+    with pytest.raises(api.PromptError, match="bc takes no prompt"):
+        policy.reset(prompts=[observation[None]])
+
+
+def test_importing_dtla_stays_light():
+    code = "import sys, dtla; assert 'torch' not in sys.modules; dtla.load_policy; assert 'torch' in sys.modules"
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+# --- python -m dtla.play ------------------------------------------------------------------------
+def test_play_runs_scores_and_writes_a_gif(built, tmp_path):
+    from PIL import Image
+
+    gif = tmp_path / "episodes.gif"
+    result = run([sys.executable, "-m", "dtla.play", "--method", "prompt_dtla", "--n-unlabelled", str(N),
+                  "--env", "GoToDoorNew", "--episodes", "3", "--gif", str(gif)], built)
+    lines = result.stdout.splitlines()
+    assert [line.split(":")[0] for line in lines[:3]] == ["episode 0", "episode 1", "episode 2"]
+    assert "oracle's optimum" in lines[0] and "mean return" in lines[3] and "success rate" in lines[3]
+    steps = [int(line.split(" in ")[1].split(" steps")[0]) for line in lines[:3]]
+    with Image.open(gif) as image:
+        assert image.n_frames == sum(steps) + 3  # T + 1 frames per episode
+
+
+def test_play_reproduces_the_final_evaluation(built):
+    # The default episodes and prompts are the final evaluation's (32 in the tiny params).
+    result = run([sys.executable, "-m", "dtla.play", "--method", "bc", "--n-unlabelled", str(N),
+                  "--env", "GoToDoorRandom", "--episodes", "32"], built)
+    reported = json.loads((built / out.policy_metrics("bc", N)).read_text())["seeds"]["0"]["evaluations"]["None"]
+    assert f"mean return {reported['envs']['GoToDoorRandom']['final_return']:.3f}" in result.stdout
+
+
+def bad_prompt(path: Path, kind: str) -> Path:
+    store = TrajectoryStore.load(Paths.prompt_trajectories("GoToDoorRandom"))
+    prompt = store.trajectory(0).observations
+    np.save(path, prompt[:, :5] if kind == "shape" else prompt)
+    return path
+
+
+BAD_INPUTS = {
+    "method": (["--method", "gpt", "--n-unlabelled", "16"], ["method 'gpt'", "trained: bc N=16 (seeds 0)"]),
+    "N": (["--method", "bc", "--n-unlabelled", "17"], ["no trained policy bc N=17 seed 0", "trained: bc N=16"]),
+    "L": (["--method", "la_policy", "--n-unlabelled", "16", "--n-labelled", "2"],
+          ["no trained policy la_policy N=16 L=2", "la_policy N=16 L=4 (seeds 0)"]),
+    "seed": (["--method", "bc", "--n-unlabelled", "16", "--seed", "3"], ["bc N=16 seed 3", "trained:"]),
+    "prompt-shape": (["--method", "prompt_dtla", "--n-unlabelled", "16", "--prompt", "shape"],
+                     ["prompt 0 must be a demonstration's observations", "(T + 1, 9, 9, 3)"]),
+    "prompt-env": (["--method", "prompt_dtla", "--n-unlabelled", "16", "--prompt", "env"],
+                   ["prompt 0 is a GoToDoorRandom demonstration", "episode 0 is in GoToDoorNew"]),
+}
+
+
+def play_error(argv: list[str], capsys) -> str:
+    with pytest.raises(SystemExit) as stopped:
+        play.main([*argv, "--env", "GoToDoorNew", "--episodes", "2"])
+    assert stopped.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and err.count("\n") == 1, err
+    return err
+
+
+@pytest.mark.parametrize("case", list(BAD_INPUTS))
+def test_play_names_what_is_wrong(in_repo, tmp_path, capsys, case):
+    argv, expected = BAD_INPUTS[case]
+    argv = [str(bad_prompt(tmp_path / "prompt.npy", word)) if word in ("shape", "env") else word for word in argv]
+    err = play_error(argv, capsys)
+    assert all(text in err for text in expected), err
+
+
+@pytest.mark.parametrize("damage, expected", [("missing", "is missing: run the stage"),
+                                              ("truncated", "is truncated or corrupt")])
+def test_play_refuses_a_bad_model_file(in_repo, capsys, damage, expected):
+    path = out.policy_model("bc", N, None, 0)
+    saved = path.read_bytes()
+    try:
+        path.unlink() if damage == "missing" else path.write_bytes(saved[: len(saved) // 2])
+        err = play_error(["--method", "bc", "--n-unlabelled", str(N)], capsys)
+        assert f"model file {path} {expected}" in err
+    finally:
+        path.write_bytes(saved)
+
+
+def test_play_before_any_training_says_to_run_dvc_repro(built, tmp_path, monkeypatch, capsys):
+    (tmp_path / "params.yaml").write_text((built / "params.yaml").read_text())
+    monkeypatch.chdir(tmp_path)
+    err = play_error(["--method", "bc", "--n-unlabelled", "17"], capsys)
+    assert "no trained policy bc N=17 seed 0, and none is trained yet: run `dvc repro`" in err
