@@ -248,7 +248,7 @@ def lam_steps_per_second(params, store, device: str, steps: int = 60) -> float:
 
     from dtla.training.lam import train_lam
 
-    torch.set_num_threads(params.lam.num_threads)
+    torch.set_num_threads(1)  # one seed's process (lam.num_workers run side by side)
     config = params.lam.model_copy(update={"train_steps": steps, "log_every": 10})
     _, history = train_lam(store.observations_only(), config, seed=0, device=device)
     first, last = history.rows[0], history.rows[-1]  # the first row holds the codebook start
@@ -263,7 +263,7 @@ def idm_steps_per_second(params, store, device: str, steps: int = 100) -> float:
     from dtla.models.inverse_dynamics import TransitionEncoder
     from dtla.training.action_models import TransitionSet, fit_classifier
 
-    torch.set_num_threads(params.labelled.num_threads)
+    torch.set_num_threads(1)  # one seed's process
     data = TransitionSet.from_store(store.select(list(range(min(len(store), 20)))))
     config, labelled = params.idm, params.labelled
     rule = labelled.model_copy(update={"max_steps": steps, "eval_every": steps})

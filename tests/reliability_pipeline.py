@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import os
 import shutil
 import tempfile
 from dataclasses import dataclass
@@ -19,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from filelock import FileLock
 
 from conftest import REPO_ROOT, make_dvc_repo, run, tiny_params
 
@@ -91,10 +93,25 @@ _BUILT: dict[str, Path] = {}
 
 
 def built_pipeline(factory) -> Path:
-    """A tiny repository in which ``dvc repro`` has run every stage (built once per session)."""
+    """A tiny repository in which ``dvc repro`` has run every stage, built once per test run:
+    under pytest-xdist, the first worker that needs it builds it in the run's shared temporary
+    folder while the others wait (the build is most of a worker's setup); tests only read it,
+    or copy it (:func:`copy_repo`)."""
     if "root" not in _BUILT:
-        root = make_dvc_repo(factory.mktemp("pipeline") / "repo", PIPELINE_PARAMS)
-        run(["dvc", "repro"], root)
+        run_id = os.environ.get("PYTEST_XDIST_TESTRUNUID")
+        if run_id is None:  # one process: its own temporary folder
+            root = make_dvc_repo(factory.mktemp("pipeline") / "repo", PIPELINE_PARAMS)
+            run(["dvc", "repro"], root)
+        else:
+            shared = factory.getbasetemp().parent / f"pipeline-{run_id}"
+            shared.mkdir(exist_ok=True)
+            root = shared / "repo"
+            with FileLock(shared / "build.lock"):
+                if not (shared / "built").is_file():
+                    shutil.rmtree(root, ignore_errors=True)  # a build that failed half-way
+                    make_dvc_repo(root, PIPELINE_PARAMS)
+                    run(["dvc", "repro"], root)
+                    (shared / "built").touch()
         _BUILT["root"] = root
     return _BUILT["root"]
 

@@ -132,12 +132,13 @@ REFERENCE_VOCABULARY = _ENTRY_BASE + _REFERENCE  # (243,) the reference room's t
 class SparseObservations:
     """A batch of N observations as the entries where each differs from the reference room.
 
-    ``indices`` are flat, the (cell, channel, value) triple of each differing entry;
-    observation n owns ``indices[offsets[n]:offsets[n + 1]]`` (``torch.nn.functional.embedding_bag``'s
-    layout). The reference's triple at the same entry is implied (:class:`GridEmbedding`).
+    ``indices`` and ``weights`` (+1 for the observation's triple, -1 for the reference's)
+    are flat; observation n owns ``indices[offsets[n]:offsets[n + 1]]``
+    (``torch.nn.functional.embedding_bag``'s layout).
     """
 
     indices: torch.Tensor  # (E,) int64 into VOCABULARY
+    weights: torch.Tensor  # (E,) float32
     offsets: torch.Tensor  # (N,) int64
     count: int
 
@@ -146,25 +147,21 @@ class SparseObservations:
         """(N, 9, 9, 3) uint8 observations (any leading shape is flattened)."""
         flat = observations.reshape(-1, GRID_CELLS * 3)  # (N, 243), compared in its own dtype
         rows, entries = np.nonzero(flat != _REFERENCE.astype(flat.dtype))
-        indices = _ENTRY_BASE[entries] + flat[rows, entries].astype(np.int64)
+        plus = _ENTRY_BASE[entries] + flat[rows, entries].astype(np.int64)
+        minus = REFERENCE_VOCABULARY[entries]
+        indices = np.stack([plus, minus], axis=1).reshape(-1)
+        weights = np.tile(np.array([1.0, -1.0], dtype=np.float32), len(rows))
         counts = np.bincount(rows, minlength=len(flat))
-        offsets = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
-        return SparseObservations(torch.from_numpy(indices), torch.from_numpy(offsets), len(flat))
+        offsets = np.concatenate([[0], np.cumsum(2 * counts)[:-1]]).astype(np.int64)
+        return SparseObservations(torch.from_numpy(indices), torch.from_numpy(weights),
+                                  torch.from_numpy(offsets), len(flat))
 
     def to(self, device: torch.device | str) -> SparseObservations:
-        return SparseObservations(self.indices.to(device), self.offsets.to(device), self.count)
-
-
-# Each vocabulary row's reference row: the reference room's triple at the same (cell, channel).
-_REFERENCE_OF_ROW = np.repeat(REFERENCE_VOCABULARY, np.tile(CHANNEL_CLASSES, GRID_CELLS))  # (1863,)
+        return SparseObservations(self.indices.to(device), self.weights.to(device), self.offsets.to(device), self.count)
 
 
 class GridEmbedding(nn.Module):
     """``nn.Linear`` on the one-hot planes of an observation, computed sparsely (see above).
-
-    An entry that differs from the reference room adds its triple's vector minus the
-    reference's: one lookup per entry in the table ``weight - weight[reference row]``, made once
-    per call (half the lookups of adding and subtracting the two vectors one by one).
 
     A colour never seen in training (GoToDoorNew's pink) has its own rows, which no gradient
     reaches: the model sees pink as a door of an untrained colour (README, deviations).
@@ -177,11 +174,10 @@ class GridEmbedding(nn.Module):
         self.weight = nn.Parameter(torch.empty(VOCABULARY, out_features).uniform_(-bound, bound))
         self.bias = nn.Parameter(torch.empty(out_features).uniform_(-bound, bound))
         self.register_buffer("reference", torch.from_numpy(REFERENCE_VOCABULARY), persistent=False)
-        self.register_buffer("reference_of_row", torch.from_numpy(_REFERENCE_OF_ROW), persistent=False)
 
     def forward(self, observations: SparseObservations) -> torch.Tensor:
-        differences = self.weight - self.weight[self.reference_of_row]  # (VOCABULARY, D)
-        changes = F.embedding_bag(observations.indices, differences, observations.offsets, mode="sum")  # (N, D)
+        changes = F.embedding_bag(observations.indices, self.weight, observations.offsets, mode="sum",
+                                  per_sample_weights=observations.weights)  # (N, D)
         if len(changes) < observations.count:  # trailing observations equal to the reference
             changes = F.pad(changes, (0, 0, 0, observations.count - len(changes)))
         return changes + self.weight[self.reference].sum(dim=0) + self.bias  # (N, D)

@@ -45,7 +45,8 @@ class CausalSelfAttention(nn.Module):
     def heads(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Queries, keys and values of ``x`` (B, T, C), each (B, H, T, C/H)."""
         b, t, c = x.shape
-        q, k, v = self.qkv(x).split(c, dim=2)  # (B, T, C) each
+        # fp32 (one cast under a bf16 autocast): the CPU's attention kernel is 5x slower in bf16.
+        q, k, v = self.qkv(x).float().split(c, dim=2)  # (B, T, C) each
         return tuple(z.view(b, t, self.n_heads, c // self.n_heads).transpose(1, 2) for z in (q, k, v))
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor | None = None,
@@ -57,9 +58,7 @@ class CausalSelfAttention(nn.Module):
             keep.append((k, v))
         # No dropout on the attention weights: on a CPU it costs more than the rest of the
         # attention; dropout 0.1 (Table 2) acts on the embeddings and both residual branches.
-        # In fp32 under a bf16 autocast: the CPU's attention kernel is 5x slower in bf16.
-        with torch.autocast(x.device.type, enabled=False):
-            q, k, v = q.float(), k.float(), v.float()
+        with torch.autocast(x.device.type, enabled=False):  # q, k, v are fp32 (heads)
             if mask is None:
                 y = F.scaled_dot_product_attention(q, k, v, is_causal=True)
             else:
@@ -154,7 +153,10 @@ class PromptTransformer(nn.Module):
         obs = self.observation(observations).view(b, t, -1)  # (B, T, C)
         start = is_start.unsqueeze(-1)
         latent = torch.where(start, self.start, self.previous_latent(self.latents.standardise(previous_latents)))
-        return self.dropout(obs + latent + self.timestep(timesteps) + self.trajectory(trajectory))
+        # Timestep and trajectory embeddings added once, as a (K x max_timestep) table: one lookup.
+        positions = (self.trajectory.weight[:, None] + self.timestep.weight[None]).flatten(0, 1)  # (K * T_max, C)
+        position = F.embedding(trajectory * self.config.max_timestep + timesteps, positions)
+        return self.dropout(obs + latent + position)
 
     def _run(self, observations, previous_latents, is_start, timesteps, trajectory, sequence_ids=None,
              keep: list | None = None) -> torch.Tensor:
