@@ -22,8 +22,10 @@ TINY_OVERRIDES: dict[str, Any] = {
     "expert": {"total_env_steps": 2048, "num_envs": 4, "rollout_steps": 64, "eval_episodes": 8},
     "dataset": {"n_trajectories": 48, "trajectories_per_task": 4, "prompts_per_task": 2,
                 "new_tasks": 6, "rollout_batch": 16},
-    "lam": {"train_steps": 30, "warmup_steps": 5, "log_every": 10, "batch_size": 32},
-    "labelled": {"n_trajectories": [2, 4], "max_steps": 50, "eval_every": 25, "patience": 2},
+    # One worker: a lone seed would get the spare core's thread, and two-thread convolutions are
+    # not bit-for-bit repeatable (the default run's three seeds get one thread each).
+    "lam": {"train_steps": 30, "warmup_steps": 5, "log_every": 10, "batch_size": 32, "num_workers": 1},
+    "labelled": {"n_trajectories": [2, 4], "max_steps": 50, "eval_every": 25, "patience": 2, "num_workers": 1},
     # One N and one L: five policy stages (tests/test_pipeline.py runs a grid of two of each).
     "policies": {"n_unlabelled": [16], "n_labelled": [4], "table5_n_labelled": 4,
                  "eval_checkpoints": 2, "eval_episodes": 4, "final_eval_episodes": 4, "num_workers": 1,

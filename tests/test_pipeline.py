@@ -95,6 +95,16 @@ def test_repro_through_report_fills_tables_3_to_5(built):
     assert (built / "reports" / "figures" / "figure2.png").stat().st_size > 1000
 
 
+def test_the_la_policy_keeps_each_checkpoint_as_it_was(built):
+    """Its checkpoints are scored after training: each must be the model at its own step."""
+    import torch
+
+    kept = torch.load(built / "data/policies/la_policy_n16/seed_0_checkpoints.pt", weights_only=True)["state_dict"]
+    assert list(kept) == ["10", "20"]  # 2 checkpoints over clip(6 x 16, 10, 20) = 20 updates
+    first, last = kept["10"]["head.5.weight"], kept["20"]["head.5.weight"]
+    assert not torch.equal(first, last)
+
+
 def test_subsets_are_the_same_for_every_method(built):
     subsets = {path.stem: json.loads(path.read_text())["seeds"]["0"]["subset"]
                for path in (built / "reports/metrics/policies").glob("*_n16.json")}

@@ -60,3 +60,10 @@ def test_the_wall_clock_lines_are_the_benchmark():
     assert f"mean busy cores {BENCHMARK['mean_busy_cores']:.2f}" in text
     assert f"**{BENCHMARK['lam_sweep_wall_s'] / 60:.1f} minutes**" in text
     assert f"{BENCHMARK['prompt_dtla_update_core_ms']:.1f} core-ms" in text
+
+
+def test_the_update_breakdown_quoted_is_the_benchmark():
+    text = " ".join(block("reports/metrics/benchmark.json (update)").split())
+    totals = {label.split()[0]: times["total"] for label, times in BENCHMARK["update_breakdown_ms"].items()}
+    before, after = totals["before"], totals["after"]
+    assert f"from {before:.1f} to {after:.1f} ms" in text

@@ -43,8 +43,12 @@ def main() -> None:
                                     torch.zeros(len(data.observations), dtype=torch.long))
         latents, _ = label(load_lam(seed), transitions, params.decoder.latent)
         kept: dict[str, dict[str, torch.Tensor]] = {}
-        train_policy_mlp(data.observations, latents, config, seed, steps,
-                         lambda step, model: kept.__setitem__(str(step), cpu_state(model)), resolve_device(params.device))
+
+        def keep(step: int, model: torch.nn.Module) -> None:
+            # A copy: the optimiser updates the parameters in place after this checkpoint.
+            kept[str(step)] = {name: tensor.clone() for name, tensor in cpu_state(model).items()}
+
+        train_policy_mlp(data.observations, latents, config, seed, steps, keep, resolve_device(params.device))
         return kept
 
     results = map_jobs(job, params.seeds, policy_workers(params))
