@@ -140,9 +140,9 @@ SWEEP_PARAM = "lam.num_codes=30"  # the README's sweep point
 BASELINE_REF = "014fb1b807113e0458a1531f01094859392efca2"
 
 
-def out_path_prompt_model(root: Path) -> Path:
-    """Seed 0's Prompt-DTLA at N = 1,000 (present after a full run)."""
-    return Path("data/policies") / f"prompt_dtla_n{BREAKDOWN_N}" / f"seed_{BREAKDOWN_SEED}.pt"
+def prompt_model(root: Path) -> Path:
+    """Seed 0's Prompt-DTLA at N = 1,000 in the clone ``root`` (present after a full run)."""
+    return root / "data/policies" / f"prompt_dtla_n{BREAKDOWN_N}" / f"seed_{BREAKDOWN_SEED}.pt"
 
 
 def breakdown_in(code: Path, inputs: Path, env: dict[str, str]) -> dict[str, float]:
@@ -620,7 +620,7 @@ def main() -> None:
             if stage.training_steps is not None and stage.wall_s > 0:
                 stage.steps_per_s = stage.training_steps / stage.wall_s
         breakdowns, evaluation, sweep = {}, {}, None
-        if (root / out_path_prompt_model(root)).is_file():
+        if prompt_model(root).is_file():
             inputs = scratch / "prompt_dtla_inputs.npz"
             prompt_dtla_inputs(root, inputs)
             baseline = scratch / "baseline"
