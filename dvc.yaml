@@ -41,7 +41,6 @@ stages:
       - data/expert
       - reports/expert/metrics.json:     # DVCLive's summary of the last PPO update: not a result
           cache: false
-    metrics:
       - reports/metrics/expert.json:
           cache: false
     plots:
@@ -64,7 +63,6 @@ stages:
       - dataset
     outs:
       - data/dataset
-    metrics:
       - reports/metrics/dataset.json:
           cache: false
 
@@ -242,7 +240,6 @@ stages:
       - policy_mlp
     outs:
       - data/policies/bc_n${item.n}
-    metrics:
       - reports/metrics/policies/bc_n${item.n}.json:
           cache: false
 
@@ -284,7 +281,6 @@ stages:
       - policy_mlp
     outs:
       - data/policies/vpt_bc_l${item.l}_n${item.n}
-    metrics:
       - reports/metrics/policies/vpt_bc_l${item.l}_n${item.n}.json:
           cache: false
 
@@ -357,7 +353,6 @@ stages:
       - policy_mlp
     outs:
       - data/policies/la_policy_l${item.l}_n${item.n}
-    metrics:
       - reports/metrics/policies/la_policy_l${item.l}_n${item.n}.json:
           cache: false
 
@@ -403,7 +398,6 @@ stages:
       - prompt_dtla
     outs:
       - data/policies/prompt_dtla_n${item.n}
-    metrics:
       - reports/metrics/policies/prompt_dtla_n${item.n}.json:
           cache: false
 
@@ -416,7 +410,6 @@ stages:
     params: *prompt_dtla_params
     outs:
       - data/policies/prompt_dtla_paper_n${item.n}
-    metrics:
       - reports/metrics/policies/prompt_dtla_paper_n${item.n}.json:
           cache: false
 
@@ -484,8 +477,8 @@ stages:
           cache: false
       - reports/figures/figure2.png:
           cache: false
-    metrics:
-      - reports/metrics/headline.json:
+    metrics:            # the pipeline's only DVC metrics: the columns of `dvc exp show`; every other
+      - reports/metrics/headline.json:   # metrics file is a plain out (README, comparing experiments)
           cache: false
     plots:
       - reports/plots/figure2.csv:    # Figure 2's points: one row per method, env, N and metric

@@ -3,7 +3,10 @@
 # Only step counts, the evaluation schedule and the paper's recipe (no augmentation, Table 2's
 # transformer learning rate) differ from params.yaml; tests/test_params_paper.py checks the rest.
 
-seeds: [0, 1, 2]          # one run of each learned stage per seed (paper: three seeds)
+seeds:                    # one run of each learned stage per seed (paper: three seeds)
+- 0
+- 1
+- 2
 device: auto              # auto | cpu | cuda
 
 env:                      # paper A.3
@@ -26,7 +29,9 @@ expert:                   # goal-conditioned PPO oracle (paper section 4)
   entropy_coef: 0.01
   value_coef: 0.5
   max_grad_norm: 0.5
-  hidden_sizes: [64, 64]
+  hidden_sizes:
+  - 64
+  - 64
   eval_episodes: 200
 
 dataset:                  # 10k expert trajectories, grouped by task (paper section 4)
@@ -39,10 +44,20 @@ dataset:                  # 10k expert trajectories, grouped by task (paper sect
 
 lam:                      # latent action model (paper section 3, Table 2; README deviations)
   encoder:                # Table 2 image encoder / decoder
-    channels: [16, 32, 32, 64]
-    kernel_sizes: [3, 3, 2, 2]
+    channels:
+    - 16
+    - 32
+    - 32
+    - 64
+    kernel_sizes:
+    - 3
+    - 3
+    - 2
+    - 2
   embedding_dim: 256
-  hidden_sizes: [128, 128]
+  hidden_sizes:
+  - 128
+  - 128
   num_codes: 60
   code_dim: 64
   beta: 0.05              # commitment cost
@@ -59,7 +74,12 @@ lam:                      # latent action model (paper section 3, Table 2; READM
   num_workers: 1           # one process (one GPU)
 
 labelled:                 # Table 1's labelled subsets and the rule decoder and IDM share
-  n_trajectories: [10, 15, 20, 50, 75]
+  n_trajectories:
+  - 10
+  - 15
+  - 20
+  - 50
+  - 75
   validation_fraction: 0.2
   max_steps: 10000        # Table 2: 10k decoder updates
   eval_every: 50
@@ -68,23 +88,41 @@ labelled:                 # Table 1's labelled subsets and the rule decoder and 
   num_workers: 1           # one process (one GPU)
 
 decoder:                  # action decoder p(a | z) (Table 2)
-  hidden_sizes: [128, 128]
+  hidden_sizes:
+  - 128
+  - 128
   learning_rate: 3.0e-4
   latent: quantised       # the code z_t of Algorithm 1; or "continuous"
 
 idm:                      # VPT inverse dynamics model: the LAM's IDM network on labels
   encoder:
-    channels: [16, 32, 32, 64]
-    kernel_sizes: [3, 3, 2, 2]
+    channels:
+    - 16
+    - 32
+    - 32
+    - 64
+    kernel_sizes:
+    - 3
+    - 3
+    - 2
+    - 2
   embedding_dim: 256
-  hidden_sizes: [128, 128]
+  hidden_sizes:
+  - 128
+  - 128
   idm_input: difference
   invariant_idm: true
   learning_rate: 3.0e-4
 
 policies:                 # shared by BC, VPT-BC, LA policy and Prompt-DTLA (Tables 3-5, paper A.2)
-  n_unlabelled: [50, 100, 500, 1000]   # N
-  n_labelled: [10, 20]    # L of the VPT IDM / action decoder (Tables 3-4)
+  n_unlabelled:                        # N
+  - 50
+  - 100
+  - 500
+  - 1000
+  n_labelled:             # L of the VPT IDM / action decoder (Tables 3-4)
+  - 10
+  - 20
   table5_n_labelled: 20   # L of Table 5 and of Prompt-DTLA's decoder
   min_trajectories_per_task: 2   # a subset spreads over as many tasks as it can (README)
   eval_checkpoints: 20    # paper A.2: 20 evaluations x 50 rollouts
@@ -95,7 +133,9 @@ policies:                 # shared by BC, VPT-BC, LA policy and Prompt-DTLA (Tab
   figure_n_unlabelled: 1000   # the Prompt-DTLA of reports/figures/rollout_new.png
 
 policy_mlp:               # BC, VPT-BC and LA policy share this recipe (README, deviations)
-  hidden_sizes: [128, 128]
+  hidden_sizes:
+  - 128
+  - 128
   dropout: 0.0
   learning_rate: 3.0e-3
   weight_decay: 0.05
@@ -125,5 +165,6 @@ prompt_dtla:              # the causal transformer (paper section 3, Table 2)
   augmentation:           # off: the paper trains without it
     colour_permutation: false
     rotation: false
-  paper_recipe_n_unlabelled: [1000]   # here the same recipe as prompt_dtla (augmentation off in both)
+  paper_recipe_n_unlabelled:          # here the same recipe as prompt_dtla (augmentation off in both)
+  - 1000
   paper_recipe_learning_rate: 3.0e-4  # Table 2's learning rate

@@ -2,7 +2,10 @@
 # params-paper.yaml holds the paper's own budgets (Table 2) for bigger hardware.
 # Every key is validated by src/dtla/config.py before any stage does work.
 
-seeds: [0, 1, 2]          # one run of each learned stage per seed (paper: three seeds)
+seeds:                    # one run of each learned stage per seed (paper: three seeds)
+- 0
+- 1
+- 2
 device: auto              # auto | cpu | cuda
 
 env:                      # paper A.3
@@ -25,7 +28,9 @@ expert:                   # goal-conditioned PPO oracle (paper section 4)
   entropy_coef: 0.01
   value_coef: 0.5
   max_grad_norm: 0.5
-  hidden_sizes: [64, 64]
+  hidden_sizes:
+  - 64
+  - 64
   eval_episodes: 200
 
 dataset:                  # 10k expert trajectories, grouped by task (paper section 4)
@@ -38,10 +43,20 @@ dataset:                  # 10k expert trajectories, grouped by task (paper sect
 
 lam:                      # latent action model (paper section 3, Table 2; README deviations)
   encoder:                # Table 2 image encoder / decoder
-    channels: [16, 32, 32, 64]
-    kernel_sizes: [3, 3, 2, 2]
+    channels:
+    - 16
+    - 32
+    - 32
+    - 64
+    kernel_sizes:
+    - 3
+    - 3
+    - 2
+    - 2
   embedding_dim: 256
-  hidden_sizes: [128, 128]
+  hidden_sizes:
+  - 128
+  - 128
   num_codes: 60
   code_dim: 64
   beta: 0.05              # commitment cost
@@ -58,7 +73,12 @@ lam:                      # latent action model (paper section 3, Table 2; READM
   num_workers: 3           # seeds side by side, one process each (README)
 
 labelled:                 # Table 1's labelled subsets and the rule decoder and IDM share
-  n_trajectories: [10, 15, 20, 50, 75]
+  n_trajectories:
+  - 10
+  - 15
+  - 20
+  - 50
+  - 75
   validation_fraction: 0.2
   max_steps: 600
   eval_every: 50
@@ -67,23 +87,41 @@ labelled:                 # Table 1's labelled subsets and the rule decoder and 
   num_workers: 3           # seeds side by side, one process each (README)
 
 decoder:                  # action decoder p(a | z) (Table 2)
-  hidden_sizes: [128, 128]
+  hidden_sizes:
+  - 128
+  - 128
   learning_rate: 3.0e-4
   latent: quantised       # the code z_t of Algorithm 1; or "continuous"
 
 idm:                      # VPT inverse dynamics model: the LAM's IDM network on labels
   encoder:
-    channels: [16, 32, 32, 64]
-    kernel_sizes: [3, 3, 2, 2]
+    channels:
+    - 16
+    - 32
+    - 32
+    - 64
+    kernel_sizes:
+    - 3
+    - 3
+    - 2
+    - 2
   embedding_dim: 256
-  hidden_sizes: [128, 128]
+  hidden_sizes:
+  - 128
+  - 128
   idm_input: difference
   invariant_idm: true
   learning_rate: 3.0e-4
 
 policies:                 # shared by BC, VPT-BC, LA policy and Prompt-DTLA (Tables 3-5, paper A.2)
-  n_unlabelled: [50, 100, 500, 1000]   # N
-  n_labelled: [10, 20]    # L of the VPT IDM / action decoder (Tables 3-4)
+  n_unlabelled:                        # N
+  - 50
+  - 100
+  - 500
+  - 1000
+  n_labelled:             # L of the VPT IDM / action decoder (Tables 3-4)
+  - 10
+  - 20
   table5_n_labelled: 20   # L of Table 5 and of Prompt-DTLA's decoder
   min_trajectories_per_task: 2   # a subset spreads over as many tasks as it can (README)
   eval_checkpoints: 20    # paper A.2: 20 evaluations x 50 rollouts
@@ -94,7 +132,9 @@ policies:                 # shared by BC, VPT-BC, LA policy and Prompt-DTLA (Tab
   figure_n_unlabelled: 1000   # the Prompt-DTLA of reports/figures/rollout_new.png
 
 policy_mlp:               # BC, VPT-BC and LA policy share this recipe (README, deviations)
-  hidden_sizes: [128, 128]
+  hidden_sizes:
+  - 128
+  - 128
   dropout: 0.0
   learning_rate: 3.0e-3
   weight_decay: 0.05
@@ -124,5 +164,6 @@ prompt_dtla:              # the causal transformer (paper section 3, Table 2)
   augmentation:
     colour_permutation: true
     rotation: false
-  paper_recipe_n_unlabelled: [1000]   # the paper's recipe beside ours: no augmentation,
+  paper_recipe_n_unlabelled:          # the paper's recipe beside ours: no augmentation,
+  - 1000
   paper_recipe_learning_rate: 3.0e-4  # Table 2's learning rate

@@ -8,13 +8,14 @@ from conftest import REPO_ROOT, run
 from reliability_pipeline import pipeline_stages
 
 
-def test_every_metric_is_a_result():
-    # `dvc exp show` leads with the metrics: results of ours (reports/metrics/), not the
-    # training internals of a tool (DVCLive's summary of the last PPO update).
+def test_the_only_metrics_are_the_headline():
+    # `dvc exp show` and `dvc metrics diff` print every metric of every file declared as DVC
+    # metrics: only the headline numbers are, so that they fit a 200-column terminal (issue 15);
+    # the per-stage files are plain outputs (still committed, cache: false) that the report reads.
     metrics = {path: spec.name for spec in pipeline_stages() for path in spec.metrics}
-    assert metrics
-    assert {path for path in metrics if not path.startswith("reports/metrics/")} == set()
-    assert "reports/metrics/expert.json" in metrics
+    assert metrics == {"reports/metrics/headline.json": "report"}
+    outs = {path for spec in pipeline_stages() for path in spec.outs}
+    assert {"reports/metrics/expert.json", "reports/metrics/dataset.json"} <= outs
 
 
 def test_no_stage_writes_wall_clock():

@@ -20,7 +20,7 @@ from dtla.training.parallel import map_jobs, threads_per_job
 from dtla.training.policies import MLPPolicy, train_policy_mlp
 from dtla.models.mlp import Dropout
 from dtla.training.prompt_dtla import (BatchAssembler, LabelledTrajectories, PromptDTLAPolicy, Segment, _into_room,
-                                       pack, predict, stitched_batch)
+                                       _placements, pack, predict, stitched_batch)
 from dtla.training.rollout import EpisodeSpec, GoalConditionedPolicy, OraclePolicy, run_episodes, score_episodes
 
 
@@ -103,6 +103,13 @@ def test_stitching_two_trajectories_into_tokens():
     assert tokens.previous_latents[0, :, 0].tolist() == [0, 1, 1, 0, 2, 2, 2]
     assert tokens.targets[0, :, 0].tolist() == [1, 1, 0, 2, 2, 2, 0]
     assert (tokens.observations[0, 3:] == second.observations).all()
+
+
+def test_sequences_are_packed_first_fit_decreasing():
+    # Rows of 10: first-fit in the given order needs three rows (4+4, 6, 6); longest first, two.
+    assert _placements(np.array([4, 4, 6, 6]), 10) == [(0, 6), (1, 6), (0, 0), (1, 0)]
+    assert _placements(np.array([12, 3]), 10) == [(0, 0), (1, 0)]  # a longer sequence gets a row of its own
+    assert _placements(np.array([4, 4]), None) == [(0, 0), (1, 0)]  # unpacked: one per row
 
 
 def test_packing_rows_gives_the_same_predictions_as_padding():
@@ -238,6 +245,12 @@ def test_the_batch_assembler_lays_out_what_stitching_and_packing_do(across_tasks
     for field in ("previous_latents", "is_start", "timesteps", "trajectory", "targets", "has_target", "sequence_ids"):
         assert torch.equal(getattr(tokens, field), getattr(expected, field)), field
     assert (tokens.ends == expected.ends).all()
+    # The embedding's input, made from the varying entries only, is that of the whole grid.
+    turned = assembler.tokens(chosen, tables, quarter_turns=rng.integers(4, size=len(chosen)))
+    for batch in (tokens, turned):
+        whole = SparseObservations.from_numpy(batch.observations)
+        for field in ("indices", "weights", "offsets"):
+            assert torch.equal(getattr(batch.sparse, field), getattr(whole, field)), field
 
 
 def test_the_batch_assembler_samples_every_pair_of_a_group_evenly():

@@ -1,6 +1,7 @@
 """The README quotes no result by hand: each number it gives as a result of the default run is
-read here from the file the DAG writes (``reports/metrics/headline.json``) or the benchmark
-writes (``reports/metrics/benchmark.json``), and must be the same (issue: one source per number).
+read here from the file the DAG writes (``reports/metrics/*.json``, ``reports/results.csv``,
+``reports/tables.md``) or the benchmark writes (``reports/metrics/benchmark.json``), and must be
+the same (issue: one source per number); so must each verdict it states.
 
 The README marks each such block with an HTML comment naming its source file, so a reader of
 the rendered page sees nothing, and a number that drifts from its file fails this test.
@@ -11,26 +12,52 @@ from __future__ import annotations
 import json
 import re
 
+import yaml
+
 from conftest import REPO_ROOT
-from dtla.report.tables import PAPER_TABLE5
+from dtla.report.paper import PAPER_TABLE5
+from dtla.report.results import (
+    HEADLINE_METHODS, HEADLINE_N_UNLABELLED, PROMPT_CONTROLS, aggregate, mean_or_none, read_csv, table5_values,
+)
 
 README = (REPO_ROOT / "README.md").read_text()
-HEADLINE = json.loads((REPO_ROOT / "reports/metrics/headline.json").read_text())
-BENCHMARK = json.loads((REPO_ROOT / "reports/metrics/benchmark.json").read_text())
+METRICS = REPO_ROOT / "reports" / "metrics"
+HEADLINE = json.loads((METRICS / "headline.json").read_text())
+BENCHMARK = json.loads((METRICS / "benchmark.json").read_text())
+RESULTS = read_csv((REPO_ROOT / "reports/results.csv").read_text())
+TABLES = (REPO_ROOT / "reports/tables.md").read_text()
 ENVS = ("GoToDoorRandom", "GoToDoorNew")
 ROWS = {"BC": "bc", "VPT-BC (L = 20)": "vpt_bc", "LA policy (L = 20)": "la_policy", "Prompt-DTLA": "prompt_dtla",
         "Prompt-DTLA, paper's recipe": "prompt_dtla_paper"}
 
 
 def block(source: str) -> str:
-    """The README's lines after the marker ``<!-- from <source> -->``, up to the next blank line."""
-    match = re.search(rf"<!-- from {re.escape(source)} -->\n(.*?)\n\s*\n", README, re.DOTALL)
+    """The README's lines after the marker ``<!-- from <source> -->``, up to the next blank line or marker."""
+    match = re.search(rf"<!-- from {re.escape(source)} -->\n(.*?)\n(?:\s*\n|\s*<!-- from )", README, re.DOTALL)
     assert match, f"README.md has no block marked <!-- from {source} -->"
     return match.group(1)
 
 
+def words(source: str) -> str:
+    """The block as one line (the README wraps its sentences anywhere)."""
+    return " ".join(block(source).split())
+
+
 def two(value: float) -> str:
     return f"{value:.2f}"
+
+
+def table5_mean(method: str, env: str, metric: str) -> float:
+    """Table 5's mean over seeds at N = 1,000 from results.csv, as the report computes it. headline.json
+    holds only the final returns of the four methods (the columns of `dvc exp show`), so the rest of
+    the README's Table 5 numbers are read here; those it holds must agree."""
+    params = yaml.safe_load((REPO_ROOT / "params.yaml").read_text())
+    value = round(mean_or_none(table5_values(RESULTS, params["policies"]["table5_n_labelled"])
+                               .get((method, env, HEADLINE_N_UNLABELLED, metric))), 4)
+    short = {v: k for k, v in HEADLINE_METHODS.items()}.get(method)
+    if metric == "final_return" and short:
+        assert HEADLINE[f"{'new' if env == 'GoToDoorNew' else 'random'}/{short}"] == value, (method, env)
+    return value
 
 
 def test_the_results_table_is_the_headline_metrics():
@@ -41,7 +68,7 @@ def test_the_results_table_is_the_headline_metrics():
     for label, method in ROWS.items():
         random_cell, random_paper, new_cell, new_paper = rows[label]
         for env, cell in zip(ENVS, (random_cell, new_cell)):
-            best, final = (HEADLINE[f"table5/{env}/{method}/{metric}"] for metric in ("best_return", "final_return"))
+            best, final = (table5_mean(method, env, metric) for metric in ("best_return", "final_return"))
             assert cell == f"{two(best)} / {two(final)}", (label, env)
         paper = PAPER_TABLE5[1000].get(method)
         assert (random_paper, new_paper) == ((two(paper[0][0]), two(paper[1][0])) if paper else ("", ""))
@@ -50,8 +77,22 @@ def test_the_results_table_is_the_headline_metrics():
 def test_the_prompt_controls_are_the_headline_metrics():
     text = block("reports/metrics/headline.json (prompts)")
     for method in ("prompt_dtla", "prompt_dtla_paper"):
-        values = " / ".join(two(HEADLINE[f"prompts/GoToDoorNew/{method}/{kind}"]) for kind in ("right", "wrong", "none"))
+        values = " / ".join(two(table5_mean(method, "GoToDoorNew", metric)) for metric in PROMPT_CONTROLS.values())
         assert values in text, method
+
+
+def test_the_sweep_example_is_the_benchmarks_capture():
+    # scripts/benchmark.py writes reports/sweep_example.md (its provenance line, then the console
+    # block); the README quotes the whole file after its marker, and the output fits 200 columns.
+    capture = (REPO_ROOT / "reports/sweep_example.md").read_text()
+    marker = "<!-- from reports/sweep_example.md -->\n"
+    assert marker in README
+    quoted = README.split(marker, 1)[1]
+    assert quoted.startswith(capture), "README's sweep example is not reports/sweep_example.md"
+    block = capture.split("```console\n", 1)[1].split("```", 1)[0]
+    assert max(map(len, block.splitlines())) <= 200
+    for command in ("$ dvc exp show --only-changed --drop '^(data|reports)/'", "$ dvc metrics diff", "$ dvc params diff"):
+        assert command in block and command.removeprefix("$ ") in README.split(marker, 1)[0], command
 
 
 def test_the_wall_clock_lines_are_the_benchmark():
@@ -67,3 +108,86 @@ def test_the_update_breakdown_quoted_is_the_benchmark():
     totals = {label.split()[0]: times["total"] for label, times in BENCHMARK["update_breakdown_ms"].items()}
     before, after = totals["before"], totals["after"]
     assert f"from {before:.1f} to {after:.1f} ms" in text
+
+
+def test_the_expert_line_is_its_metrics():
+    expert = json.loads((METRICS / "expert.json").read_text())
+    text = words("reports/metrics/expert.json")
+    assert {expert[env]["episodes"] for env in ENVS} == {200} and "200 episodes" in text
+    (success,) = {f"{expert[env]['success_rate']:.3f}" for env in ENVS}
+    assert f"success {success} on both" in text
+    assert (f"{expert['GoToDoorRandom']['fraction_of_optimal']:.3f} (GoToDoorRandom) and "
+            f"{expert['GoToDoorNew']['fraction_of_optimal']:.3f} (GoToDoorNew) of the BFS optimum") in text
+
+
+def test_the_dataset_line_is_its_metrics():
+    dataset = json.loads((METRICS / "dataset.json").read_text())
+    train, random, new = (dataset[k] for k in ("train", "prompts_GoToDoorRandom", "prompts_GoToDoorNew"))
+    text = words("reports/metrics/dataset.json")
+    assert f"{train['trajectories']:,} trajectories on {train['tasks']:,} training tasks" in text
+    assert f"mean length {train['mean_length']:.2f}, {train['mean_fraction_of_optimal']:.3f} of optimal" in text
+    assert train["success_rate"] == 1.0 and "every one a success" in text
+    (per_task,) = {random["trajectories"] / random["tasks"], new["trajectories"] / new["tasks"]}
+    assert (f"the {random['tasks']} held-out GoToDoorRandom tasks and all {new['tasks']} GoToDoorNew tasks "
+            f"({per_task:.0f} each)") in text
+
+
+def test_the_table1_line_is_results_csv():
+    text = words("reports/results.csv (table 1)")
+    values = {(method, env, n): seeds for (table, method, env, n, _, metric), seeds in aggregate(RESULTS).items()
+              if table == 1}
+    ns = sorted({n for _, _, n in values})
+    assert {env for _, env, _ in values} == set(ENVS)
+    (decoded,) = {f"{sum(v) / len(v):.3f}" for (method, _, _), v in values.items() if method == "lam_decoder"}
+    assert f"decodes {decoded} of held-out true actions at every n in {{{', '.join(map(str, ns))}}} and on both envs" in text
+    # "exactly as accurate on every seed": the IDM's accuracy is the decoder's, seed by seed.
+    assert all(values[("vpt_idm", env, n)] == values[("lam_decoder", env, n)] for _, env, n in values)
+    assert "exactly as accurate on every seed" in text
+    codes = [json.loads(path.read_text())["final"]["codes_in_use"] for path in sorted((METRICS / "lam").glob("seed_*.json"))]
+    num_codes = yaml.safe_load((REPO_ROOT / "params.yaml").read_text())["lam"]["num_codes"]
+    assert f"Each LAM uses {min(codes)}-{max(codes)} of its {num_codes} codes" in text
+
+
+def test_the_idm_label_accuracy_quoted_is_the_policies_metrics():
+    accuracies = [seed["idm_label_accuracy"] for path in sorted((METRICS / "policies").glob("vpt_bc_l*_n*.json"))
+                  for seed in json.loads(path.read_text())["seeds"].values()]
+    assert accuracies
+    text = words("reports/metrics/policies (idm_label_accuracy)")
+    assert f"labels the subsets {100 * min(accuracies):.1f}-{100 * max(accuracies):.0f}% right" in text
+
+
+def claim_verdicts(topic: str) -> list[str]:
+    """The verdicts of tables.md's claim lines about ``topic``, each checked to be one of the three."""
+    verdicts = []
+    for line in TABLES.splitlines():
+        if line.startswith("- Claim (") and topic in line:
+            match = re.search(r", (?:95% CI \[.*\]|no interval \(.*\)).*: \*\*(reproduces|contradicted|"
+                              r"not resolved with \d+ seeds?)\*\*$", line)
+            assert match, line
+            verdicts.append(match.group(1))
+    assert verdicts, topic
+    return verdicts
+
+
+def test_every_claim_line_of_tables_md_has_an_interval_and_a_verdict():
+    assert len(claim_verdicts("")) == len([line for line in TABLES.splitlines() if "Claim (" in line])
+
+
+def test_the_verdicts_quoted_are_those_of_tables_md():
+    assert set(claim_verdicts("Insight #1, a LAM + decoder")) == {"contradicted"}
+    assert "Insight #1 is contradicted under a fair baseline" in words("reports/results.csv (table 1)")
+    assert set(claim_verdicts("Tables 3-4")) == {"not resolved with 3 seeds"}
+    assert "Insight #1 downstream is not resolved with 3 seeds" in words("reports/metrics/policies (idm_label_accuracy)")
+    text = words("reports/tables.md (claims)")
+    assert claim_verdicts("by over 40%; N = 1000, final checkpoint") == ["reproduces"]
+    assert "Insight #2 reproduces on the final checkpoint" in text and "over 1.4x the best baseline" in text
+    assert claim_verdicts("by over 40%; N = 1000, best checkpoint") == ["not resolved with 3 seeds"]
+    assert "the ratio's interval reaches below 1.4x: not resolved with 3 seeds" in text
+    assert claim_verdicts("Prompt-DTLA scales with N; GoToDoorNew, N = 50→1000") == ["reproduces"] * 2
+    assert "the gain from N = 50 to 1,000 reproduces on both checkpoints" in text
+
+
+def test_the_papers_baselines_on_gotodoornew():
+    baselines = [by_env[1][0] for by_method in PAPER_TABLE5.values()
+                 for method, by_env in by_method.items() if method != "prompt_dtla"]
+    assert f"the paper's baselines score {min(baselines):.2f}-{max(baselines):.2f} there" in " ".join(README.split())

@@ -1,15 +1,20 @@
-"""results.csv and tables.md: tidy rows, mean +- standard error by hand, the verdict lines."""
+"""results.csv and tables.md: tidy rows, mean +- standard error by hand, the claims' intervals and
+verdicts by hand, Figure 2's points and the paper's beside them."""
 
 from __future__ import annotations
 
 import json
+import math
+import re
 from pathlib import Path
 
 import pytest
 import yaml
+from scipy import stats
 
 from dtla.config import LAMConfig, Params
-from dtla.report.figures import figure2_series, series_csv
+from dtla.report import claims
+from dtla.report.figures import figure2, figure2_series, paper_points, series_csv
 from dtla.report.results import (
     COLUMNS, ResultsError, aggregate, check_row, gather_results, headline_metrics, mean_and_standard_error, read_csv,
     table5_values, to_csv,
@@ -54,7 +59,67 @@ def test_gather_results_reads_the_listed_files_sorts_and_checks_names(tmp_path):
         check_row(row("lam", 10, 0, 1.0), "x.json")
 
 
-def test_table1_verdict_and_rendering():
+# --- The claims' intervals and verdicts (dtla.report.claims), worked out by hand --------------
+# t quantiles (97.5%): 4.302653 at 2 degrees of freedom, 2.776445 at 4.
+
+def test_t_interval_of_three_seeds():
+    # [0.4, 0.5, 0.6] against a constant: mean 0.5, s = 0.1, SE = 0.1 / sqrt(3) = 0.057735, df = 2,
+    # half-width 4.302653 * 0.057735 = 0.248414.
+    interval = claims.difference_interval([0.4, 0.5, 0.6], [0.0, 0.0, 0.0])
+    assert (interval.estimate, interval.low, interval.high, interval.seeds) == pytest.approx(
+        (0.5, 0.251586, 0.748414, 3), abs=1e-6)
+
+
+def test_welch_interval_of_a_difference_is_scipys():
+    # Equal spreads: SE^2 = 0.01/3 + 0.01/3, SE = 0.081650, Welch df = 4; 0.3 ± 2.776445 * 0.081650.
+    interval = claims.difference_interval([0.4, 0.5, 0.6], [0.1, 0.2, 0.3])
+    assert (interval.estimate, interval.low, interval.high) == pytest.approx((0.3, 0.073304, 0.526696), abs=1e-6)
+    a, b = [0.4, 0.5, 0.6, 0.9], [0.1, 0.25, 0.3]  # unequal sizes and spreads
+    scipy_ci = stats.ttest_ind(a, b, equal_var=False).confidence_interval()
+    interval = claims.difference_interval(a, b)
+    assert (interval.low, interval.high) == pytest.approx((scipy_ci.low, scipy_ci.high))
+
+
+def test_difference_of_gains_sums_the_four_variances():
+    # (mean 0.7 - 0.2) - (mean 0.6 - 0.2) = 0.1; two groups of variance 0.01 (SE^2 0.01/3 each), two
+    # constant: the same SE and df = 4 as the difference above, so 0.1 ± 0.226696.
+    interval = claims.contrast_interval([(1, [0.6, 0.7, 0.8]), (-1, [0.2] * 3), (-1, [0.5, 0.6, 0.7]), (1, [0.2] * 3)])
+    assert (interval.estimate, interval.low, interval.high) == pytest.approx((0.1, -0.126696, 0.326696), abs=1e-6)
+
+
+def test_ratio_interval_on_the_log_scale():
+    # 0.5 / 0.25 = 2; var(log) = (0.01/3) / 0.5^2 = 0.013333, SE 0.115470, df = 2 (the constant adds
+    # nothing); exp(±4.302653 * 0.115470) = exp(±0.496827) = 1.643480^±1: [2 / 1.643480, 2 * 1.643480].
+    interval = claims.ratio_interval([0.4, 0.5, 0.6], [0.25] * 3)
+    assert (interval.estimate, interval.low, interval.high) == pytest.approx((2.0, 1.216916, 3.286998), abs=1e-6)
+    assert claims.verdict(interval, 1.4) == "not resolved with 3 seeds"  # 1.22 < 1.4 < 3.29
+    assert claims.verdict(interval, 1.2) == "reproduces"
+
+
+def test_the_three_verdicts():
+    above = claims.difference_interval([0.4, 0.5, 0.6], [0.1, 0.2, 0.3])      # [+0.073, +0.527]
+    below = claims.difference_interval([0.1, 0.2, 0.3], [0.4, 0.5, 0.6])      # [-0.527, -0.073]
+    across = claims.difference_interval([0.4, 0.5, 0.6], [0.35, 0.45, 0.55])  # 0.05 ± 0.227
+    assert [claims.verdict(i, 0.0) for i in (above, below, across)] == [
+        "reproduces", "contradicted", "not resolved with 3 seeds"]
+    # Exactly equal on every seed: the interval is the point 0, and "beats" is false.
+    tie = claims.difference_interval([0.9] * 3, [0.9] * 3)
+    assert (tie.low, tie.high) == (0.0, 0.0) and claims.verdict(tie, 0.0) == "contradicted"
+    # One seed: no seed-to-seed variation to measure, no interval.
+    lone = claims.difference_interval([0.8], [0.2, 0.3, 0.4])
+    assert (lone.low, lone.high) == (-math.inf, math.inf) and claims.verdict(lone, 0.0) == "not resolved with 1 seed"
+
+
+def verdict_of(line: str) -> str:
+    """The verdict a claim line ends with (and checks that it ends with one of the three)."""
+    match = re.fullmatch(r"- Claim \(.*\): .*, (?:95% CI \[.*\]|no interval \(.*\)).*: \*\*(.*)\*\*", line)
+    assert match, line
+    verdict = match.group(1)
+    assert verdict in ("reproduces", "contradicted") or re.fullmatch(r"not resolved with \d+ seeds?", verdict), line
+    return verdict
+
+
+def test_table1_claims_and_rendering():
     rows = [row("lam_decoder", 10, s, v) for s, v in enumerate([0.98, 0.97, 0.99])]
     rows += [row("vpt_idm", 10, s, v) for s, v in enumerate([0.80, 0.82, 0.81])]
     rows += [row("lam_decoder", 20, s, 0.95) for s in range(3)] + [row("vpt_idm", 20, s, 0.96) for s in range(3)]
@@ -64,9 +129,12 @@ def test_table1_verdict_and_rendering():
                             ("vpt_idm", "GoToDoorRandom", 10): [0.80, 0.82, 0.81],
                             ("lam_decoder", "GoToDoorRandom", 20): [0.95] * 3,
                             ("vpt_idm", "GoToDoorRandom", 20): [0.96] * 3}, "GoToDoorRandom")
-    assert "reproduces in part" in lines[0] and "n = 10 only" in lines[0]
-    assert "n=10: +0.170" in lines[0] and "n=20: -0.010" in lines[0]
-    assert lines[1] == "Bar (decoder ≥ the paper's value to two decimals at every n): not met at n = 20."
+    # n = 10: 0.17, SE sqrt(2 * 0.0001 / 3) = 0.008165, df 4: ± 0.022670. n = 20: -0.01 on every seed.
+    assert lines[0] == ("- Claim (Insight #1, a LAM + decoder beats an IDM trained on the same labels; GoToDoorRandom, "
+                        "n = 10): decoder − VPT IDM accuracy +0.170, 95% CI [+0.147, +0.193]: **reproduces**")
+    assert lines[1].endswith("accuracy -0.010, 95% CI [-0.010, -0.010] (every seed the same): **contradicted**")
+    assert [verdict_of(line) for line in lines[:2]] == ["reproduces", "contradicted"]
+    assert lines[2:] == ["", "Bar (decoder ≥ the paper's value to two decimals at every n): not met at n = 20."]
     assert "GoToDoorNew" not in text  # no rows, no section
 
 
@@ -105,17 +173,25 @@ def test_table5_cell_is_mean_and_standard_error_over_seeds():
     assert "| 100 | Prompt-DTLA, paper's recipe |" not in text  # only at paper_recipe_n_unlabelled
 
 
-def test_table5_claim_and_bars_on_both_sides():
+def test_table5_claims_and_bars_on_both_sides():
     values = table5_values(table5_rows(), 20)
-    # 0.5 vs the best baseline 0.3 (LA policy; the L=10 row's 0.9 is not Table 5's): 1.67x; 0.2 -> 0.5.
-    claim = table5_claim(values, [50, 1000], "best_return")
-    assert "**reproduces**: 1.67× the best baseline at N=1000" in claim and "gain N=50→1000 +0.300" in claim
+    # 0.5 vs the best baseline 0.3 (LA policy; the L=10 row's 0.9 is not Table 5's): 1.67x; as in the
+    # ratio test, exp(±0.496827) = 1.643480^±1 around it: [1.014, 2.739]. Gain 0.2 -> 0.5 = 0.3,
+    # ± 4.302653 * 0.057735 = 0.248414: [+0.052, +0.548].
+    ratio, gain = table5_claim(values, [50, 1000], "best_return")
+    assert ratio == ("- Claim (Insight #2, Prompt-DTLA beats every baseline on GoToDoorNew by over 40%; N = 1000, "
+                     "best checkpoint): Prompt-DTLA / the best baseline (Latent Action Policy) 1.67×, "
+                     "95% CI [1.01×, 2.74×] (the paper: over 1.4×): **not resolved with 3 seeds**")
+    assert gain == ("- Claim (Insight #2, Prompt-DTLA scales with N; GoToDoorNew, N = 50→1000, best checkpoint): "
+                    "gain in return +0.300, 95% CI [+0.052, +0.548]: **reproduces**")
     bars = table5_bars(values)
     assert bars[0].endswith(": met (0.500; best baseline Latent Action Policy 0.300, 1.67×).")
     assert bars[1] == "Bar (BC's best return on GoToDoorRandom at N=1000 ≥ 0.64): met (0.650)."
     # Prompt-DTLA 0.39 < 0.40 (ratio 1.3 < 1.4 too); BC 0.63 < 0.64.
     values = table5_values(table5_rows(prompt_new=(0.39,) * 3, bc_random=(0.63,) * 3), 20)
-    assert "**reproduces in part**: 1.30× the best baseline" in table5_claim(values, [50, 1000], "best_return")
+    # Constant seeds: the ratio's interval is the point 1.30, below 1.4.
+    assert table5_claim(values, [50, 1000], "best_return")[0].endswith(
+        "1.30×, 95% CI [1.30×, 1.30×] (every seed the same) (the paper: over 1.4×): **contradicted**")
     bars = table5_bars(values)
     assert ": not met (0.390; best baseline Latent Action Policy 0.300, 1.30×)." in bars[0]
     assert bars[1].endswith("not met (0.630).")
@@ -141,31 +217,40 @@ def test_prompt_controls_table_and_bar():
     assert ": not met (right 0.500, wrong 0.450 (+0.050)" in prompt_bar(table5_values(rows, 20))
 
 
-def test_tables34_verdict_on_constructed_numbers():
+def test_tables34_claims_on_constructed_numbers():
     rows = []
-    for n, vpt, la in ((50, 0.20, 0.25), (1000, 0.40, 0.60)):
+    for n, vpt, la in ((50, 0.20, 0.25), (1000, 0.40, (0.5, 0.6, 0.7))):
         rows += seeds("vpt_bc", "GoToDoorRandom", n, "best_return", [vpt] * 3, table=3, n_labelled=20)
-        rows += seeds("la_policy", "GoToDoorRandom", n, "best_return", [la] * 3, table=4, n_labelled=20)
+        rows += seeds("la_policy", "GoToDoorRandom", n, "best_return", la if isinstance(la, tuple) else [la] * 3,
+                      table=4, n_labelled=20)
     values = aggregate(rows)
-    line = tables34_verdict(values, 20, [50, 1000], "best_return")
-    assert ": **reproduces**: VPT-BC is below the LA policy at 2 of 2 N and gains less" in line
-    assert "N=50: +0.050, N=1000: +0.200" in line and "VPT-BC +0.200, LA policy +0.350" in line
+    lines = tables34_verdict(values, 20, [50, 1000], "best_return")
+    assert len(lines) == 3  # one per N, then the gains
+    # N = 50: +0.05 on every seed. N = 1000: 0.6 - 0.4 = 0.2 ± 4.302653 * 0.057735 = 0.248414.
+    assert lines[0].endswith("N = 50, GoToDoorRandom, best checkpoint): LA policy − VPT-BC return +0.050, "
+                             "95% CI [+0.050, +0.050] (every seed the same): **reproduces**")
+    assert lines[1].endswith("LA policy − VPT-BC return +0.200, 95% CI [-0.048, +0.448]: **not resolved with 3 seeds**")
+    # Gains: LA 0.6 - 0.25 = 0.35, VPT-BC 0.2; 0.15 with the same half-width.
+    assert lines[2] == ("- Claim (Tables 3-4, VPT-BC scales worse than the LA policy; L = 20, N = 50→1000, "
+                        "GoToDoorRandom, best checkpoint): gain of the LA policy − gain of VPT-BC +0.150, "
+                        "95% CI [-0.098, +0.398]: **not resolved with 3 seeds**")
     swapped = aggregate([{**r, "value": 1 - r["value"]} for r in rows])  # VPT-BC above, and LA loses more
-    assert ("**does not reproduce**: VPT-BC is below the LA policy at 0 of 2 N and gains as much or more"
-            in tables34_verdict(swapped, 20, [50, 1000], "best_return"))
-    # Below at one N of three (within noise) and scaling better: still not the paper's claim.
-    mostly = aggregate(rows + seeds("vpt_bc", "GoToDoorRandom", 100, "best_return", [0.9] * 3, table=3, n_labelled=20)
-                       + seeds("la_policy", "GoToDoorRandom", 100, "best_return", [0.3] * 3, table=4, n_labelled=20))
-    swapped_mostly = aggregate([{**r, "value": 1 - r["value"]} for r in rows]
-                               + seeds("vpt_bc", "GoToDoorRandom", 100, "best_return", [0.3] * 3, table=3, n_labelled=20)
-                               + seeds("la_policy", "GoToDoorRandom", 100, "best_return", [0.35] * 3, table=4, n_labelled=20))
-    assert "**reproduces in part**" in tables34_verdict(mostly, 20, [50, 100, 1000], "best_return")
-    assert "**does not reproduce**: VPT-BC is below the LA policy at 1 of 3 N" in tables34_verdict(
-        swapped_mostly, 20, [50, 100, 1000], "best_return")
-    assert "not evaluated" in tables34_verdict(values, 10, [50, 1000], "best_return")
+    assert [verdict_of(line) for line in tables34_verdict(swapped, 20, [50, 1000], "best_return")] == [
+        "contradicted", "not resolved with 3 seeds", "not resolved with 3 seeds"]
+    assert tables34_verdict(values, 10, [50, 1000], "best_return") == []  # no results at L = 10: no claim
     text = render_tables(rows, Params())
     assert "| 20 | 1000 | 0.400 ± 0.000 (3) | — | 0.44 ± 0.01 | — | — |" in text  # Table 3
     assert "| 20 | 50 | 0.250 ± 0.000 (3) | — | 0.26 ± 0.03 | — | — |" in text   # Table 4
+
+
+def test_table5_shows_a_point_off_the_grid_and_says_1_seed():
+    # Prompt-DTLA on all 10,000 trajectories, one seed, where a grid adds it: its own row, "1 seed".
+    rows = table5_rows() + seeds("prompt_dtla", "GoToDoorNew", 10000, "best_return", [0.8], n_labelled=20)
+    text = render_tables(rows, Params())
+    assert "| 10000 | Prompt-DTLA | — | — | — | 0.800 (1 seed) | — | — |" in text
+    assert "| 10000 | BC |" not in text  # the baselines' grid is unchanged
+    # The claims stay on the baselines' grid (N = 50-1000), where every method has three seeds.
+    assert "N = 50→1000" in text and "10000" not in "".join(l for l in text.splitlines() if "Claim" in l)
 
 
 def test_table2_reads_params_and_explains_only_differences():
@@ -185,30 +270,54 @@ def test_table2_reads_params_and_explains_only_differences():
 def test_headline_metrics_keys_and_values():
     rows = [row("lam_decoder", 10, s, v) for s, v in enumerate([0.9, 1.0, 0.95])] + [row("vpt_idm", 20, 0, 0.5)]
     rows += table5_rows()
-    headline = headline_metrics(rows, 20)
-    assert len(headline) == 2 + 2 * 5 * 2 + 2 * 3  # the same keys whatever has run
-    assert set(headline) == set(headline_metrics([], 20))
-    assert headline["table1/GoToDoorRandom/lam_decoder/accuracy_n10"] == 0.95
-    assert headline["table1/GoToDoorRandom/vpt_idm/accuracy_n10"] is None  # n=20 only
-    assert headline["table5/GoToDoorNew/prompt_dtla/best_return"] == 0.5
-    assert headline["table5/GoToDoorNew/la_policy/best_return"] == 0.3  # L = 20, not 10
-    assert headline["table5/GoToDoorRandom/bc/best_return"] == 0.65
-    assert headline["table5/GoToDoorNew/prompt_dtla/final_return"] is None
-    assert headline["prompts/GoToDoorNew/prompt_dtla/wrong"] is None
+    rows += seeds("prompt_dtla", "GoToDoorNew", 1000, "final_return", [0.6, 0.7, 0.8], n_labelled=20)
+    rows += seeds("prompt_dtla", "GoToDoorNew", 1000, "final_return_no_prompt", [0.3], n_labelled=20)
+    rows += seeds("la_policy", "GoToDoorNew", 1000, "final_return", [0.2] * 3, table=4, n_labelled=20)
+    rows += seeds("la_policy", "GoToDoorNew", 1000, "final_return", [0.9] * 3, table=4, n_labelled=10)  # L=10
+    rows += seeds("bc", "GoToDoorRandom", 50, "final_return", [0.4] * 3)  # another N
+    headline = headline_metrics(rows, 20, 1000, 10)
+    assert len(headline) == 2 * 4 + 2 + 2  # the same keys whatever has run
+    assert set(headline) == set(headline_metrics([], 20, 1000, 10))
+    assert headline["table1/lam"] == 0.95
+    assert headline["table1/idm"] is None  # n=20 only
+    assert headline["new/dtla"] == 0.7  # final return: (0.6 + 0.7 + 0.8) / 3
+    assert headline["new/dtla_none"] == 0.3
+    assert headline["new/dtla_wrong"] is None
+    assert headline["new/la_policy"] == 0.2  # L = 20, not 10
+    assert headline["random/bc"] is None  # N = 50 only; best returns are not headline numbers
+    assert headline_metrics(rows, 20, 50, 10)["random/bc"] == 0.4
+    assert headline_metrics(rows, 20, 1000, 20)["table1/idm"] == 0.5
+    # Short keys: `dvc exp show` prints one column per key (README, "Comparing experiments").
+    assert max(map(len, headline)) <= 16
 
 
 def test_figure2_points_csv():
     values = table5_values(table5_rows(), 20)
     text = series_csv(figure2_series(values))
     assert text.splitlines() == [
-        "method,env,n_unlabelled,return_mean,return_stderr,metric",
-        "bc,GoToDoorRandom,1000,0.65,0.0289,best_return",   # [0.7, 0.6, 0.65]: SE 0.05 / sqrt(3)
-        "bc,GoToDoorNew,1000,0.25,0.0,best_return",
-        "la_policy,GoToDoorNew,50,0.1,0.0,best_return",
-        "la_policy,GoToDoorNew,1000,0.3,0.0,best_return",
-        "prompt_dtla,GoToDoorNew,50,0.2,0.0,best_return",
-        "prompt_dtla,GoToDoorNew,1000,0.5,0.0577,best_return",
+        "method,env,n_unlabelled,return_mean,return_stderr,metric,seeds",
+        "bc,GoToDoorRandom,1000,0.65,0.0289,best_return,3",   # [0.7, 0.6, 0.65]: SE 0.05 / sqrt(3)
+        "bc,GoToDoorNew,1000,0.25,0.0,best_return,3",
+        "la_policy,GoToDoorNew,50,0.1,0.0,best_return,3",
+        "la_policy,GoToDoorNew,1000,0.3,0.0,best_return,3",
+        "prompt_dtla,GoToDoorNew,50,0.2,0.0,best_return,3",
+        "prompt_dtla,GoToDoorNew,1000,0.5,0.0577,best_return,3",
     ]
+
+
+def test_figure2_marks_the_papers_values_and_a_lone_seed(tmp_path):
+    points = paper_points()
+    # The paper's Table 5: 4 methods (its Prompt-DTLA, not our paper's-recipe row) x 2 envs x 4 N.
+    assert len(points) == 4 * 2 * 4
+    assert points[0] == {"method": "bc", "env": "GoToDoorRandom", "n_unlabelled": 50, "return_mean": 0.31}
+    assert {"method": "prompt_dtla", "env": "GoToDoorNew", "n_unlabelled": 1000, "return_mean": 0.40} in points
+    # One seed at N = 10,000 beside three elsewhere: drawn, with the paper's points, without failing.
+    rows = table5_rows() + seeds("prompt_dtla", "GoToDoorNew", 10000, "best_return", [0.8], n_labelled=20)
+    series = figure2_series(table5_values(rows, 20))
+    assert series[-1] == {"method": "prompt_dtla", "env": "GoToDoorNew", "n_unlabelled": 10000, "return_mean": 0.8,
+                          "return_stderr": 0.0, "metric": "best_return", "seeds": 1}
+    figure2(series, tmp_path / "figure2.png")
+    assert (tmp_path / "figure2.png").stat().st_size > 1000
 
 
 # --- The report stage reads exactly the current grid's files ---------------------------------
@@ -243,7 +352,9 @@ def test_report_reads_only_the_current_grid_and_names_missing_files(tmp_path, mo
     assert "`reports/metrics/policies/prompt_dtla_paper_n1000.json`" in tables
     assert "`reports/metrics/policies/bc_n1000.json`" not in tables
     assert "warning: reports/metrics/table1/idm_n20/seed_1.json is missing" in capsys.readouterr().err
-    assert json.loads(first[Path("reports/metrics/headline.json")])["table5/GoToDoorRandom/bc/best_return"] == 0.65
+    headline = json.loads(first[Path("reports/metrics/headline.json")])
+    assert headline["table1/lam"] == 0.925  # the smallest n (10): seeds 0.9 and 0.95
+    assert headline["random/bc"] is None  # a final return; BC wrote only its best
 
     # Stale files of another grid (n = 75, seed 5, N = 500) in the same folders change nothing.
     write_metrics(table1_metrics("decoder", 0, 75), [row("lam_decoder", 75, 0, 0.1)], **counts)

@@ -128,6 +128,17 @@ _ENTRY_BASE = _ENTRY_CELL * N_PLANES + _CHANNEL_OFFSETS[np.arange(GRID_CELLS * 3
 REFERENCE_VOCABULARY = _ENTRY_BASE + _REFERENCE  # (243,) the reference room's triples
 
 
+def varying_entries(observations: np.ndarray, coloured_cells: np.ndarray) -> np.ndarray:
+    """The sorted flat entries (of 243) where any of the (N, 9, 9, 3) observations differs
+    from the reference room, and the colour entry of each of ``coloured_cells`` (a colour
+    table may give them any colour): with :meth:`SparseObservations.from_numpy`, the only
+    entries to compare in observations recoloured from these."""
+    flat = observations.reshape(len(observations), -1)
+    varying = (flat != _REFERENCE.astype(flat.dtype)).any(axis=0)
+    varying[np.asarray(coloured_cells) * 3 + 1] = True
+    return np.flatnonzero(varying)
+
+
 @dataclass
 class SparseObservations:
     """A batch of N observations as the entries where each differs from the reference room.
@@ -143,10 +154,17 @@ class SparseObservations:
     count: int
 
     @staticmethod
-    def from_numpy(observations: np.ndarray) -> SparseObservations:
-        """(N, 9, 9, 3) uint8 observations (any leading shape is flattened)."""
+    def from_numpy(observations: np.ndarray, entries: np.ndarray | None = None) -> SparseObservations:
+        """(N, 9, 9, 3) uint8 observations (any leading shape is flattened). ``entries``: the
+        sorted flat entries (of 243) that may differ from the reference room (see
+        :func:`varying_entries`); the others are not compared, which gives the same result
+        at a fraction of the work when few entries ever change."""
         flat = observations.reshape(-1, GRID_CELLS * 3)  # (N, 243), compared in its own dtype
-        rows, entries = np.nonzero(flat != _REFERENCE.astype(flat.dtype))
+        if entries is None:
+            rows, entries = np.nonzero(flat != _REFERENCE.astype(flat.dtype))
+        else:
+            rows, columns = np.nonzero(flat[:, entries] != _REFERENCE[entries].astype(flat.dtype))
+            entries = entries[columns]
         plus = _ENTRY_BASE[entries] + flat[rows, entries].astype(np.int64)
         minus = REFERENCE_VOCABULARY[entries]
         indices = np.stack([plus, minus], axis=1).reshape(-1)

@@ -11,10 +11,12 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
 import numpy as np  # noqa: E402
 
 from dtla.atomic import atomic_path  # noqa: E402
 from dtla.envs import ACTION_NAMES  # noqa: E402
+from dtla.report.paper import PAPER_TABLE5  # noqa: E402
 from dtla.report.results import ENVS, mean_and_standard_error  # noqa: E402
 
 # Written with fixed metadata so that reruns give the same bytes.
@@ -73,12 +75,14 @@ def lam_curves_figure(curves_by_seed: dict[int, list[dict[str, Any]]], path: Pat
 FIGURE2_METHODS = ("bc", "vpt_bc", "la_policy", "prompt_dtla", "prompt_dtla_paper")
 FIGURE2_LABELS = {"bc": "BC", "vpt_bc": "VPT-BC", "la_policy": "LA Policy", "prompt_dtla": "Prompt-DTLA",
                   "prompt_dtla_paper": "Prompt-DTLA, paper's recipe"}
-FIGURE2_COLUMNS = ("method", "env", "n_unlabelled", "return_mean", "return_stderr", "metric")
+FIGURE2_COLUMNS = ("method", "env", "n_unlabelled", "return_mean", "return_stderr", "metric", "seeds")
 
 
 def figure2_series(table5: dict[tuple, list[float]]) -> list[dict[str, Any]]:
     """Figure 2's points from Table 5's values ((method, env, N, metric) -> values over seeds):
-    one tidy row per (method, env, N, metric), final return before best, 4 decimals."""
+    one tidy row per (method, env, N, metric), final return before best, 4 decimals, with the
+    number of seeds behind each mean (a point of one seed, such as a single run on all 10,000
+    trajectories, is labelled so in the figure)."""
     series = []
     for method in FIGURE2_METHODS:
         for env in ENVS:
@@ -86,7 +90,8 @@ def figure2_series(table5: dict[tuple, list[float]]) -> list[dict[str, Any]]:
                 for n in sorted(k[2] for k in table5 if k[:2] == (method, env) and k[3] == metric):
                     mean, error = mean_and_standard_error(table5[(method, env, n, metric)])
                     series.append({"method": method, "env": env, "n_unlabelled": n, "return_mean": round(mean, 4),
-                                   "return_stderr": round(error, 4), "metric": metric})
+                                   "return_stderr": round(error, 4), "metric": metric,
+                                   "seeds": len(table5[(method, env, n, metric)])})
     return series
 
 
@@ -99,16 +104,32 @@ def series_csv(series: list[dict[str, Any]]) -> str:
     return buffer.getvalue()
 
 
-def figure2(series: list[dict[str, Any]], path: Path) -> None:
+def paper_points(paper: dict[int, dict[str, tuple]] = PAPER_TABLE5) -> list[dict[str, Any]]:
+    """The paper's own Figure 2 / Table 5 values (best checkpoint, L = 20) as points:
+    (method, env, N, return_mean), from :data:`dtla.report.paper.PAPER_TABLE5`."""
+    return [{"method": method, "env": env, "n_unlabelled": n, "return_mean": by_env[ENVS.index(env)][0]}
+            for method in FIGURE2_METHODS for env in ENVS for n in sorted(paper)
+            if (by_env := paper[n].get(method)) is not None]
+
+
+def figure2(series: list[dict[str, Any]], path: Path, paper: list[dict[str, Any]] | None = None) -> None:
     """Paper Figure 2: return against unlabelled trajectories N (log x), one panel per env.
 
     Solid lines with standard-error bars are the final checkpoint (the honest number), faint
     dashed lines the best checkpoint (the paper's protocol); the paper's recipe of
-    Prompt-DTLA is drawn as markers only.
+    Prompt-DTLA is drawn as markers only. The paper's own values (``paper``, by default
+    :func:`paper_points`: its best checkpoint) are open squares on dotted lines in each
+    method's colour, to be read against our dashed lines. A mean of a single seed is
+    labelled "1 seed".
     """
+    paper = paper_points() if paper is None else paper
     fig, axes = plt.subplots(1, len(ENVS), figsize=(10, 3.8), sharey=True)
     for ax, env in zip(axes, ENVS):
         for colour, method in enumerate(FIGURE2_METHODS):
+            theirs = [p for p in paper if (p["method"], p["env"]) == (method, env)]
+            if theirs:
+                ax.plot([p["n_unlabelled"] for p in theirs], [p["return_mean"] for p in theirs], color=f"C{colour}",
+                        linestyle=":", marker="s", markersize=5, markerfacecolor="none", linewidth=1, alpha=0.8)
             for metric, style in (("final_return", {}), ("best_return", {"linestyle": "--", "alpha": 0.35})):
                 points = [p for p in series if (p["method"], p["env"], p["metric"]) == (method, env, metric)]
                 if not points:
@@ -119,8 +140,13 @@ def figure2(series: list[dict[str, Any]], path: Path) -> None:
                             yerr=[p["return_stderr"] for p in points], color=f"C{colour}", capsize=3,
                             marker=style.pop("marker", "o"), markersize=4,
                             label=FIGURE2_LABELS[method] if metric == "final_return" else None, **style)
+                for p in points:
+                    if p.get("seeds") == 1:
+                        ax.annotate("1 seed", (p["n_unlabelled"], p["return_mean"]), textcoords="offset points",
+                                    xytext=(-5, -11 if metric == "final_return" else 5), ha="right", fontsize=7,
+                                    color=f"C{colour}")
         ax.set_xscale("log")
-        ns = sorted({p["n_unlabelled"] for p in series})
+        ns = sorted({p["n_unlabelled"] for p in series + paper})
         if ns:
             ax.set_xticks(ns, [str(n) for n in ns])
             ax.minorticks_off()
@@ -131,6 +157,9 @@ def figure2(series: list[dict[str, Any]], path: Path) -> None:
             ax.text(0.5, 0.5, "no policy results yet", ha="center", va="center", transform=ax.transAxes)
     axes[0].set_ylabel("return (solid: final checkpoint; dashed: best)", fontsize=9)
     handles = {label: handle for ax in axes for handle, label in zip(*ax.get_legend_handles_labels())}
+    if handles and paper:
+        handles["the paper (Table 5, best)"] = Line2D(
+            [], [], color="grey", linestyle=":", marker="s", markersize=5, markerfacecolor="none")
     if handles:
         fig.legend(handles.values(), handles.keys(), loc="lower center", ncol=len(handles), fontsize=8, frameon=False)
     fig.tight_layout(rect=(0, 0.07, 1, 1))

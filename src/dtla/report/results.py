@@ -134,31 +134,42 @@ def table5_values(rows: Iterable[dict[str, Any]], n_labelled: int) -> dict[tuple
     return values
 
 
-# results.csv's Table 1 accuracy at this n and Table 5 at this N make the headline numbers.
-HEADLINE_N_LABELLED = 10
+# Table 5 at this N is what the README quotes and tables.md's bars hold to.
 HEADLINE_N_UNLABELLED = 1000
-# Headline key of each prompt-control metric.
+# The results.csv metric of each prompt control.
 PROMPT_CONTROLS = {"right": "final_return", "wrong": "final_return_wrong_prompt", "none": "final_return_no_prompt"}
+# headline.json is the pipeline's only DVC metric (dvc.yaml), so its keys are the metric columns of
+# `dvc exp show`: few and short, so that a row fits a 200-column terminal (README, "Comparing
+# experiments"). Short name -> results.csv name.
+HEADLINE_ENVS = {"new": "GoToDoorNew", "random": "GoToDoorRandom"}
+HEADLINE_METHODS = {"bc": "bc", "vpt_bc": "vpt_bc", "la_policy": "la_policy", "dtla": "prompt_dtla"}
+HEADLINE_TABLE1 = {"lam": "lam_decoder", "idm": "vpt_idm"}
 
 
-def headline_metrics(rows: list[dict[str, Any]], n_labelled: int) -> dict[str, float | None]:
+def headline_metrics(rows: list[dict[str, Any]], table5_n_labelled: int, n_unlabelled: int,
+                     table1_n_labelled: int) -> dict[str, float | None]:
     """The numbers ``dvc exp show`` compares: means over seeds, 4 decimals, None where missing.
+
+    - ``new/<method>``, ``random/<method>``: Table 5's final return at N = ``n_unlabelled`` (the
+      grid's largest) on each env, for BC, VPT-BC, the LA policy and Prompt-DTLA (``dtla``);
+    - ``new/dtla_wrong``, ``new/dtla_none``: Prompt-DTLA's final return on GoToDoorNew with a
+      same-room wrong prompt and with none (the prompt controls);
+    - ``table1/lam``, ``table1/idm``: Table 1's accuracy on GoToDoorRandom at n =
+      ``table1_n_labelled`` (the smallest labelled subset).
 
     The keys are the same whatever has run, so that experiments line up column by column.
     """
-    table5 = table5_values(rows, n_labelled)
-    n, big_n = HEADLINE_N_LABELLED, HEADLINE_N_UNLABELLED
+    table5 = table5_values(rows, table5_n_labelled)
     means: dict[str, float | None] = {}
-    for method in ("lam_decoder", "vpt_idm"):
+    for short_env, env in HEADLINE_ENVS.items():
+        for short_method, method in HEADLINE_METHODS.items():
+            means[f"{short_env}/{short_method}"] = mean_or_none(table5.get((method, env, n_unlabelled, "final_return")))
+    for control in ("wrong", "none"):
+        values = table5.get(("prompt_dtla", "GoToDoorNew", n_unlabelled, PROMPT_CONTROLS[control]))
+        means[f"new/dtla_{control}"] = mean_or_none(values)
+    for short_method, method in HEADLINE_TABLE1.items():
         accuracies = [row["value"] for row in rows if (row["table"], row["method"], row["env"], row["n_labelled"],
-                                                       row["metric"]) == (1, method, "GoToDoorRandom", n, "accuracy")]
-        means[f"table1/GoToDoorRandom/{method}/accuracy_n{n}"] = mean_or_none(accuracies)
-    for env in ENVS:
-        for method in TABLE5_METHODS:
-            for metric in ("final_return", "best_return"):
-                means[f"table5/{env}/{method}/{metric}"] = mean_or_none(table5.get((method, env, big_n, metric)))
-    for method in ("prompt_dtla", "prompt_dtla_paper"):
-        for control, metric in PROMPT_CONTROLS.items():
-            values = table5.get((method, "GoToDoorNew", big_n, metric))
-            means[f"prompts/GoToDoorNew/{method}/{control}"] = mean_or_none(values)
+                                                       row["metric"]) == (1, method, "GoToDoorRandom",
+                                                                          table1_n_labelled, "accuracy")]
+        means[f"table1/{short_method}"] = mean_or_none(accuracies)
     return {key: None if value is None else round(value, 4) for key, value in means.items()}

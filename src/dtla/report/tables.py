@@ -1,8 +1,10 @@
 """``reports/tables.md``: each paper table, our mean +- standard error over seeds beside the
-paper's value, and a line saying whether its claim reproduces.
+paper's value (:mod:`dtla.report.paper`), and under it the paper's claims on those numbers.
 
 Each table is one render function registered in :data:`TABLES` (rows of results.csv and the
-params in, Markdown out); the claims and bars under each are computed from the same numbers.
+params in, Markdown out). What a claim computes (its quantity, 95% interval over seeds and
+verdict) is :mod:`dtla.report.claims`; here it is only formatted, one line per claim. The bars
+(our own thresholds on seed means) are checked here.
 """
 
 from __future__ import annotations
@@ -11,63 +13,68 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from dtla.config import Params
+from dtla.report import claims
+from dtla.report.claims import Claim
+from dtla.report.paper import PAPER_TABLE1, PAPER_TABLE3, PAPER_TABLE4, PAPER_TABLE5
 from dtla.report.results import (
-    BASELINES, ENVS, HEADLINE_N_UNLABELLED, PROMPT_CONTROLS, TABLE5_METHODS, aggregate, mean_and_standard_error,
-    mean_or_none, table5_values,
+    ENVS, HEADLINE_N_UNLABELLED, PROMPT_CONTROLS, TABLE5_METHODS, aggregate, mean_and_standard_error, mean_or_none,
+    table5_values,
 )
 
-# Paper Table 1: action decoding accuracy, mean +- standard error over three seeds.
-PAPER_TABLE1 = {
-    10: {"vpt_idm": (0.81, 0.01), "lam_decoder": (0.97, 0.01)},
-    15: {"vpt_idm": (0.82, 0.01), "lam_decoder": (0.97, 0.01)},
-    20: {"vpt_idm": (0.84, 0.01), "lam_decoder": (0.98, 0.01)},
-    50: {"vpt_idm": (0.91, 0.02), "lam_decoder": (0.99, 0.01)},
-    75: {"vpt_idm": (0.95, 0.02), "lam_decoder": (1.00, 0.00)},
-}
-
-
-# Paper Tables 3 and 4: best-checkpoint return on GoToDoorRandom, mean +- standard error over
-# three seeds, keyed by (labelled trajectories L, unlabelled trajectories N).
-PAPER_TABLE3 = {  # VPT-BC
-    (10, 50): (0.24, 0.02), (10, 100): (0.32, 0.03), (10, 500): (0.46, 0.01), (10, 1000): (0.53, 0.02),
-    (20, 50): (0.26, 0.02), (20, 100): (0.32, 0.01), (20, 500): (0.41, 0.02), (20, 1000): (0.44, 0.01),
-}
-PAPER_TABLE4 = {  # Latent Action Policy
-    (10, 50): (0.25, 0.04), (10, 100): (0.34, 0.02), (10, 500): (0.56, 0.01), (10, 1000): (0.63, 0.02),
-    (20, 50): (0.26, 0.03), (20, 100): (0.36, 0.04), (20, 500): (0.50, 0.01), (20, 1000): (0.59, 0.02),
-}
-# Paper Table 5 (L = 20): N -> method -> (GoToDoorRandom, GoToDoorNew), best-checkpoint return
-# (its caption says standard error over three seeds; A.2's text says standard deviation).
-PAPER_TABLE5 = {
-    50: {"bc": ((0.31, 0.01), (0.17, 0.02)), "vpt_bc": ((0.26, 0.02), (0.14, 0.02)),
-         "la_policy": ((0.26, 0.03), (0.09, 0.03)), "prompt_dtla": ((0.33, 0.01), (0.23, 0.04))},
-    100: {"bc": ((0.39, 0.02), (0.22, 0.04)), "vpt_bc": ((0.32, 0.01), (0.23, 0.02)),
-          "la_policy": ((0.33, 0.02), (0.13, 0.00)), "prompt_dtla": ((0.38, 0.05), (0.22, 0.03))},
-    500: {"bc": ((0.56, 0.02), (0.27, 0.03)), "vpt_bc": ((0.41, 0.02), (0.21, 0.03)),
-          "la_policy": ((0.52, 0.03), (0.17, 0.02)), "prompt_dtla": ((0.55, 0.02), (0.34, 0.05))},
-    1000: {"bc": ((0.64, 0.01), (0.24, 0.05)), "vpt_bc": ((0.44, 0.01), (0.28, 0.03)),
-           "la_policy": ((0.59, 0.01), (0.22, 0.04)), "prompt_dtla": ((0.61, 0.01), (0.40, 0.03))},
-}
 METHOD_LABELS = {"bc": "BC", "vpt_bc": "VPT-BC", "la_policy": "Latent Action Policy", "prompt_dtla": "Prompt-DTLA",
                  "prompt_dtla_paper": "Prompt-DTLA, paper's recipe"}
 CHECKPOINT = {"best_return": "best checkpoint", "final_return": "final checkpoint"}
 # The bars this reproduction is held to, at N = HEADLINE_N_UNLABELLED (1000).
 BAR_PROMPT_DTLA_NEW = 0.40      # Prompt-DTLA's best return on GoToDoorNew (paper: 0.40)
-BAR_RATIO = 1.4                 # "over 40% improvement over the next best baseline"
+BAR_RATIO = claims.PAPER_RATIO  # "over 40% improvement over the next best baseline"
 BAR_BC_RANDOM = 0.64            # BC's best return on GoToDoorRandom (paper: 0.64)
 BAR_OVER_WRONG_PROMPT = 0.10    # right prompt >= wrong prompt + this (final return, GoToDoorNew)
 BAR_OVER_NO_PROMPT = 0.05       # right prompt >= no prompt + this
 
 
 def cell(values: list[float] | None) -> str:
+    """``mean ± standard error (seeds)``; a lone seed has no error to show: ``value (1 seed)``."""
     if not values:
         return "—"
     mean, error = mean_and_standard_error(values)
+    if len(values) == 1:
+        return f"{mean:.3f} (1 seed)"
     return f"{mean:.3f} ± {error:.3f} ({len(values)})"
 
 
 def paper_cell(value: tuple[float, float] | None) -> str:
     return "—" if value is None else f"{value[0]:.2f} ± {value[1]:.2f}"
+
+
+CLAIMS_NOTE = (
+    "Each claim line gives the compared quantity of our seed means with its 95% confidence interval over seeds "
+    "(a t-interval, `scipy.stats`: Welch's for a difference or a gain, with Welch–Satterthwaite degrees of "
+    "freedom for a difference of gains; for a ratio, on the log scale by the delta method), and a verdict: "
+    "**reproduces** where the whole interval lies on the paper's side, **contradicted** where it excludes the "
+    "paper's side, otherwise **not resolved** with our number of seeds (`src/dtla/report/claims.py`)."
+)
+
+
+def _number(value: float, kind: str) -> str:
+    return f"{value:.2f}×" if kind == "ratio" else f"{value:+.3f}"
+
+
+def claim_line(claim: Claim) -> str:
+    """``- Claim (statement): quantity estimate, 95% CI [low, high]: **verdict**``."""
+    interval, kind = claim.interval, claim.kind
+    if interval.low == -float("inf"):
+        spread = f"no interval ({interval.seeds} seed{'s' if interval.seeds != 1 else ''})"
+    else:
+        spread = f"95% CI [{_number(interval.low, kind)}, {_number(interval.high, kind)}]"
+        spread += " (every seed the same)" if interval.low == interval.high else ""
+    paper_side = f" (the paper: over {claim.threshold:g}×)" if kind == "ratio" else ""
+    return (f"- Claim ({claim.statement}): {claim.quantity} {_number(interval.estimate, kind)}, {spread}{paper_side}: "
+            f"**{claim.verdict}**")
+
+
+def claim_lines(found: Sequence[Claim | None]) -> list[str]:
+    """The lines of the claims that could be evaluated (a claim is None where its results are missing)."""
+    return [claim_line(claim) for claim in found if claim is not None]
 
 
 def _table1_values(rows: list[dict[str, Any]]) -> dict[tuple[str, str, int], list[float]]:
@@ -80,24 +87,11 @@ def _table1_values(rows: list[dict[str, Any]]) -> dict[tuple[str, str, int], lis
 
 
 def table1_verdict(values: dict[tuple[str, str, int], list[float]], env: str) -> list[str]:
-    """The claim (Insight #1) and the bars of issue 3, checked on one env's numbers."""
+    """The claim of Insight #1 at each n, and the bar of issue 3, checked on one env's numbers."""
     ns = sorted({n for (_, e, n) in values if e == env})
-    decoder = {n: mean_and_standard_error(values[("lam_decoder", env, n)])[0]
-               for n in ns if ("lam_decoder", env, n) in values}
-    idm = {n: mean_and_standard_error(values[("vpt_idm", env, n)])[0] for n in ns if ("vpt_idm", env, n) in values}
-    both = [n for n in ns if n in decoder and n in idm]
-    lines = []
-    if both:
-        better = [n for n in both if decoder[n] > idm[n]]
-        gaps = ", ".join(f"n={n}: {decoder[n] - idm[n]:+.3f}" for n in both)
-        if len(better) == len(both):
-            verdict = "**reproduces**: the decoder is more accurate at every n"
-        elif not better:
-            verdict = "**does not reproduce**: the decoder is not more accurate than the VPT IDM at any n"
-        else:
-            verdict = f"**reproduces in part**: the decoder is more accurate at n = {', '.join(map(str, better))} only"
-        lines.append(f"Claim (Insight #1, a LAM + decoder beats an IDM trained on the same labels): {verdict} "
-                     f"(decoder − IDM: {gaps}).")
+    lines = claim_lines([claims.decoder_beats_idm(values, env, n) for n in ns])
+    lines += [""] if lines else []  # the bar is a paragraph of its own, not part of the list
+    decoder = {n: mean_or_none(values.get(("lam_decoder", env, n))) for n in ns if ("lam_decoder", env, n) in values}
     paper = {n: PAPER_TABLE1[n]["lam_decoder"][0] for n in decoder if n in PAPER_TABLE1}
     if paper:
         meets = [n for n in paper if round(decoder[n], 2) >= paper[n]]
@@ -303,30 +297,14 @@ def render_table3(rows: list[dict[str, Any]], params: Params) -> str:
 
 
 def tables34_verdict(values: dict[tuple, list[float]], n_labelled: int, ns: list[int], metric: str,
-                     env: str = "GoToDoorRandom") -> str:
-    """The claim of Tables 3-4 (Insight #1) at one L: VPT-BC is below the LA policy at every N
-    and gains less from the smallest N to the largest."""
-    vpt = {n: mean_or_none(values.get((3, "vpt_bc", env, n_labelled, n, metric))) for n in ns}
-    la = {n: mean_or_none(values.get((4, "la_policy", env, n_labelled, n, metric))) for n in ns}
-    both = sorted(n for n in ns if vpt[n] is not None and la[n] is not None)
-    label = (f"Claim (Tables 3-4, VPT-BC suffers from an inaccurate IDM and scales worse than the LA policy; "
-             f"L = {n_labelled}, {env}, {CHECKPOINT[metric]})")
-    if not both:
-        return f"{label}: not evaluated (results missing)."
-    below = [n for n in both if vpt[n] < la[n]]
-    first, last = both[0], both[-1]
-    gain_vpt, gain_la = vpt[last] - vpt[first], la[last] - la[first]
-    scales_worse = len(both) > 1 and gain_vpt < gain_la
-    if len(below) == len(both) and scales_worse:
-        verdict = "**reproduces**"
-    elif not scales_worse and 2 * len(below) < len(both):
-        verdict = "**does not reproduce**"
-    else:
-        verdict = "**reproduces in part**"
-    gaps = ", ".join(f"N={n}: {la[n] - vpt[n]:+.3f}" for n in both)
-    return (f"{label}: {verdict}: VPT-BC is below the LA policy at {len(below)} of {len(both)} N and gains "
-            f"{'less' if scales_worse else 'as much or more'} (LA policy − VPT-BC: {gaps}; gain N={first}→{last}: "
-            f"VPT-BC {gain_vpt:+.3f}, LA policy {gain_la:+.3f}).")
+                     env: str = "GoToDoorRandom") -> list[str]:
+    """The claims of Tables 3-4 (Insight #1 downstream) at one L: the LA policy above VPT-BC at
+    each N, and gaining more from the smallest N to the largest (VPT-BC "scales worse")."""
+    found = [claims.la_policy_beats_vpt_bc(values, n_labelled, n, metric, CHECKPOINT[metric], env) for n in sorted(ns)]
+    if ns:
+        found.append(claims.la_policy_scales_better(values, n_labelled, min(ns), max(ns), metric, CHECKPOINT[metric],
+                                                    env))
+    return claim_lines(found)
 
 
 def render_table4(rows: list[dict[str, Any]], params: Params) -> str:
@@ -337,51 +315,36 @@ def render_table4(rows: list[dict[str, Any]], params: Params) -> str:
     values = aggregate(rows)
     for n_labelled in params.policies.n_labelled:
         for metric in CHECKPOINT:
-            parts.append(tables34_verdict(values, n_labelled, params.policies.n_unlabelled, metric))
+            parts += tables34_verdict(values, n_labelled, params.policies.n_unlabelled, metric)
     return "\n".join(parts) + "\n"
 
 
 # --- Table 5: Prompt-DTLA and the baselines --------------------------------------------------
 
-def _table5_grid(params: Params, method: str) -> list[int]:
-    """The N at which ``method`` runs (``outputs.policy_grid``)."""
-    if method == "prompt_dtla_paper":
-        return params.prompt_dtla.paper_recipe_n_unlabelled
-    return params.policies.n_unlabelled
+def _table5_grid(params: Params, method: str, values: dict[tuple, list[float]] | None = None) -> list[int]:
+    """The N at which ``method`` runs (``outputs.policy_grid``), and any other N it has results for
+    (such as Prompt-DTLA on all 10,000 trajectories where a grid adds it)."""
+    grid = params.prompt_dtla.paper_recipe_n_unlabelled if method == "prompt_dtla_paper" else params.policies.n_unlabelled
+    return sorted(set(grid) | {key[2] for key in (values or {}) if key[0] == method})
 
 
 def best_baseline(values: dict[tuple, list[float]], env: str, n: int, metric: str) -> tuple[str, float] | None:
     """The baseline with the highest mean at (env, N), and that mean; None if none has run."""
-    means = [(mean_or_none(values.get((method, env, n, metric))), method) for method in BASELINES]
-    present = [(mean, method) for mean, method in means if mean is not None]
-    if not present:
-        return None
-    mean, method = max(present)
-    return method, mean
+    method = claims.best_baseline(values, env, n, metric)
+    return None if method is None else (method, mean_or_none(values[(method, env, n, metric)]))
 
 
-def table5_claim(values: dict[tuple, list[float]], ns: list[int], metric: str) -> str:
+def table5_claim(values: dict[tuple, list[float]], ns: list[int], metric: str) -> list[str]:
     """Insight #2: on GoToDoorNew Prompt-DTLA beats the best baseline by over 40% (at the
-    largest N) and its return grows from the smallest N to the largest."""
-    label = (f"Claim (Insight #2, Prompt-DTLA beats every baseline on GoToDoorNew by over 40% and scales with N; "
-             f"{CHECKPOINT[metric]})")
-    pairs = {}
-    for n in sorted(ns):
-        ours, baseline = mean_or_none(values.get(("prompt_dtla", "GoToDoorNew", n, metric))), best_baseline(
-            values, "GoToDoorNew", n, metric)
-        if ours is not None and baseline is not None:
-            pairs[n] = (ours, baseline)
-    if not pairs:
-        return f"{label}: not evaluated (results missing)."
-    first, last = min(pairs), max(pairs)
-    beats = _at_least(pairs[last][0], BAR_RATIO * pairs[last][1][1])
-    scales = len(pairs) > 1 and pairs[last][0] > pairs[first][0]
-    verdict = ("**reproduces**" if beats and scales else "**does not reproduce**" if not (beats or scales)
-               else "**reproduces in part**")
-    ratios = "; ".join(f"N={n}: {ours:.3f} vs {METHOD_LABELS[name]} {base:.3f}, {_ratio(ours, base)}"
-                       for n, (ours, (name, base)) in pairs.items())
-    return (f"{label}: {verdict}: {_ratio(pairs[last][0], pairs[last][1][1])} the best baseline at N={last} "
-            f"(bar {BAR_RATIO}×), gain N={first}→{last} {pairs[last][0] - pairs[first][0]:+.3f} ({ratios}).")
+    largest N of ``ns`` where both ran) and its return grows from the smallest N to the largest."""
+    checkpoint = CHECKPOINT[metric]
+    both = [n for n in sorted(ns) if ("prompt_dtla", "GoToDoorNew", n, metric) in values
+            and best_baseline(values, "GoToDoorNew", n, metric) is not None]
+    found = [claims.prompt_dtla_beats_baselines(values, both[-1], metric, checkpoint, METHOD_LABELS) if both else None]
+    ran = [n for n in sorted(ns) if ("prompt_dtla", "GoToDoorNew", n, metric) in values]
+    if ran:
+        found.append(claims.prompt_dtla_scales(values, ran[0], ran[-1], metric, checkpoint))
+    return claim_lines(found)
 
 
 def table5_bars(values: dict[tuple, list[float]]) -> list[str]:
@@ -418,10 +381,10 @@ def render_table5(rows: list[dict[str, Any]], params: Params) -> str:
         "| GoToDoorNew best (ours) | final (ours) | best (paper) |",
         "|---:|:---|---:|---:|---:|---:|---:|---:|",
     ]
-    ns = sorted({n for method in TABLE5_METHODS for n in _table5_grid(params, method)})
+    ns = sorted({n for method in TABLE5_METHODS for n in _table5_grid(params, method, values)})
     for n in ns:
         for method in TABLE5_METHODS:
-            if n not in _table5_grid(params, method):
+            if n not in _table5_grid(params, method, values):
                 continue
             paper = PAPER_TABLE5.get(n, {}).get(method.removesuffix("_paper"))
             cells = []
@@ -430,8 +393,8 @@ def render_table5(rows: list[dict[str, Any]], params: Params) -> str:
                           cell(values.get((method, env, n, "final_return"))),
                           paper_cell(paper[i] if paper else None)]
             parts.append(f"| {n} | {METHOD_LABELS[method]} | " + " | ".join(cells) + " |")
-    parts += [""] + [table5_claim(values, params.policies.n_unlabelled, metric) for metric in CHECKPOINT]
-    parts += table5_bars(values)
+    parts += [""] + [line for metric in CHECKPOINT for line in table5_claim(values, params.policies.n_unlabelled, metric)]
+    parts += [""] + table5_bars(values)
     return "\n".join(parts) + "\n"
 
 
@@ -472,7 +435,7 @@ def render_prompt_controls(rows: list[dict[str, Any]], params: Params) -> str:
         "|:---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for method in methods:
-        for n in sorted(_table5_grid(params, method)):
+        for n in _table5_grid(params, method, values):
             cells = [cell(values.get((method, env, n, metric))) for env in ENVS for metric in controls]
             parts.append(f"| {METHOD_LABELS[method]} | {n} | " + " | ".join(cells) + " |")
     parts += ["", prompt_bar(values)]
@@ -489,7 +452,7 @@ def render_tables(rows: list[dict[str, Any]], params: Params, missing: Sequence[
     """tables.md: every table, and first the expected metrics files that were missing."""
     sections = [render(rows, params) for render in TABLES]
     header = ("# Results\n\nGenerated by the `report` stage from `reports/results.csv` and `params.yaml`; "
-              "do not edit by hand.\n\n")
+              "do not edit by hand.\n\n" + CLAIMS_NOTE + "\n\n")
     if missing:
         header += (f"**Missing results**: {len(missing)} metrics file(s) of the current grid were not found, so "
                    "their cells show —:\n\n" + "".join(f"- `{path}`\n" for path in missing) + "\n")

@@ -7,9 +7,11 @@ folder by another grid never leaks in; an expected file that is missing is named
 ``tables.md`` and warned about. Writes
 - ``reports/results.csv`` (tidy: one row per seed, see :mod:`dtla.report.results`);
 - ``reports/tables.md`` (Tables 1-5 and the prompt controls, the paper's values beside ours,
-  a verdict per claim and bar; Table 2 from ``params.yaml``);
+  each claim with its 95% interval over seeds and verdict (:mod:`dtla.report.claims`), each bar
+  met or not; Table 2 from ``params.yaml``);
 - ``reports/metrics/headline.json`` (the numbers ``dvc exp show`` compares);
-- ``reports/figures/figure2.png`` and its points ``reports/plots/figure2.csv`` (``dvc plots``);
+- ``reports/figures/figure2.png`` (ours and the paper's Table 5) and our points
+  ``reports/plots/figure2.csv`` (``dvc plots``);
 - ``reports/figures/latent_actions.png`` and ``reports/figures/lam_curves.png``.
 All are deterministic (no stage writes wall-clock);
 ``scripts/benchmark.py`` measures every stage for ``reports/benchmarks.md``.
@@ -65,7 +67,8 @@ def main() -> None:
     # Everything below is rendered from results.csv as written, so the file is their one source.
     rows = read_csv(RESULTS.read_text())
     write_text(TABLES, render_tables(rows, params, missing))
-    write_json(HEADLINE, headline_metrics(rows, params.policies.table5_n_labelled))
+    write_json(HEADLINE, headline_metrics(rows, params.policies.table5_n_labelled, max(params.policies.n_unlabelled),
+                                          min(params.labelled.n_trajectories)))
     series = figure2_series(table5_values(rows, params.policies.table5_n_labelled))
     write_text(FIGURE2_POINTS, series_csv(series))
     figure2(series, FIGURE2)

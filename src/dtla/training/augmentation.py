@@ -39,14 +39,31 @@ def colour_tables(n_samples: int, rng: np.random.Generator) -> np.ndarray:
     return tables
 
 
-def permute_colours(observations: np.ndarray, tables: np.ndarray) -> np.ndarray:
-    """(N, 9, 9, 3) observations, (N, 8) per-observation colour tables -> a recoloured copy."""
+def permute_colours(observations: np.ndarray, tables: np.ndarray, cells: np.ndarray | None = None) -> np.ndarray:
+    """(N, 9, 9, 3) observations, (N, 8) per-observation colour tables -> a recoloured copy.
+
+    ``cells``: the flat cell indices (of 81) that can hold a coloured tile (see
+    :func:`coloured_cells`); the others are copied as they are, which is 16x less work in a
+    GoToDoor room (four doors and a ball)."""
     out = observations.copy()
-    tile, colour = observations[..., 0], observations[..., 1]
-    coloured = np.isin(tile, _COLOURED_TILES)
-    recoloured = np.take_along_axis(tables, colour.reshape(len(colour), -1).astype(np.int64), axis=1)
-    out[..., 1] = np.where(coloured, recoloured.reshape(colour.shape), colour)
+    flat = out.reshape(len(out), -1, 3)
+    if cells is not None:
+        flat = flat[:, cells]
+    tile, colour = flat[..., 0], flat[..., 1]
+    recoloured = np.take_along_axis(tables, colour.astype(np.int64), axis=1)
+    colour = np.where(np.isin(tile, _COLOURED_TILES), recoloured, colour)
+    if cells is None:
+        out.reshape(len(out), -1, 3)[..., 1] = colour
+    else:
+        out.reshape(len(out), -1, 3)[:, cells, 1] = colour
     return out
+
+
+def coloured_cells(observations: np.ndarray) -> np.ndarray:
+    """The flat indices (of 81) of the cells where any of the (N, 9, 9, 3) observations holds a
+    coloured tile (a door or the ball): the only cells a colour table changes."""
+    tiles = observations[..., 0].reshape(len(observations), -1)
+    return np.flatnonzero(np.isin(tiles, _COLOURED_TILES).any(axis=0))
 
 
 def door_colours(observation: np.ndarray) -> np.ndarray:

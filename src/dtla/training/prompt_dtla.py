@@ -20,14 +20,18 @@ from torch import nn
 from torch.profiler import record_function
 
 from dtla.config import AugmentationConfig, PromptDTLAConfig
-from dtla.models.observation import SparseObservations, reference_room
+from dtla.models.observation import SparseObservations, reference_room, varying_entries
 from dtla.models.transformer import PromptTransformer
-from dtla.training.augmentation import colour_tables, door_colours, permute_colours, recolour_room, rotate, target_door
+from dtla.training.augmentation import (
+    coloured_cells, colour_tables, door_colours, permute_colours, recolour_room, rotate, target_door,
+)
 from dtla.training.policies import adamw, train_with_checkpoints
 
 _PAD_OBSERVATION = reference_room()
-# Tokens per packed training row: about four stitched sequences of ~16 tokens.
-PACKED_ROW_LENGTH = 64
+# Tokens per packed training row: about two stitched sequences of ~16 tokens (K = 2 expert
+# trajectories of ~8 observations). Shorter rows make the masked attention cheaper; first-fit
+# decreasing keeps them ~96% full (measured at N = 1,000: README, Prompt-DTLA speed).
+PACKED_ROW_LENGTH = 32
 
 
 @dataclass
@@ -49,23 +53,26 @@ class Tokens:
     has_target: torch.Tensor  # (R, T) bool
     sequence_ids: torch.Tensor | None  # (R, T) which sequence a token belongs to (packed rows); -1 padding
     ends: np.ndarray  # (number of sequences, 2): (row, index) of each sequence's last token
+    sparse: SparseObservations | None = None  # ``observations`` as the embedding reads them, if made already
 
 
 def _placements(lengths: np.ndarray, row_length: int | None) -> list[tuple[int, int]]:
-    """(row, offset) of each sequence: one per row, or packed first-fit into rows of ``row_length``."""
+    """(row, offset) of each sequence: one per row, or packed first-fit decreasing (longest
+    first, each into the first row with room) into rows of ``row_length``."""
     if row_length is None:
         return [(i, 0) for i in range(len(lengths))]
     free: list[int] = []  # tokens still free in each row
     capacity: list[int] = []
-    placements = []
-    for n in lengths:
+    placements: list[tuple[int, int]] = [(0, 0)] * len(lengths)
+    for i in np.argsort(-np.asarray(lengths), kind="stable"):
+        n = int(lengths[i])
         row = next((r for r, room in enumerate(free) if room >= n), None)
         if row is None:
-            capacity.append(max(row_length, int(n)))
+            capacity.append(max(row_length, n))
             free.append(capacity[-1])
             row = len(free) - 1
-        placements.append((row, capacity[row] - free[row]))
-        free[row] -= int(n)
+        placements[i] = (row, capacity[row] - free[row])
+        free[row] -= n
     return placements
 
 
@@ -110,9 +117,12 @@ def model_inputs(tokens: Tokens, device: torch.device | str, observations: np.nd
     """The transformer's inputs for ``tokens`` on ``device``: observations (``observations``
     replaces ``tokens.observations``, e.g. augmented), previous latents, start flags, timesteps
     and trajectory indices."""
-    obs = tokens.observations if observations is None else observations
     with record_function("sparse observations"):
-        sparse = SparseObservations.from_numpy(obs).to(device)
+        if observations is None and tokens.sparse is not None:
+            sparse = tokens.sparse  # made with the batch (BatchAssembler)
+        else:
+            sparse = SparseObservations.from_numpy(tokens.observations if observations is None else observations)
+        sparse = sparse.to(device)
     return (sparse,
             *(x.to(device) for x in (tokens.previous_latents, tokens.is_start, tokens.timesteps, tokens.trajectory)))
 
@@ -193,6 +203,10 @@ class BatchAssembler:
         self.latents[np.concatenate([f + np.arange(len(s.latents)) for f, s in zip(self.first, segments)])] = (
             np.concatenate([s.latents for s in segments]))
         self.doors = np.stack([door_colours(s.observations[0]) for s in segments]).astype(np.int64)  # (N, 4)
+        # Only these cells can change colour, and only these entries can differ from the
+        # reference room, whatever the colour tables (without rotation): the rest is not looked at.
+        self.coloured_cells = coloured_cells(self.observations)
+        self.varying_entries = varying_entries(self.observations, self.coloured_cells)
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> np.ndarray:
         """(batch_size, K) trajectory indices: K distinct ones of one random group per sequence
@@ -246,9 +260,12 @@ class BatchAssembler:
         source = self.first[trajectories.reshape(-1)][segment_of] + position
         last = position == flat_lengths[segment_of] - 1
 
-        observations = permute_colours(self.observations[source], tables.reshape(b * k, 8)[segment_of])
+        observations = permute_colours(self.observations[source], tables.reshape(b * k, 8)[segment_of],
+                                       self.coloured_cells)
+        entries = self.varying_entries
         if quarter_turns is not None:
             observations = rotate(observations, quarter_turns[sequence_of])
+            entries = None  # a turned room changes other cells
         grid = np.broadcast_to(_PAD_OBSERVATION, (rows * width, 9, 9, 3)).copy()
         grid[destination] = observations
 
@@ -257,14 +274,16 @@ class BatchAssembler:
             out[destination] = values
             return out.reshape(rows, width, *values.shape[1:])
 
-        targets = np.where(last[:, None], 0.0, self.latents[source]).astype(np.float32)
-        previous = np.where((position == 0)[:, None], 0.0, self.latents[source - 1]).astype(np.float32)
+        # A final observation's row of self.latents is zeros, which is what a token without a
+        # target, or the first token's missing previous latent (the row before it), must carry.
+        targets = self.latents[source]
+        previous = self.latents[source - 1]
         ends = np.stack([placements[:, 0], placements[:, 1] + segment_lengths.sum(axis=1) - 1], axis=1)
         return Tokens(grid.reshape(rows, width, 9, 9, 3), torch.from_numpy(laid_out(previous)),
                       torch.from_numpy(laid_out(position == 0, False)), torch.from_numpy(laid_out(position)),
                       torch.from_numpy(laid_out(segment_of % k)), torch.from_numpy(laid_out(targets)),
                       torch.from_numpy(laid_out(~last, False)), torch.from_numpy(laid_out(sequence_of, -1)),
-                      ends.astype(np.int64))
+                      ends.astype(np.int64), SparseObservations.from_numpy(grid, entries))
 
     def batch(self, batch_size: int, augmentation: AugmentationConfig, rng: np.random.Generator) -> Tokens:
         """A training batch: sampled, recoloured, augmented and packed."""

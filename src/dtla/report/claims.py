@@ -1,0 +1,197 @@
+"""The paper's claims checked on our seeds: each compared quantity, its 95% confidence interval
+over seeds, and a verdict (issue 13, item 5). ``tables.py`` only formats what these return.
+
+Seeds are the replicates: each method's value at a grid point is one number per seed (the
+return of a whole evaluation), and an interval says how far the seeds' mean could be from the
+mean of many seeds. Every interval is a t-interval from ``scipy.stats``:
+
+- a **difference** of two methods' seed means, a **gain** with N (one method at two N) and a
+  **difference of gains** are sums ``Σ c_i · mean_i`` of independent seed means: standard error
+  ``sqrt(Σ c_i² s_i² / k_i)`` with Welch–Satterthwaite degrees of freedom, the quantile from
+  ``scipy.stats.t`` (for two groups this is exactly Welch's interval,
+  ``scipy.stats.ttest_ind(equal_var=False).confidence_interval()``). The groups are taken as
+  independent although one seed's methods share its subset: unpaired, so if anything too wide.
+- a **ratio** of two seed means: on the log scale by the delta method
+  (``var log m ≈ s² / (k m²)``), the same Welch–Satterthwaite degrees of freedom, then
+  exponentiated, so it stays positive and is asymmetric as a ratio's should be.
+
+A verdict compares the interval with the paper's direction, ``quantity > threshold``:
+**reproduces** when the whole interval is above it, **contradicted** when none of it is (the
+interval excludes the paper's direction; a value exactly at the threshold on every seed counts,
+since "beats" is then false), else **not resolved** with this many seeds. With one seed there is
+no seed-to-seed variation to measure, hence no interval and no verdict but "not resolved".
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+from scipy import stats
+
+from dtla.report.results import BASELINES
+
+CONFIDENCE = 0.95
+# "over 40% improvement over the next best baseline" (paper, Insight #2): the ratio's threshold.
+PAPER_RATIO = 1.4
+REPRODUCES, CONTRADICTED = "reproduces", "contradicted"
+
+
+@dataclass(frozen=True)
+class Interval:
+    """A point estimate and its 95% confidence interval; ``seeds`` is the fewest seeds of any term.
+
+    ``low`` and ``high`` are -inf / inf where there is no interval (a term with one seed)."""
+
+    estimate: float
+    low: float
+    high: float
+    seeds: int
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One claim of the paper on one quantity: ``quantity`` (words) is ``interval`` (a difference,
+    a gain or a ratio, as ``kind`` says), and the paper says it is above ``threshold``."""
+
+    statement: str
+    quantity: str
+    interval: Interval
+    threshold: float
+    kind: str  # "difference" or "ratio"
+
+    @property
+    def verdict(self) -> str:
+        return verdict(self.interval, self.threshold)
+
+
+def verdict(interval: Interval, threshold: float) -> str:
+    """reproduces / contradicted / not resolved with k seeds, for the paper's ``quantity > threshold``."""
+    if interval.low > threshold:
+        return REPRODUCES
+    if interval.high <= threshold:
+        return CONTRADICTED
+    return f"not resolved with {interval.seeds} seed{'s' if interval.seeds != 1 else ''}"
+
+
+def _mean_and_variance_of_mean(values: Sequence[float]) -> tuple[float, float]:
+    """The seed mean and its squared standard error s² / k (nan for a single seed)."""
+    k = len(values)
+    mean = sum(values) / k
+    if k < 2:
+        return mean, math.nan
+    if min(values) == max(values):  # exactly, not up to the rounding of the mean
+        return values[0], 0.0
+    return mean, sum((v - mean) ** 2 for v in values) / (k - 1) / k
+
+
+def _t_interval(estimate: float, terms: Sequence[tuple[float, int]], seeds: int) -> tuple[float, float]:
+    """``estimate`` ± t · sqrt(Σ v_i), Welch–Satterthwaite degrees of freedom from the terms (v_i, k_i),
+    v_i = c_i² s_i² / k_i the variance of one term, k_i its seeds."""
+    if any(math.isnan(v) for v, _ in terms):
+        return -math.inf, math.inf
+    variance = sum(v for v, _ in terms)
+    if variance == 0.0:  # every seed of every term the same: the interval is the point
+        return estimate, estimate
+    dof = variance ** 2 / sum(v ** 2 / (k - 1) for v, k in terms)
+    half = float(stats.t.ppf(0.5 + CONFIDENCE / 2, dof)) * math.sqrt(variance)
+    return estimate - half, estimate + half
+
+
+def contrast_interval(terms: Sequence[tuple[float, Sequence[float]]]) -> Interval:
+    """Σ c_i · mean(values_i) over independent groups ``(c_i, values_i)``, with its Welch interval."""
+    estimate, variances = 0.0, []
+    for coefficient, values in terms:
+        mean, variance = _mean_and_variance_of_mean(values)
+        estimate += coefficient * mean
+        variances.append((coefficient ** 2 * variance, len(values)))
+    seeds = min(len(values) for _, values in terms)
+    return Interval(estimate, *_t_interval(estimate, variances, seeds), seeds)
+
+
+def difference_interval(a: Sequence[float], b: Sequence[float]) -> Interval:
+    """mean(a) − mean(b) with Welch's 95% interval."""
+    return contrast_interval([(1.0, a), (-1.0, b)])
+
+
+def ratio_interval(a: Sequence[float], b: Sequence[float]) -> Interval:
+    """mean(a) / mean(b), its 95% interval on the log scale (delta method), exponentiated."""
+    (mean_a, var_a), (mean_b, var_b) = _mean_and_variance_of_mean(a), _mean_and_variance_of_mean(b)
+    seeds = min(len(a), len(b))
+    if mean_a <= 0 or mean_b <= 0:  # no log scale: no interval
+        return Interval(mean_a / mean_b if mean_b else math.inf, -math.inf, math.inf, seeds)
+    log_ratio = math.log(mean_a / mean_b)
+    low, high = _t_interval(log_ratio, [(var_a / mean_a ** 2, len(a)), (var_b / mean_b ** 2, len(b))], seeds)
+    return Interval(mean_a / mean_b, math.exp(low), math.exp(high), seeds)
+
+
+# --- The claims, one function each -----------------------------------------------------------
+
+def decoder_beats_idm(values: dict[tuple[str, str, int], list[float]], env: str, n: int) -> Claim | None:
+    """Insight #1 (Table 1): at n labelled trajectories the LAM + decoder decodes more held-out
+    actions than the VPT IDM trained on the same labels. ``values``: (method, env, n) -> accuracies."""
+    decoder, idm = values.get(("lam_decoder", env, n)), values.get(("vpt_idm", env, n))
+    if not decoder or not idm:
+        return None
+    return Claim(f"Insight #1, a LAM + decoder beats an IDM trained on the same labels; {env}, n = {n}",
+                 "decoder − VPT IDM accuracy", difference_interval(decoder, idm), 0.0, "difference")
+
+
+def _tables34(values: dict[tuple, list[float]], method: str, n_labelled: int, n: int, metric: str,
+              env: str) -> list[float] | None:
+    table = 3 if method == "vpt_bc" else 4
+    return values.get((table, method, env, n_labelled, n, metric))
+
+
+def la_policy_beats_vpt_bc(values: dict[tuple, list[float]], n_labelled: int, n: int, metric: str,
+                           checkpoint: str, env: str = "GoToDoorRandom") -> Claim | None:
+    """Tables 3-4 (Insight #1 downstream): at (L, N) the LA policy returns more than VPT-BC.
+    ``values``: results.csv aggregated, (table, method, env, L, N, metric) -> values over seeds."""
+    la, vpt = (_tables34(values, m, n_labelled, n, metric, env) for m in ("la_policy", "vpt_bc"))
+    if not la or not vpt:
+        return None
+    return Claim(f"Tables 3-4, the LA policy beats VPT-BC; L = {n_labelled}, N = {n}, {env}, {checkpoint}",
+                 "LA policy − VPT-BC return", difference_interval(la, vpt), 0.0, "difference")
+
+
+def la_policy_scales_better(values: dict[tuple, list[float]], n_labelled: int, first: int, last: int,
+                            metric: str, checkpoint: str, env: str = "GoToDoorRandom") -> Claim | None:
+    """Tables 3-4: from N = ``first`` to ``last`` the LA policy gains more return than VPT-BC
+    (VPT-BC "scales worse"): (LA_last − LA_first) − (VPT_last − VPT_first) > 0."""
+    groups = [_tables34(values, m, n_labelled, n, metric, env)
+              for m in ("la_policy", "vpt_bc") for n in (last, first)]
+    if first == last or not all(groups):
+        return None
+    interval = contrast_interval(list(zip((1.0, -1.0, -1.0, 1.0), groups)))
+    return Claim(f"Tables 3-4, VPT-BC scales worse than the LA policy; L = {n_labelled}, N = {first}→{last}, {env}, "
+                 f"{checkpoint}", "gain of the LA policy − gain of VPT-BC", interval, 0.0, "difference")
+
+
+def best_baseline(values: dict[tuple, list[float]], env: str, n: int, metric: str) -> str | None:
+    """The baseline with the highest seed mean at (env, N) in Table 5's ``values``; None if none ran."""
+    means = [(sum(v) / len(v), method) for method in BASELINES if (v := values.get((method, env, n, metric)))]
+    return max(means)[1] if means else None
+
+
+def prompt_dtla_beats_baselines(values: dict[tuple, list[float]], n: int, metric: str, checkpoint: str,
+                                baseline_label: dict[str, str]) -> Claim | None:
+    """Insight #2 (Table 5): on GoToDoorNew at N, Prompt-DTLA returns over 1.4x the best baseline
+    (the one with the highest mean). ``values``: Table 5's, (method, env, N, metric) -> values."""
+    ours = values.get(("prompt_dtla", "GoToDoorNew", n, metric))
+    baseline = best_baseline(values, "GoToDoorNew", n, metric)
+    if not ours or baseline is None:
+        return None
+    return Claim(f"Insight #2, Prompt-DTLA beats every baseline on GoToDoorNew by over 40%; N = {n}, {checkpoint}",
+                 f"Prompt-DTLA / the best baseline ({baseline_label[baseline]})",
+                 ratio_interval(ours, values[(baseline, "GoToDoorNew", n, metric)]), PAPER_RATIO, "ratio")
+
+
+def prompt_dtla_scales(values: dict[tuple, list[float]], first: int, last: int, metric: str,
+                       checkpoint: str) -> Claim | None:
+    """Insight #2 (Table 5): Prompt-DTLA's return on GoToDoorNew grows from N = ``first`` to ``last``."""
+    at_last, at_first = (values.get(("prompt_dtla", "GoToDoorNew", n, metric)) for n in (last, first))
+    if first == last or not at_last or not at_first:
+        return None
+    return Claim(f"Insight #2, Prompt-DTLA scales with N; GoToDoorNew, N = {first}→{last}, {checkpoint}",
+                 "gain in return", difference_interval(at_last, at_first), 0.0, "difference")
