@@ -358,7 +358,7 @@ stages:
 
   prompt_dtla:
     matrix:
-      n: ${policies.n_unlabelled}
+      n: ${prompt_dtla.n_unlabelled}
     cmd: python -m dtla.stages.prompt_dtla --n-unlabelled ${item.n}
     deps: &prompt_dtla_deps
       - data/params_valid.txt

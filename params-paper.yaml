@@ -165,6 +165,12 @@ prompt_dtla:              # the causal transformer (paper section 3, Table 2)
   augmentation:           # off: the paper trains without it
     colour_permutation: false
     rotation: false
+  n_unlabelled:           # N of its stages: every N of policies.n_unlabelled, and all 10,000
+  - 50
+  - 100
+  - 500
+  - 1000
+  - 10000
   paper_recipe_n_unlabelled:          # here the same recipe as prompt_dtla (augmentation off in both)
   - 1000
   paper_recipe_learning_rate: 3.0e-4  # Table 2's learning rate

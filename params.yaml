@@ -164,6 +164,12 @@ prompt_dtla:              # the causal transformer (paper section 3, Table 2)
   augmentation:
     colour_permutation: true
     rotation: false
+  n_unlabelled:           # N of its stages: every N of policies.n_unlabelled, and all 10,000
+  - 50
+  - 100
+  - 500
+  - 1000
+  - 10000
   paper_recipe_n_unlabelled:          # the paper's recipe beside ours: no augmentation,
   - 1000
   paper_recipe_learning_rate: 3.0e-4  # Table 2's learning rate

@@ -31,7 +31,7 @@ TINY_OVERRIDES: dict[str, Any] = {
                  "eval_checkpoints": 2, "eval_episodes": 4, "final_eval_episodes": 4, "num_workers": 1,
                  "figure_n_unlabelled": 16},
     "policy_mlp": {"train_steps": 20, "min_train_steps": 10, "batch_size": 16},
-    "prompt_dtla": {"train_steps": 20, "min_train_steps": 10, "batch_size": 8,
+    "prompt_dtla": {"train_steps": 20, "min_train_steps": 10, "batch_size": 8, "n_unlabelled": [16],
                     "paper_recipe_n_unlabelled": [16]},
 }
 

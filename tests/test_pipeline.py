@@ -27,6 +27,7 @@ LAM_TINY = {
     "idm": {"embedding_dim": 16, "hidden_sizes": [16]},
     "decoder": {"hidden_sizes": [16]},
     "policies": {"n_unlabelled": [8, 16], "n_labelled": [2, 4]},
+    "prompt_dtla": {"n_unlabelled": [8, 16]},
 }
 
 

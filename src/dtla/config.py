@@ -268,6 +268,9 @@ class PromptDTLAConfig(TrainingBudget):
     # attention and loss; evaluation in fp32): 6x faster products where the CPU has AMX or
     # AVX512-BF16 (README, Prompt-DTLA speed); false: fp32 throughout.
     bf16_autocast: bool = True
+    # N of Prompt-DTLA's stages: every N of policies.n_unlabelled (Table 5 compares it with the
+    # baselines there) and beyond (the paper's Figure 2 goes to all 10,000 trajectories).
+    n_unlabelled: Annotated[list[Annotated[int, Field(ge=2)]], Field(min_length=1)] = [50, 100, 500, 1000, 10000]
     # The paper's recipe, the row beside ours: Table 2's learning rate, no augmentation, at these N.
     paper_recipe_n_unlabelled: list[Annotated[int, Field(ge=2)]] = [1000]
     paper_recipe_learning_rate: LearningRate = 3.0e-4
@@ -324,6 +327,7 @@ class Params(Section):
             raise ValueError(f"seeds = {self.seeds} must not repeat a seed")
         pol = self.policies
         for name, values in (("policies.n_unlabelled", pol.n_unlabelled),
+                             ("prompt_dtla.n_unlabelled", self.prompt_dtla.n_unlabelled),
                              ("prompt_dtla.paper_recipe_n_unlabelled", self.prompt_dtla.paper_recipe_n_unlabelled)):
             if len(set(values)) != len(values):
                 raise ValueError(f"{name} = {values} must not repeat a value")
@@ -340,6 +344,13 @@ class Params(Section):
                     f"policies.n_labelled / table5_n_labelled use L = {value}, but labelled.n_trajectories = "
                     f"{self.labelled.n_trajectories} trains no decoder or IDM for it; allowed: one of those"
                 )
+        missing = sorted(set(pol.n_unlabelled) - set(self.prompt_dtla.n_unlabelled))
+        if missing:
+            raise ValueError(
+                f"prompt_dtla.n_unlabelled = {self.prompt_dtla.n_unlabelled} lacks N = {missing} of "
+                f"policies.n_unlabelled = {pol.n_unlabelled}, where Table 5 compares Prompt-DTLA with the "
+                f"baselines; allowed: a list that holds every N of policies.n_unlabelled (and any others)"
+            )
         if pol.figure_n_unlabelled not in pol.n_unlabelled:
             raise ValueError(
                 f"policies.figure_n_unlabelled = {pol.figure_n_unlabelled} must be one of "

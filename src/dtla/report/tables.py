@@ -179,7 +179,7 @@ def table2_rows(params: Params) -> list[tuple[str, str, Any, Any, str, str]]:
     """
     lam, dec, lab, tr, mlp, pol = (params.lam, params.decoder, params.labelled, params.prompt_dtla,
                                    params.policy_mlp, params.policies)
-    steps = sorted({tr.steps_for(n) for n in pol.n_unlabelled})
+    steps = sorted({tr.steps_for(n) for n in tr.n_unlabelled})
     tr_steps = steps[0] if len(steps) == 1 else (
         f"{steps[0]} to {steps[-1]}: clip({tr.steps_per_trajectory:g} N, {tr.min_train_steps}, {tr.train_steps})")
     code = "code (`models/encoder.py`)"
@@ -324,7 +324,8 @@ def render_table4(rows: list[dict[str, Any]], params: Params) -> str:
 def _table5_grid(params: Params, method: str, values: dict[tuple, list[float]] | None = None) -> list[int]:
     """The N at which ``method`` runs (``outputs.policy_grid``), and any other N it has results for
     (such as Prompt-DTLA on all 10,000 trajectories where a grid adds it)."""
-    grid = params.prompt_dtla.paper_recipe_n_unlabelled if method == "prompt_dtla_paper" else params.policies.n_unlabelled
+    grid = {"prompt_dtla": params.prompt_dtla.n_unlabelled,
+            "prompt_dtla_paper": params.prompt_dtla.paper_recipe_n_unlabelled}.get(method, params.policies.n_unlabelled)
     return sorted(set(grid) | {key[2] for key in (values or {}) if key[0] == method})
 
 

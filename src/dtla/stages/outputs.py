@@ -104,7 +104,7 @@ def policy_grid(params: Params) -> list[tuple[str, int, int | None]]:
     grid: list[tuple[str, int, int | None]] = [("bc", n, None) for n in pol.n_unlabelled]
     grid += [("vpt_bc", n, l) for l in pol.n_labelled for n in pol.n_unlabelled]
     grid += [("la_policy", n, l) for l in pol.n_labelled for n in pol.n_unlabelled]
-    grid += [("prompt_dtla", n, None) for n in pol.n_unlabelled]
+    grid += [("prompt_dtla", n, None) for n in params.prompt_dtla.n_unlabelled]
     grid += [("prompt_dtla_paper", n, None) for n in params.prompt_dtla.paper_recipe_n_unlabelled]
     return grid
 

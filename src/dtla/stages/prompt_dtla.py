@@ -70,7 +70,7 @@ def main() -> None:
     args = parser.parse_args()
     params = load_params()
     stage = "prompt_dtla" if args.recipe == "ours" else "prompt_dtla_paper"
-    allowed = params.policies.n_unlabelled if args.recipe == "ours" else params.prompt_dtla.paper_recipe_n_unlabelled
+    allowed = params.prompt_dtla.n_unlabelled if args.recipe == "ours" else params.prompt_dtla.paper_recipe_n_unlabelled
     check_grid(params, args.n_unlabelled, allowed)
     config = params.prompt_dtla
     if args.recipe == "paper":
