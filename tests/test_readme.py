@@ -81,6 +81,20 @@ def test_the_prompt_controls_are_the_headline_metrics():
         assert values in text, method
 
 
+def test_prompt_dtla_on_all_the_data_is_its_results():
+    text = words("reports/results.csv (prompt_dtla, N = 10,000)")
+    values = aggregate(RESULTS)
+    mean = lambda env, metric: two(mean_or_none(values[(5, "prompt_dtla", env, 20, 10000, metric)]))  # noqa: E731
+    assert (f"GoToDoorNew {mean('GoToDoorNew', 'final_return')} "
+            f"({mean('GoToDoorNew', 'final_fraction_of_optimal')} of the oracle's optimum") in text
+    assert (f"same-room wrong prompt {mean('GoToDoorNew', 'final_return_wrong_prompt')}, "
+            f"no prompt {mean('GoToDoorNew', 'final_return_no_prompt')}; on GoToDoorRandom "
+            f"{mean('GoToDoorRandom', 'final_return')}") in text
+    assert f"from {table5_mean('prompt_dtla', 'GoToDoorNew', 'final_return'):.2f} to " \
+           f"{mean('GoToDoorNew', 'final_return')}" in text
+    assert len(values[(5, "prompt_dtla", "GoToDoorNew", 20, 10000, "final_return")]) == 3  # "3 seeds"
+
+
 def test_the_sweep_example_is_the_benchmarks_capture():
     # scripts/benchmark.py writes reports/sweep_example.md (its provenance line, then the console
     # block); the README quotes the whole file after its marker, and the output fits 200 columns.
