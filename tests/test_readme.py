@@ -47,15 +47,16 @@ def two(value: float) -> str:
     return f"{value:.2f}"
 
 
-def table5_mean(method: str, env: str, metric: str) -> float:
-    """Table 5's mean over seeds at N = 1,000 from results.csv, as the report computes it. headline.json
-    holds only the final returns of the four methods (the columns of `dvc exp show`), so the rest of
-    the README's Table 5 numbers are read here; those it holds must agree."""
-    params = yaml.safe_load((REPO_ROOT / "params.yaml").read_text())
-    value = round(mean_or_none(table5_values(RESULTS, params["policies"]["table5_n_labelled"])
-                               .get((method, env, HEADLINE_N_UNLABELLED, metric))), 4)
+TABLE5 = table5_values(RESULTS, yaml.safe_load((REPO_ROOT / "params.yaml").read_text())["policies"]["table5_n_labelled"])
+
+
+def table5_mean(method: str, env: str, metric: str, n: int = HEADLINE_N_UNLABELLED) -> float:
+    """Table 5's mean over seeds at N = ``n`` (1,000) from results.csv, as the report computes it.
+    headline.json holds only the final returns of the four methods at N = 1,000 (the columns of
+    `dvc exp show`), so the rest of the README's Table 5 numbers are read here; those it holds must agree."""
+    value = round(mean_or_none(TABLE5.get((method, env, n, metric))), 4)
     short = {v: k for k, v in HEADLINE_METHODS.items()}.get(method)
-    if metric == "final_return" and short:
+    if metric == "final_return" and short and n == HEADLINE_N_UNLABELLED:
         assert HEADLINE[f"{'new' if env == 'GoToDoorNew' else 'random'}/{short}"] == value, (method, env)
     return value
 
@@ -83,8 +84,10 @@ def test_the_prompt_controls_are_the_headline_metrics():
 
 def test_prompt_dtla_on_all_the_data_is_its_results():
     text = words("reports/results.csv (prompt_dtla, N = 10,000)")
-    values = aggregate(RESULTS)
-    mean = lambda env, metric: two(mean_or_none(values[(5, "prompt_dtla", env, 20, 10000, metric)]))  # noqa: E731
+
+    def mean(env: str, metric: str) -> str:
+        return two(table5_mean("prompt_dtla", env, metric, n=10000))
+
     assert (f"GoToDoorNew {mean('GoToDoorNew', 'final_return')} "
             f"({mean('GoToDoorNew', 'final_fraction_of_optimal')} of the oracle's optimum") in text
     assert (f"same-room wrong prompt {mean('GoToDoorNew', 'final_return_wrong_prompt')}, "
@@ -92,7 +95,7 @@ def test_prompt_dtla_on_all_the_data_is_its_results():
             f"{mean('GoToDoorRandom', 'final_return')}") in text
     assert f"from {table5_mean('prompt_dtla', 'GoToDoorNew', 'final_return'):.2f} to " \
            f"{mean('GoToDoorNew', 'final_return')}" in text
-    assert len(values[(5, "prompt_dtla", "GoToDoorNew", 20, 10000, "final_return")]) == 3  # "3 seeds"
+    assert len(TABLE5[("prompt_dtla", "GoToDoorNew", 10000, "final_return")]) == 3  # "3 seeds"
 
 
 def test_the_sweep_example_is_the_benchmarks_capture():
@@ -118,7 +121,7 @@ def test_the_wall_clock_lines_are_the_benchmark():
 
 
 def test_the_update_breakdown_quoted_is_the_benchmark():
-    text = " ".join(block("reports/metrics/benchmark.json (update)").split())
+    text = words("reports/metrics/benchmark.json (update)")
     totals = {label.split()[0]: times["total"] for label, times in BENCHMARK["update_breakdown_ms"].items()}
     before, after = totals["before"], totals["after"]
     assert f"from {before:.1f} to {after:.1f} ms" in text
