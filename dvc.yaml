@@ -134,7 +134,7 @@ stages:
       - src/dtla/stages/outputs.py
       - src/dtla/stages/action_stage.py
       - src/dtla/stages/decoder.py
-    params:
+    params: &decoder_params
       - seeds
       - device
       - labelled.validation_fraction
@@ -153,7 +153,7 @@ stages:
     matrix:
       n: ${labelled.n_trajectories}
     cmd: python -m dtla.stages.idm --n-labelled ${item.n}
-    deps:
+    deps: &idm_deps
       - data/params_valid.txt
       - data/dataset
       - src/dtla/models/encoder.py
@@ -267,7 +267,7 @@ stages:
       - src/dtla/stages/decoder.py
       - src/dtla/stages/policy_stage.py
       - src/dtla/stages/vpt_bc.py
-    params:
+    params: &mlp_eval_params
       - seeds
       - device
       - env
@@ -307,7 +307,7 @@ stages:
       - src/dtla/stages/decoder.py
       - src/dtla/stages/policy_stage.py
       - src/dtla/stages/la_policy.py
-    params:
+    params: &la_policy_params
       - seeds
       - device
       - decoder.latent
@@ -413,6 +413,238 @@ stages:
       - reports/metrics/policies/prompt_dtla_paper_n${item.n}.json:
           cache: false
 
+  # --- without the egocentric prior: Table 1's latent-action-space study and its rows of Tables 3-5 ---
+  # The vanilla LAM is `lam` with invariant_idm false (LAPO's network) at each K of no_prior; the plain
+  # VPT IDM is `idm` with invariant_idm false (the same network). Same data, seeds and rules as above;
+  # a vanilla LAM tracks every lam key but the two it sets, so a lam.num_codes sweep leaves it alone.
+  lam_no_prior:
+    matrix:
+      k: ${no_prior.lam_num_codes}
+    cmd: python -m dtla.stages.lam --no-prior-codes ${item.k}
+    deps:
+      - data/params_valid.txt
+      - data/dataset
+      - src/dtla/models/encoder.py
+      - src/dtla/models/inverse_dynamics.py
+      - src/dtla/models/lam.py
+      - src/dtla/models/mlp.py
+      - src/dtla/models/observation.py
+      - src/dtla/models/quantiser.py
+      - src/dtla/training/lam.py
+      - src/dtla/training/checkpoints.py
+      - src/dtla/training/parallel.py
+      - src/dtla/stages/outputs.py
+      - src/dtla/stages/lam.py
+    params:
+      - seeds
+      - device
+      - lam.encoder
+      - lam.embedding_dim
+      - lam.hidden_sizes
+      - lam.code_dim
+      - lam.beta
+      - lam.commitment_weight
+      - lam.ema_decay
+      - lam.idm_input
+      - lam.learning_rate
+      - lam.warmup_steps
+      - lam.train_steps
+      - lam.batch_size
+      - lam.max_grad_norm
+      - lam.log_every
+      - lam.num_workers
+    outs:
+      - data/lam_no_prior/k${item.k}
+      - reports/metrics/lam_no_prior/k${item.k}:
+          cache: false
+    plots:
+      - reports/lam_no_prior/k${item.k}:
+          cache: false
+          x: step
+
+  decoder_no_prior:
+    matrix:
+      k: ${no_prior.lam_num_codes}
+      n: ${labelled.n_trajectories}
+    cmd: python -m dtla.stages.decoder --no-prior-codes ${item.k} --n-labelled ${item.n}
+    deps:
+      - data/params_valid.txt
+      - data/dataset
+      - data/lam_no_prior/k${item.k}
+      - src/dtla/models/encoder.py
+      - src/dtla/models/inverse_dynamics.py
+      - src/dtla/models/lam.py
+      - src/dtla/models/mlp.py
+      - src/dtla/models/observation.py
+      - src/dtla/models/quantiser.py
+      - src/dtla/training/action_models.py
+      - src/dtla/training/checkpoints.py
+      - src/dtla/training/lam.py
+      - src/dtla/training/parallel.py
+      - src/dtla/stages/outputs.py
+      - src/dtla/stages/action_stage.py
+      - src/dtla/stages/decoder.py
+    params: *decoder_params
+    outs:
+      - data/decoder_no_prior/k${item.k}/n${item.n}
+      - reports/metrics/table1/decoder_no_prior_k${item.k}_n${item.n}:
+          cache: false
+
+  idm_no_prior:
+    matrix:
+      n: ${labelled.n_trajectories}
+    cmd: python -m dtla.stages.idm --no-prior --n-labelled ${item.n}
+    deps: *idm_deps
+    params:
+      - seeds
+      - device
+      - labelled.validation_fraction
+      - labelled.max_steps
+      - labelled.eval_every
+      - labelled.patience
+      - labelled.batch_size
+      - labelled.num_workers
+      - idm.encoder
+      - idm.embedding_dim
+      - idm.hidden_sizes
+      - idm.idm_input
+      - idm.learning_rate
+    outs:
+      - data/idm_no_prior/n${item.n}
+      - reports/metrics/table1/idm_no_prior_n${item.n}:
+          cache: false
+
+  vpt_bc_no_prior:
+    matrix:
+      l: ${policies.n_labelled}
+      n: ${policies.n_unlabelled}
+    cmd: python -m dtla.stages.vpt_bc --no-prior --n-labelled ${item.l} --n-unlabelled ${item.n}
+    deps:
+      - data/params_valid.txt
+      - data/dataset
+      - data/idm_no_prior/n${item.l}
+      - src/dtla/envs
+      - src/dtla/data
+      - src/dtla/models
+      - src/dtla/training/action_models.py
+      - src/dtla/training/augmentation.py
+      - src/dtla/training/checkpoints.py
+      - src/dtla/training/evaluation.py
+      - src/dtla/training/lam.py
+      - src/dtla/training/parallel.py
+      - src/dtla/training/policies.py
+      - src/dtla/training/rollout.py
+      - src/dtla/stages/outputs.py
+      - src/dtla/stages/decoder.py
+      - src/dtla/stages/policy_stage.py
+      - src/dtla/stages/vpt_bc.py
+    params: *mlp_eval_params
+    outs:
+      - data/policies/vpt_bc_no_prior_l${item.l}_n${item.n}
+      - reports/metrics/policies/vpt_bc_no_prior_l${item.l}_n${item.n}.json:
+          cache: false
+
+  la_policy_no_prior:
+    matrix:
+      k: ${no_prior.policy_num_codes}
+      n: ${policies.n_unlabelled}
+    cmd: python -m dtla.stages.la_policy --no-prior-codes ${item.k} --n-unlabelled ${item.n}
+    deps:
+      - data/params_valid.txt
+      - data/dataset
+      - data/lam_no_prior/k${item.k}
+      - src/dtla/envs
+      - src/dtla/data
+      - src/dtla/models
+      - src/dtla/training/action_models.py
+      - src/dtla/training/augmentation.py
+      - src/dtla/training/checkpoints.py
+      - src/dtla/training/evaluation.py
+      - src/dtla/training/lam.py
+      - src/dtla/training/parallel.py
+      - src/dtla/training/policies.py
+      - src/dtla/stages/outputs.py
+      - src/dtla/stages/decoder.py
+      - src/dtla/stages/policy_stage.py
+      - src/dtla/stages/la_policy.py
+    params: *la_policy_params
+    outs:
+      - data/policies/la_policy_no_prior_k${item.k}_n${item.n}
+
+  la_policy_eval_no_prior:
+    matrix:
+      k: ${no_prior.policy_num_codes}
+      l: ${policies.n_labelled}
+      n: ${policies.n_unlabelled}
+    cmd: python -m dtla.stages.la_policy_eval --no-prior-codes ${item.k} --n-labelled ${item.l} --n-unlabelled ${item.n}
+    deps:
+      - data/params_valid.txt
+      - data/dataset
+      - data/policies/la_policy_no_prior_k${item.k}_n${item.n}
+      - data/decoder_no_prior/k${item.k}/n${item.l}
+      - src/dtla/envs
+      - src/dtla/data
+      - src/dtla/models
+      - src/dtla/training/checkpoints.py
+      - src/dtla/training/evaluation.py
+      - src/dtla/training/parallel.py
+      - src/dtla/training/policies.py
+      - src/dtla/training/rollout.py
+      - src/dtla/stages/outputs.py
+      - src/dtla/stages/policy_stage.py
+      - src/dtla/stages/la_policy_eval.py
+    params: *mlp_eval_params
+    outs:
+      - data/policies/la_policy_no_prior_k${item.k}_l${item.l}_n${item.n}
+      - reports/metrics/policies/la_policy_no_prior_k${item.k}_l${item.l}_n${item.n}.json:
+          cache: false
+
+  prompt_dtla_no_prior:
+    # Table 5's 2 x 2: Prompt-DTLA (both recipes) on the vanilla LAM and its decoder.
+    matrix:
+      k: ${no_prior.policy_num_codes}
+      n: ${no_prior.prompt_dtla_n_unlabelled}
+    cmd: python -m dtla.stages.prompt_dtla --no-prior-codes ${item.k} --n-unlabelled ${item.n}
+    deps: &prompt_dtla_no_prior_deps
+      - data/params_valid.txt
+      - data/dataset
+      - data/lam_no_prior/k${item.k}
+      - data/decoder_no_prior/k${item.k}/n${policies.table5_n_labelled}
+      - data/control_prompts
+      - src/dtla/envs
+      - src/dtla/data
+      - src/dtla/models
+      - src/dtla/training/action_models.py
+      - src/dtla/training/augmentation.py
+      - src/dtla/training/evaluation.py
+      - src/dtla/training/checkpoints.py
+      - src/dtla/training/lam.py
+      - src/dtla/training/parallel.py
+      - src/dtla/training/policies.py
+      - src/dtla/training/prompt_dtla.py
+      - src/dtla/training/rollout.py
+      - src/dtla/stages/outputs.py
+      - src/dtla/stages/decoder.py
+      - src/dtla/stages/policy_stage.py
+      - src/dtla/stages/prompt_dtla.py
+    params: *prompt_dtla_params
+    outs:
+      - data/policies/prompt_dtla_no_prior_k${item.k}_n${item.n}
+      - reports/metrics/policies/prompt_dtla_no_prior_k${item.k}_n${item.n}.json:
+          cache: false
+
+  prompt_dtla_paper_no_prior:
+    matrix:
+      k: ${no_prior.policy_num_codes}
+      n: ${no_prior.prompt_dtla_n_unlabelled}
+    cmd: python -m dtla.stages.prompt_dtla --recipe paper --no-prior-codes ${item.k} --n-unlabelled ${item.n}
+    deps: *prompt_dtla_no_prior_deps
+    params: *prompt_dtla_params
+    outs:
+      - data/policies/prompt_dtla_paper_no_prior_k${item.k}_n${item.n}
+      - reports/metrics/policies/prompt_dtla_paper_no_prior_k${item.k}_n${item.n}.json:
+          cache: false
+
   rollout_figure:
     # Prompt-DTLA solving one GoToDoorNew task, its prompt beside it.
     cmd: python -m dtla.stages.rollout_figure
@@ -454,6 +686,7 @@ stages:
       - data/params_valid.txt
       - reports/metrics/table1
       - reports/metrics/lam
+      - reports/metrics/lam_no_prior
       - reports/metrics/policies
       - src/dtla/report
       - src/dtla/stages/outputs.py
@@ -466,6 +699,7 @@ stages:
       - decoder
       - prompt_dtla
       - policy_mlp
+      - no_prior
     outs:
       - reports/results.csv:
           cache: false

@@ -174,3 +174,12 @@ prompt_dtla:              # the causal transformer (paper section 3, Table 2)
   paper_recipe_n_unlabelled:          # here the same recipe as prompt_dtla (augmentation off in both)
   - 1000
   paper_recipe_learning_rate: 3.0e-4  # Table 2's learning rate
+
+no_prior:                 # the pipeline without the egocentric prior, beside the default (README, Table 1 study)
+  lam_num_codes:          # K of the vanilla LAMs: lam with invariant_idm false (LAPO's network)
+  - 60                    # LAPO's and the paper's K
+  - 6                     # |A|, Genie's choice (paper section 2)
+  policy_num_codes:       # the vanilla LAMs under the LA policy and Prompt-DTLA (Tables 4-5)
+  - 60
+  prompt_dtla_n_unlabelled:   # N of the no-prior Prompt-DTLA, both recipes (Table 5's 2 x 2)
+  - 1000

@@ -210,16 +210,20 @@ def _rss(process: psutil.Process) -> int:
 
 def training_steps(stage: StageRecord, params, root: Path) -> int | None:
     """Gradient updates a stage ran (env steps for the expert), from its metrics or params."""
-    group = stage.name.split("@")[0]
+    from dtla.stages import outputs as out
+
+    group = stage.name.split("@")[0].removesuffix("_no_prior")  # a no-prior twin runs its stage's code
     n_unlabelled = re.search(r"--n-unlabelled (\d+)", stage.cmd)
+    codes = re.search(r"--no-prior-codes (\d+)", stage.cmd)
+    variant = out.no_prior(int(codes.group(1))) if codes else out.no_prior() if "--no-prior" in stage.cmd else out.DEFAULT
     per_stage_seeds = 1 if "--seed" in stage.cmd else len(params.seeds)
     if group == "expert":
         return params.expert.total_env_steps
     if group == "lam":
         return params.lam.train_steps * len(params.seeds)
     if group in ("decoder", "idm"):
-        n = re.search(r"--n-labelled (\d+)", stage.cmd).group(1)
-        files = [root / "reports/metrics/table1" / f"{group}_n{n}" / f"seed_{seed}.json" for seed in params.seeds]
+        n = int(re.search(r"--n-labelled (\d+)", stage.cmd).group(1))
+        files = [root / out.table1_metrics(group, seed, n, variant) for seed in params.seeds]
         return sum(json.loads(f.read_text())["steps_run"] for f in files) if all(f.is_file() for f in files) else None
     budgets = {"bc": params.policy_mlp, "vpt_bc": params.policy_mlp, "la_policy": params.policy_mlp,
                "prompt_dtla": params.prompt_dtla, "prompt_dtla_paper": params.prompt_dtla}
@@ -620,6 +624,9 @@ def main() -> None:
     parser.add_argument("--baseline-ref", default=BASELINE_REF,
                         help="the git revision whose Prompt-DTLA update is timed beside this one's ('before')")
     parser.add_argument("--no-sweep", action="store_true", help="skip the README's sweep point after the run")
+    parser.add_argument("--sweep-in", type=Path, metavar="CLONE",
+                        help="only the sweep point, in the repository CLONE of a finished --keep --no-sweep run "
+                             "(brought up to date with `dvc repro` first); adds it to that run's benchmark files")
     parser.add_argument("--breakdown", type=Path, help=argparse.SUPPRESS)  # internal: time one code version
     args = parser.parse_args()
     if args.breakdown:  # run in a subprocess, with that code version on PYTHONPATH
@@ -627,6 +634,8 @@ def main() -> None:
         return None
     repo = args.repo.resolve()
     out_dir = (args.output_dir or repo / "reports").resolve()
+    if args.sweep_in:
+        return sweep_only(args.sweep_in.resolve(), out_dir)
     params_file = args.params.resolve() if args.params else None
 
     scratch = Path(tempfile.mkdtemp(prefix="dtla-bench-"))
@@ -698,6 +707,26 @@ def main() -> None:
     write_text(out_dir / "benchmarks.md", render(summary))
     print(f"benchmark: dvc repro {repro.wall_s:.1f} s, mean busy cores {summary['mean_busy_cores']:.2f}; "
           f"wrote {out_dir / 'benchmarks.md'} and {out_dir / 'metrics' / 'benchmark.json'}")
+
+
+def sweep_only(root: Path, out_dir: Path) -> None:
+    """The sweep point in a kept clone whose full run ``out_dir``'s benchmark files already record
+    (``--keep --no-sweep``): e.g. when only the report's code changed after the run started."""
+    env = {**os.environ, "PYTHONPATH": str(root / "src"), "PYTHONUNBUFFERED": "1", "DVC_NO_ANALYTICS": "1"}
+    status = subprocess.run(["dvc", "status", "-q"], cwd=root, env=env)
+    if status.returncode != 0:
+        raise SystemExit(f"{root} is not up to date with its dvc.yaml: run `dvc repro` there first")
+    sys.path.insert(0, str(root / "src"))
+    from dtla.atomic import write_json, write_text
+
+    summary = json.loads((out_dir / "metrics" / "benchmark.json").read_text())
+    sweep = measure_sweep(root, env, root.parent / "sweep.log")
+    summary["lam_sweep_wall_s"] = round(sweep["wall_s"], 1)
+    write_text(out_dir / SWEEP_EXAMPLE, sweep.pop("example"))
+    summary["sweep"] = sweep
+    write_json(out_dir / "metrics" / "benchmark.json", _rounded(summary))
+    write_text(out_dir / "benchmarks.md", render(summary))
+    print(f"benchmark: sweep {sweep['wall_s']:.1f} s, {len(sweep['stages_run'])} stages; wrote {out_dir / 'benchmarks.md'}")
 
 
 def _rounded(value):

@@ -3,7 +3,8 @@
 :func:`dtla.config.load_params` is wrapped before the stage module is imported, so the stage
 gets a :class:`Traced` view of its :class:`~dtla.config.Params`: reading a field records its
 dotted path (``lam.train_steps``); calling a method of a section (``model_dump``,
-``steps_for``) records the whole section, since it may read any of it. The paths read are
+``steps_for``) records the whole section, since it may read any of it, except ``model_copy(update=...)``,
+which records every field but the replaced ones. The paths read are
 written to OUT.json when the stage ends, however it ends.
 """
 
@@ -31,6 +32,8 @@ class Traced:
     def __getattr__(self, name: str):
         section, prefix = self._section, self._prefix
         value = getattr(section, name)
+        if name == "model_copy":
+            return self._copy
         if name not in type(section).model_fields:
             READ.add(prefix.rstrip(".") or "<all>")  # a method: it may read the whole section
             return value
@@ -39,6 +42,13 @@ class Traced:
             return Traced(value, path + ".")
         READ.add(path)
         return value
+
+
+    def _copy(self, update: dict | None = None, **kwargs):
+        """``model_copy(update=...)`` reads every field but the replaced ones."""
+        section, prefix = self._section, self._prefix
+        READ.update(prefix + name for name in type(section).model_fields if name not in (update or {}))
+        return section.model_copy(update=update, **kwargs)
 
 
 def main() -> None:

@@ -28,6 +28,8 @@ LAM_TINY = {
     "decoder": {"hidden_sizes": [16]},
     "policies": {"n_unlabelled": [8, 16], "n_labelled": [2, 4]},
     "prompt_dtla": {"n_unlabelled": [8, 16]},
+    # The default pipeline only: the no-prior stages run in the shared tiny pipeline (tests/test_no_prior.py).
+    "no_prior": {"lam_num_codes": [], "policy_num_codes": []},
 }
 
 

@@ -76,7 +76,13 @@ BAD_PARAMS: list[tuple[str, dict[str, Any], list[str]]] = [
      ["policies.n_unlabelled = [16, 100]", "dataset.n_trajectories = 48", "each value in 2..48"]),
     ("one-trajectory-per-task-for-the-paper-recipe", {"policies": {"min_trajectories_per_task": 1}},
      ["policies.min_trajectories_per_task = 1", "prompt_dtla.stitched_trajectories = 2",
-      "paper_recipe_n_unlabelled", "allowed: min_trajectories_per_task >= 2"]),
+      "paper_recipe_n_unlabelled", "no_prior.prompt_dtla_n_unlabelled", "allowed: min_trajectories_per_task >= 2"]),
+    ("no-prior-policy-k-without-its-lam", {"no_prior": {"lam_num_codes": [6], "policy_num_codes": [60]}},
+     ["no_prior.policy_num_codes = [60]", "K = [60]", "no_prior.lam_num_codes = [6]",
+      "allowed: values of no_prior.lam_num_codes"]),
+    ("no-prior-codes-zero", {"no_prior": {"lam_num_codes": [0]}}, ["no_prior.lam_num_codes", "0"]),
+    ("no-prior-n-above-dataset", {"no_prior": {"prompt_dtla_n_unlabelled": [100]}},
+     ["no_prior.prompt_dtla_n_unlabelled = [100]", "dataset.n_trajectories = 48", "each value in 2..48"]),
 ]
 INVALID_YAML = "seeds: [0, 1\nexpert:\n  seed: 0\n"
 
@@ -257,7 +263,9 @@ STAGE_CASES = ["lam-num-codes-zero", "lam-code-dim-zero", "expert-learning-rate-
                "policy-mlp-learning-rate-zero", "heads-do-not-divide-width", "policy-l-without-decoder",
                "figure-n-not-in-grid", "one-final-evaluation-episode", "min-steps-above-max",
                "more-unlabelled-than-dataset", "one-trajectory-per-task-for-the-paper-recipe",
-               "expert-learning-rate-negative"]
+               "expert-learning-rate-negative", "no-prior-policy-k-without-its-lam", "no-prior-codes-zero",
+               "no-prior-n-above-dataset", "lam-num-codes-negative", "lam-learning-rate-zero", "unknown-expert-key",
+               "wrong-type", "unknown-device", "prompt-dtla-without-a-baseline-n"]
 CASES = {name: (override, expected) for name, override, expected in BAD_PARAMS}
 CASES["invalid-yaml"] = (None, ["params.yaml is not valid YAML at line 2"])
 

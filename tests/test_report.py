@@ -28,9 +28,9 @@ from dtla.stages.outputs import policy_metrics, table1_metrics
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
-def row(method, n, seed, value, env="GoToDoorRandom", n_unlabelled=None):
+def row(method, n, seed, value, env="GoToDoorRandom", n_unlabelled=None, variant=""):
     return {"table": 1, "method": method, "env": env, "n_labelled": n, "n_unlabelled": n_unlabelled,
-            "seed": seed, "metric": "accuracy", "value": value}
+            "seed": seed, "metric": "accuracy", "value": value, "variant": variant}
 
 
 def test_mean_and_standard_error_by_hand():
@@ -44,7 +44,7 @@ def test_csv_round_trip_has_the_fixed_columns_and_empty_cells():
     rows = [row("vpt_idm", 10, 0, 0.75), row("lam_decoder", 10, 0, 0.5, n_unlabelled=10000)]
     text = to_csv(rows)
     assert text.splitlines()[0] == ",".join(COLUMNS)
-    assert text.splitlines()[1] == "1,vpt_idm,GoToDoorRandom,10,,0,accuracy,0.75"
+    assert text.splitlines()[1] == "1,vpt_idm,GoToDoorRandom,10,,0,accuracy,0.75,"  # the default: variant empty
     assert read_csv(text) == rows
 
 
@@ -125,10 +125,10 @@ def test_table1_claims_and_rendering():
     rows += [row("lam_decoder", 20, s, 0.95) for s in range(3)] + [row("vpt_idm", 20, s, 0.96) for s in range(3)]
     text = render_tables(rows, Params())
     assert "| 10 | 0.810 ± 0.006 (3) | 0.81 ± 0.01 | 0.980 ± 0.006 (3) | 0.97 ± 0.01 |" in text
-    lines = table1_verdict({("lam_decoder", "GoToDoorRandom", 10): [0.98, 0.97, 0.99],
-                            ("vpt_idm", "GoToDoorRandom", 10): [0.80, 0.82, 0.81],
-                            ("lam_decoder", "GoToDoorRandom", 20): [0.95] * 3,
-                            ("vpt_idm", "GoToDoorRandom", 20): [0.96] * 3}, "GoToDoorRandom")
+    lines = table1_verdict({("", "lam_decoder", "GoToDoorRandom", 10): [0.98, 0.97, 0.99],
+                            ("", "vpt_idm", "GoToDoorRandom", 10): [0.80, 0.82, 0.81],
+                            ("", "lam_decoder", "GoToDoorRandom", 20): [0.95] * 3,
+                            ("", "vpt_idm", "GoToDoorRandom", 20): [0.96] * 3}, "GoToDoorRandom")
     # n = 10: 0.17, SE sqrt(2 * 0.0001 / 3) = 0.008165, df 4: ± 0.022670. n = 20: -0.01 on every seed.
     assert lines[0] == ("- Claim (Insight #1, a LAM + decoder beats an IDM trained on the same labels; GoToDoorRandom, "
                         "n = 10): decoder − VPT IDM accuracy +0.170, 95% CI [+0.147, +0.193]: **reproduces**")
@@ -140,14 +140,14 @@ def test_table1_claims_and_rendering():
 
 # --- Tables 3-5, the prompt controls, Table 2, headline.json, Figure 2 -----------------------
 
-def prow(method, env, n, seed, metric, value, table=5, n_labelled=None):
+def prow(method, env, n, seed, metric, value, table=5, n_labelled=None, variant=""):
     return {"table": table, "method": method, "env": env, "n_labelled": n_labelled, "n_unlabelled": n,
-            "seed": seed, "metric": metric, "value": value}
+            "seed": seed, "metric": metric, "value": value, "variant": variant}
 
 
-def seeds(method, env, n, metric, values, table=5, n_labelled=None):
+def seeds(method, env, n, metric, values, table=5, n_labelled=None, variant=""):
     """One row per seed 0, 1, 2, ... of ``values``."""
-    return [prow(method, env, n, s, metric, v, table, n_labelled) for s, v in enumerate(values)]
+    return [prow(method, env, n, s, metric, v, table, n_labelled, variant) for s, v in enumerate(values)]
 
 
 def table5_rows(prompt_new=(0.40, 0.50, 0.60), la_new=(0.30, 0.30, 0.30), bc_random=(0.70, 0.60, 0.65)):

@@ -60,7 +60,9 @@ def grid_points(params: Params) -> list[tuple[str, int, int | None, int]]:
     (``policies.table5_n_labelled``); None for BC.
     """
     points = []
-    for stage, n, l in out.policy_grid(params):
+    for stage, n, l, variant in out.policy_grid(params):
+        if variant != out.DEFAULT:
+            continue  # the API serves the default pipeline's policies
         labelled = [l] if l is not None else [params.policies.table5_n_labelled] if stage in PROMPTED else [None]
         points += [(stage, n, each, seed) for each in labelled for seed in params.seeds]
     return points

@@ -284,6 +284,20 @@ class PromptDTLAConfig(TrainingBudget):
         return self
 
 
+class NoPriorConfig(Section):
+    """The pipeline without the egocentric prior, beside the default (Table 1's latent-action-space
+    study, Tables 3-5's rows without the prior; README). Its LAMs are ``lam`` with
+    ``invariant_idm: false`` (the IDM sees the whole frame, flatten head: LAPO's network) at each K
+    here; its VPT IDM is ``idm`` with ``invariant_idm: false`` (the same network)."""
+
+    # K of the vanilla LAMs: 60 (LAPO's and the paper's), 6 = |A| (Genie's choice, paper section 2).
+    lam_num_codes: list[Annotated[int, Field(ge=1, le=4096)]] = [60, 6]
+    # The vanilla LAMs under the LA policy and Prompt-DTLA (each one of lam_num_codes).
+    policy_num_codes: list[Annotated[int, Field(ge=1, le=4096)]] = [60]
+    # N of the no-prior Prompt-DTLA rows, both recipes (Table 5's 2 x 2 at N = 1,000).
+    prompt_dtla_n_unlabelled: list[Annotated[int, Field(ge=2)]] = [1000]
+
+
 class Params(Section):
     """The whole of ``params.yaml``."""
 
@@ -299,6 +313,7 @@ class Params(Section):
     policies: PoliciesConfig = PoliciesConfig()
     policy_mlp: PolicyMLPConfig = PolicyMLPConfig()
     prompt_dtla: PromptDTLAConfig = PromptDTLAConfig()
+    no_prior: NoPriorConfig = NoPriorConfig()
 
     @model_validator(mode="after")
     def _dataset_fits_training_tasks(self) -> Params:
@@ -328,7 +343,8 @@ class Params(Section):
         pol = self.policies
         for name, values in (("policies.n_unlabelled", pol.n_unlabelled),
                              ("prompt_dtla.n_unlabelled", self.prompt_dtla.n_unlabelled),
-                             ("prompt_dtla.paper_recipe_n_unlabelled", self.prompt_dtla.paper_recipe_n_unlabelled)):
+                             ("prompt_dtla.paper_recipe_n_unlabelled", self.prompt_dtla.paper_recipe_n_unlabelled),
+                             ("no_prior.prompt_dtla_n_unlabelled", self.no_prior.prompt_dtla_n_unlabelled)):
             if len(set(values)) != len(values):
                 raise ValueError(f"{name} = {values} must not repeat a value")
             if max(values, default=0) > ds.n_trajectories:
@@ -360,14 +376,27 @@ class Params(Section):
             raise ValueError(
                 f"policies.table5_n_labelled = {pol.table5_n_labelled} must be one of policies.n_labelled = {pol.n_labelled}"
             )
+        prior = self.no_prior
+        for name, values in (("no_prior.lam_num_codes", prior.lam_num_codes),
+                             ("no_prior.policy_num_codes", prior.policy_num_codes)):
+            if len(set(values)) != len(values):
+                raise ValueError(f"{name} = {values} must not repeat a value")
+        unknown = sorted(set(prior.policy_num_codes) - set(prior.lam_num_codes))
+        if unknown:
+            raise ValueError(
+                f"no_prior.policy_num_codes = {prior.policy_num_codes} uses K = {unknown}, but no_prior.lam_num_codes = "
+                f"{prior.lam_num_codes} trains no vanilla LAM for it; allowed: values of no_prior.lam_num_codes"
+            )
         k = self.prompt_dtla.stitched_trajectories
-        if self.prompt_dtla.paper_recipe_n_unlabelled and pol.min_trajectories_per_task < k:
+        paper_recipe = self.prompt_dtla.paper_recipe_n_unlabelled or (prior.policy_num_codes and
+                                                                      prior.prompt_dtla_n_unlabelled)
+        if paper_recipe and pol.min_trajectories_per_task < k:
             # The paper's recipe stitches K trajectories of one task: a subset must hold them.
             raise ValueError(
                 f"policies.min_trajectories_per_task = {pol.min_trajectories_per_task} leaves tasks with fewer "
                 f"than prompt_dtla.stitched_trajectories = {k} trajectories, which the paper's recipe "
-                f"(prompt_dtla.paper_recipe_n_unlabelled) stitches within one task; allowed: "
-                f"min_trajectories_per_task >= {k}, or paper_recipe_n_unlabelled = []"
+                f"(prompt_dtla.paper_recipe_n_unlabelled, no_prior.prompt_dtla_n_unlabelled) stitches within "
+                f"one task; allowed: min_trajectories_per_task >= {k}, or both lists empty"
             )
         return self
 

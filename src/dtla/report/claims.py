@@ -30,7 +30,7 @@ from typing import Sequence
 
 from scipy import stats
 
-from dtla.report.results import BASELINES
+from dtla.report.results import BASELINES, DEFAULT_VARIANT, NO_PRIOR_IDM, no_prior_lam
 
 CONFIDENCE = 0.95
 # "over 40% improvement over the next best baseline" (paper, Insight #2): the ratio's threshold.
@@ -128,14 +128,44 @@ def ratio_interval(a: Sequence[float], b: Sequence[float]) -> Interval:
 
 # --- The claims, one function each -----------------------------------------------------------
 
-def decoder_beats_idm(values: dict[tuple[str, str, int], list[float]], env: str, n: int) -> Claim | None:
-    """Insight #1 (Table 1): at n labelled trajectories the LAM + decoder decodes more held-out
-    actions than the VPT IDM trained on the same labels. ``values``: (method, env, n) -> accuracies."""
-    decoder, idm = values.get(("lam_decoder", env, n)), values.get(("vpt_idm", env, n))
+@dataclass(frozen=True)
+class Pairing:
+    """Which LAM + decoder a claim of Table 1 sets against which VPT IDM (their results.csv
+    ``variant``s), and the claim in words."""
+
+    decoder: str
+    idm: str
+    statement: str
+    quantity: str
+
+
+def table1_pairings(lam_num_codes: Sequence[int]) -> list[Pairing]:
+    """Table 1's claims (issue 13): the fair pairings, the same network on both sides (with the
+    egocentric prior; without it, one per vanilla LAM's K), then the paper's likely one, a LAM
+    with the prior against an IDM without it. The paper's direction: the decoder above the IDM."""
+    return [
+        Pairing(DEFAULT_VARIANT, DEFAULT_VARIANT, "Insight #1, a LAM + decoder beats an IDM trained on the same labels",
+                "decoder − VPT IDM accuracy"),
+        *(Pairing(no_prior_lam(k), NO_PRIOR_IDM,
+                  f"Insight #1 without the prior on either side (the same network), a vanilla LAM (K = {k}) + "
+                  "decoder beats the plain VPT IDM",
+                  f"vanilla-LAM (K = {k}) decoder − plain VPT IDM accuracy") for k in lam_num_codes),
+        Pairing(DEFAULT_VARIANT, NO_PRIOR_IDM,
+                "Insight #1 as the paper likely paired them, a LAM + decoder with the prior beats a VPT IDM without it",
+                "decoder (prior) − plain VPT IDM accuracy"),
+    ]
+
+
+def decoder_beats_idm(values: dict[tuple[str, str, str, int], list[float]], env: str, n: int,
+                      pairing: Pairing) -> Claim | None:
+    """Insight #1 (Table 1): at n labelled trajectories the pairing's LAM + decoder decodes more
+    held-out actions than its VPT IDM trained on the same labels. ``values``: (variant, method,
+    env, n) -> accuracies."""
+    decoder, idm = values.get((pairing.decoder, "lam_decoder", env, n)), values.get((pairing.idm, "vpt_idm", env, n))
     if not decoder or not idm:
         return None
-    return Claim(f"Insight #1, a LAM + decoder beats an IDM trained on the same labels; {env}, n = {n}",
-                 "decoder − VPT IDM accuracy", difference_interval(decoder, idm), 0.0, "difference")
+    return Claim(f"{pairing.statement}; {env}, n = {n}", pairing.quantity, difference_interval(decoder, idm), 0.0,
+                 "difference")
 
 
 def _tables34(values: dict[tuple, list[float]], method: str, n_labelled: int, n: int, metric: str,
@@ -144,19 +174,25 @@ def _tables34(values: dict[tuple, list[float]], method: str, n_labelled: int, n:
     return values.get((table, method, env, n_labelled, n, metric))
 
 
+# Whose claim a line of Tables 3-4 is: the default pipeline's, unless a setting is named.
+TABLES34 = "Tables 3-4"
+
+
 def la_policy_beats_vpt_bc(values: dict[tuple, list[float]], n_labelled: int, n: int, metric: str,
-                           checkpoint: str, env: str = "GoToDoorRandom") -> Claim | None:
+                           checkpoint: str, env: str = "GoToDoorRandom", setting: str = TABLES34) -> Claim | None:
     """Tables 3-4 (Insight #1 downstream): at (L, N) the LA policy returns more than VPT-BC.
-    ``values``: results.csv aggregated, (table, method, env, L, N, metric) -> values over seeds."""
+    ``values``: results.csv aggregated, (table, method, env, L, N, metric) -> values over seeds;
+    ``setting`` opens the statement (the pipeline without the prior names itself there)."""
     la, vpt = (_tables34(values, m, n_labelled, n, metric, env) for m in ("la_policy", "vpt_bc"))
     if not la or not vpt:
         return None
-    return Claim(f"Tables 3-4, the LA policy beats VPT-BC; L = {n_labelled}, N = {n}, {env}, {checkpoint}",
+    return Claim(f"{setting}, the LA policy beats VPT-BC; L = {n_labelled}, N = {n}, {env}, {checkpoint}",
                  "LA policy − VPT-BC return", difference_interval(la, vpt), 0.0, "difference")
 
 
 def la_policy_scales_better(values: dict[tuple, list[float]], n_labelled: int, first: int, last: int,
-                            metric: str, checkpoint: str, env: str = "GoToDoorRandom") -> Claim | None:
+                            metric: str, checkpoint: str, env: str = "GoToDoorRandom",
+                            setting: str = TABLES34) -> Claim | None:
     """Tables 3-4: from N = ``first`` to ``last`` the LA policy gains more return than VPT-BC
     (VPT-BC "scales worse"): (LA_last − LA_first) − (VPT_last − VPT_first) > 0."""
     groups = [_tables34(values, m, n_labelled, n, metric, env)
@@ -164,7 +200,7 @@ def la_policy_scales_better(values: dict[tuple, list[float]], n_labelled: int, f
     if first == last or not all(groups):
         return None
     interval = contrast_interval(list(zip((1.0, -1.0, -1.0, 1.0), groups)))
-    return Claim(f"Tables 3-4, VPT-BC scales worse than the LA policy; L = {n_labelled}, N = {first}→{last}, {env}, "
+    return Claim(f"{setting}, VPT-BC scales worse than the LA policy; L = {n_labelled}, N = {first}→{last}, {env}, "
                  f"{checkpoint}", "gain of the LA policy − gain of VPT-BC", interval, 0.0, "difference")
 
 

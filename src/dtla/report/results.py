@@ -12,6 +12,19 @@ each at (L = ``n_labelled``, N = ``n_unlabelled``); ``bc`` (no L), ``prompt_dtla
 evaluation checkpoints (the paper's protocol), ``final_*`` the final checkpoint on more
 episodes; ``final_return_wrong_prompt`` / ``final_return_no_prompt`` are Prompt-DTLA's prompt
 controls (a same-room demonstration of another target; no demonstration).
+``teacher_forced_code_accuracy`` / ``teacher_forced_action_accuracy`` (every Prompt-DTLA stage, at
+L = ``policies.table5_n_labelled``): on the held-out prompt demonstrations' transitions, given
+another demonstration of the task as prompt and the true history, the share where the
+transformer's prediction, snapped to the nearest code, is the LAM's code, and the share where
+the decoder turns it into the true action.
+
+``variant`` (the last column, so that a reader of the columns before it by position sees today's
+rows unchanged): which pipeline a row belongs to (:class:`dtla.stages.outputs.Variant`). Empty
+for the default one (the LAM and the VPT IDM with the egocentric prior); ``no_prior`` for the
+plain VPT IDM and VPT-BC on its labels; ``no_prior_k<K>`` for the vanilla LAM with K codes, its
+decoder, and the LA policy and Prompt-DTLA on it. The method names are the same in every variant,
+so every table and claim of the default pipeline reads only the rows with an empty variant
+(:func:`aggregate`'s default); a file written before the column existed reads as default rows.
 """
 
 from __future__ import annotations
@@ -20,19 +33,34 @@ import csv
 import io
 import json
 import math
+import re
 from collections import defaultdict
 from pathlib import Path
 from typing import Any, Iterable
 
-COLUMNS = ("table", "method", "env", "n_labelled", "n_unlabelled", "seed", "metric", "value")
+COLUMNS = ("table", "method", "env", "n_labelled", "n_unlabelled", "seed", "metric", "value", "variant")
 METHODS = ("lam_decoder", "vpt_idm", "bc", "vpt_bc", "la_policy", "prompt_dtla", "prompt_dtla_paper")
 ENVS = ("GoToDoorRandom", "GoToDoorNew")
 METRICS = ("accuracy", "best_return", "final_return", "best_fraction_of_optimal", "final_fraction_of_optimal",
-           "final_return_wrong_prompt", "final_return_no_prompt")
+           "final_return_wrong_prompt", "final_return_no_prompt", "teacher_forced_code_accuracy",
+           "teacher_forced_action_accuracy")
 # Table 5's rows, in the paper's order (Prompt-DTLA with the paper's own recipe last).
 TABLE5_METHODS = ("bc", "vpt_bc", "la_policy", "prompt_dtla", "prompt_dtla_paper")
 # The paper's baselines of Prompt-DTLA (section 4.1).
 BASELINES = ("bc", "vpt_bc", "la_policy")
+# The variant column: the default pipeline, the plain VPT IDM, a vanilla LAM with K codes.
+DEFAULT_VARIANT, NO_PRIOR_IDM = "", "no_prior"
+_NO_PRIOR_LAM = re.compile(r"no_prior_k[1-9][0-9]*")
+VARIANTS_ALLOWED = '"" (the default), "no_prior", "no_prior_k<K>" (K a positive integer)'
+
+
+def no_prior_lam(num_codes: int) -> str:
+    """The variant of the vanilla LAM with ``num_codes`` codes and what is built on it."""
+    return f"no_prior_k{num_codes}"
+
+
+def is_variant(name: Any) -> bool:
+    return name in (DEFAULT_VARIANT, NO_PRIOR_IDM) or (isinstance(name, str) and bool(_NO_PRIOR_LAM.fullmatch(name)))
 
 
 class ResultsError(ValueError):
@@ -48,6 +76,8 @@ def check_row(row: dict[str, Any], source: str) -> dict[str, Any]:
             raise ResultsError(f"{source}: {column} = {row[column]!r}; allowed: {', '.join(allowed)}")
     if row["table"] not in (1, 3, 4, 5):
         raise ResultsError(f"{source}: table = {row['table']!r}; allowed: 1, 3, 4, 5")
+    if not is_variant(row["variant"]):
+        raise ResultsError(f"{source}: variant = {row['variant']!r}; allowed: {VARIANTS_ALLOWED}")
     return {c: row[c] for c in COLUMNS}
 
 
@@ -72,8 +102,9 @@ def _sort_key(row: dict[str, Any]) -> tuple:
     def number(value: Any) -> float:
         return -1.0 if value is None or value == "" else float(value)
 
-    return (row["table"], METHODS.index(row["method"]), ENVS.index(row["env"]), number(row["n_labelled"]),
-            number(row["n_unlabelled"]), row["seed"], METRICS.index(row["metric"]))
+    # The variant right after the table: the default rows keep today's order, each variant's follow.
+    return (row["table"], row["variant"], METHODS.index(row["method"]), ENVS.index(row["env"]),
+            number(row["n_labelled"]), number(row["n_unlabelled"]), row["seed"], METRICS.index(row["metric"]))
 
 
 def to_csv(rows: Iterable[dict[str, Any]]) -> str:
@@ -86,10 +117,11 @@ def to_csv(rows: Iterable[dict[str, Any]]) -> str:
 
 
 def read_csv(text: str) -> list[dict[str, Any]]:
-    """Rows back from results.csv, numbers parsed, empty cells as None."""
+    """Rows back from results.csv, numbers parsed, empty cells as None but the variant's ("")."""
     rows = []
     for raw in csv.DictReader(io.StringIO(text)):
         row: dict[str, Any] = dict(raw)
+        row["variant"] = raw.get("variant") or DEFAULT_VARIANT  # absent from a file older than the column
         for column in ("table", "n_labelled", "n_unlabelled", "seed"):
             row[column] = int(row[column]) if row[column] != "" else None
         row["value"] = float(row["value"])
@@ -107,10 +139,19 @@ def mean_and_standard_error(values: list[float]) -> tuple[float, float]:
     return mean, math.sqrt(variance / k)
 
 
-def aggregate(rows: Iterable[dict[str, Any]]) -> dict[tuple, list[float]]:
-    """Values over seeds, keyed by (table, method, env, n_labelled, n_unlabelled, metric)."""
+def code_purity(counts: dict[str, list[int]]) -> float:
+    """The share of transitions whose code's majority action is their own: Σ_c max_a n(c, a) / Σ n,
+    from one env's code x action counts (``code_action_counts`` of a decoder's metrics)."""
+    return sum(max(row) for row in counts.values()) / sum(sum(row) for row in counts.values())
+
+
+def aggregate(rows: Iterable[dict[str, Any]], variant: str = DEFAULT_VARIANT) -> dict[tuple, list[float]]:
+    """Values over seeds of one ``variant`` (the default pipeline unless named), keyed by
+    (table, method, env, n_labelled, n_unlabelled, metric)."""
     grouped: dict[tuple, list[float]] = defaultdict(list)
     for row in rows:
+        if row["variant"] != variant:
+            continue
         key = (row["table"], row["method"], row["env"], row["n_labelled"], row["n_unlabelled"], row["metric"])
         grouped[key].append(row["value"])
     return dict(grouped)
@@ -121,14 +162,15 @@ def mean_or_none(values: list[float] | None) -> float | None:
     return mean_and_standard_error(values)[0] if values else None
 
 
-def table5_values(rows: Iterable[dict[str, Any]], n_labelled: int) -> dict[tuple, list[float]]:
-    """Table 5's values over seeds, keyed by (method, env, n_unlabelled, metric).
+def table5_values(rows: Iterable[dict[str, Any]], n_labelled: int,
+                  variant: str = DEFAULT_VARIANT) -> dict[tuple, list[float]]:
+    """Table 5's values over seeds of one ``variant``, keyed by (method, env, n_unlabelled, metric).
 
     Table 5 holds BC and Prompt-DTLA's own rows, and takes VPT-BC and the LA policy from
     Tables 3 and 4 at L = ``n_labelled`` (``policies.table5_n_labelled``; paper: 20).
     """
     values: dict[tuple, list[float]] = {}
-    for (table, method, env, labelled, n_unlabelled, metric), seeds in aggregate(rows).items():
+    for (table, method, env, labelled, n_unlabelled, metric), seeds in aggregate(rows, variant).items():
         if table in (3, 4, 5) and labelled in (None, n_labelled):
             values[(method, env, n_unlabelled, metric)] = seeds
     return values
@@ -138,6 +180,8 @@ def table5_values(rows: Iterable[dict[str, Any]], n_labelled: int) -> dict[tuple
 HEADLINE_N_UNLABELLED = 1000
 # The results.csv metric of each prompt control.
 PROMPT_CONTROLS = {"right": "final_return", "wrong": "final_return_wrong_prompt", "none": "final_return_no_prompt"}
+# Prompt-DTLA's teacher-forced accuracies: of the transformer's codes, and of the actions they decode to.
+TEACHER_FORCED = ("teacher_forced_code_accuracy", "teacher_forced_action_accuracy")
 # headline.json is the pipeline's only DVC metric (dvc.yaml), so its keys are the metric columns of
 # `dvc exp show`: few and short, so that a row fits a 200-column terminal (README, "Comparing
 # experiments"). Short name -> results.csv name.
@@ -148,7 +192,8 @@ HEADLINE_TABLE1 = {"lam": "lam_decoder", "idm": "vpt_idm"}
 
 def headline_metrics(rows: list[dict[str, Any]], table5_n_labelled: int, n_unlabelled: int,
                      table1_n_labelled: int) -> dict[str, float | None]:
-    """The numbers ``dvc exp show`` compares: means over seeds, 4 decimals, None where missing.
+    """The numbers ``dvc exp show`` compares, of the default pipeline: means over seeds, 4 decimals,
+    None where missing.
 
     - ``new/<method>``, ``random/<method>``: Table 5's final return at N = ``n_unlabelled`` (the
       grid's largest) on each env, for BC, VPT-BC, the LA policy and Prompt-DTLA (``dtla``);
@@ -168,8 +213,8 @@ def headline_metrics(rows: list[dict[str, Any]], table5_n_labelled: int, n_unlab
         values = table5.get(("prompt_dtla", "GoToDoorNew", n_unlabelled, PROMPT_CONTROLS[control]))
         means[f"new/dtla_{control}"] = mean_or_none(values)
     for short_method, method in HEADLINE_TABLE1.items():
-        accuracies = [row["value"] for row in rows if (row["table"], row["method"], row["env"], row["n_labelled"],
-                                                       row["metric"]) == (1, method, "GoToDoorRandom",
-                                                                          table1_n_labelled, "accuracy")]
+        accuracies = [row["value"] for row in rows if (row["variant"], row["table"], row["method"], row["env"],
+                                                       row["n_labelled"], row["metric"]) == (
+                          DEFAULT_VARIANT, 1, method, "GoToDoorRandom", table1_n_labelled, "accuracy")]
         means[f"table1/{short_method}"] = mean_or_none(accuracies)
     return {key: None if value is None else round(value, 4) for key, value in means.items()}

@@ -2,7 +2,9 @@
 paper's value (:mod:`dtla.report.paper`), and under it the paper's claims on those numbers.
 
 Each table is one render function registered in :data:`TABLES` (rows of results.csv and the
-params in, Markdown out). What a claim computes (its quantity, 95% interval over seeds and
+params in, Markdown out); Table 1 comes first, with the table of its LAMs (their statistics read
+from metrics files by the report stage). Every table of the default pipeline reads only its
+rows (results.csv's empty ``variant``); those without the egocentric prior are named where shown. What a claim computes (its quantity, 95% interval over seeds and
 verdict) is :mod:`dtla.report.claims`; here it is only formatted, one line per claim. The bars
 (our own thresholds on seed means) are checked here.
 """
@@ -17,8 +19,8 @@ from dtla.report import claims
 from dtla.report.claims import Claim
 from dtla.report.paper import PAPER_TABLE1, PAPER_TABLE3, PAPER_TABLE4, PAPER_TABLE5
 from dtla.report.results import (
-    ENVS, HEADLINE_N_UNLABELLED, PROMPT_CONTROLS, TABLE5_METHODS, aggregate, mean_and_standard_error, mean_or_none,
-    table5_values,
+    DEFAULT_VARIANT, ENVS, HEADLINE_N_UNLABELLED, NO_PRIOR_IDM, PROMPT_CONTROLS, TABLE5_METHODS, TEACHER_FORCED, aggregate,
+    mean_and_standard_error, mean_or_none, no_prior_lam, table5_values,
 )
 
 METHOD_LABELS = {"bc": "BC", "vpt_bc": "VPT-BC", "la_policy": "Latent Action Policy", "prompt_dtla": "Prompt-DTLA",
@@ -77,21 +79,25 @@ def claim_lines(found: Sequence[Claim | None]) -> list[str]:
     return [claim_line(claim) for claim in found if claim is not None]
 
 
-def _table1_values(rows: list[dict[str, Any]]) -> dict[tuple[str, str, int], list[float]]:
-    """{(method, env, n_labelled): accuracies over seeds} of Table 1."""
+def _table1_values(rows: list[dict[str, Any]]) -> dict[tuple[str, str, str, int], list[float]]:
+    """{(variant, method, env, n_labelled): accuracies over seeds} of Table 1, every variant."""
     return {
-        (method, env, n): values
-        for (table, method, env, n, _, metric), values in aggregate(rows).items()
+        (variant, method, env, n): values
+        for variant in sorted({row["variant"] for row in rows})
+        for (table, method, env, n, _, metric), values in aggregate(rows, variant).items()
         if table == 1 and metric == "accuracy"
     }
 
 
-def table1_verdict(values: dict[tuple[str, str, int], list[float]], env: str) -> list[str]:
-    """The claim of Insight #1 at each n, and the bar of issue 3, checked on one env's numbers."""
-    ns = sorted({n for (_, e, n) in values if e == env})
-    lines = claim_lines([claims.decoder_beats_idm(values, env, n) for n in ns])
+def table1_verdict(values: dict[tuple[str, str, str, int], list[float]], env: str,
+                   lam_num_codes: Sequence[int] = ()) -> list[str]:
+    """The claims of Insight #1 at each n, one per pairing (:func:`claims.table1_pairings`), and
+    the bar of issue 3 (the default decoder against the paper's), checked on one env's numbers."""
+    ns = sorted({n for (_, _, e, n) in values if e == env})
+    lines = claim_lines([claims.decoder_beats_idm(values, env, n, pairing)
+                         for pairing in claims.table1_pairings(lam_num_codes) for n in ns])
     lines += [""] if lines else []  # the bar is a paragraph of its own, not part of the list
-    decoder = {n: mean_or_none(values.get(("lam_decoder", env, n))) for n in ns if ("lam_decoder", env, n) in values}
+    decoder = {n: mean_or_none(values[key]) for n in ns if (key := (DEFAULT_VARIANT, "lam_decoder", env, n)) in values}
     paper = {n: PAPER_TABLE1[n]["lam_decoder"][0] for n in decoder if n in PAPER_TABLE1}
     if paper:
         meets = [n for n in paper if round(decoder[n], 2) >= paper[n]]
@@ -100,33 +106,84 @@ def table1_verdict(values: dict[tuple[str, str, int], list[float]], env: str) ->
     return lines
 
 
+def _lams(params: Params, no_prior_codes: Sequence[int]) -> list[tuple[str, str]]:
+    """(variant, words) of the LAM with the prior and of the vanilla LAM at each K of ``no_prior_codes``."""
+    return [(DEFAULT_VARIANT, f"LAM with the prior (K = {params.lam.num_codes})")] + [
+        (no_prior_lam(k), f"vanilla LAM, no prior (K = {k})") for k in no_prior_codes]
+
+
+def _no_prior_columns(params: Params) -> list[tuple[str, str, str]]:
+    """Table 1's columns without the prior, after today's four: (header, variant, method)."""
+    return [("plain VPT IDM, no prior (ours)", NO_PRIOR_IDM, "vpt_idm")] + [
+        (f"vanilla LAM (K = {k}) + decoder, no prior (ours)", no_prior_lam(k), "lam_decoder")
+        for k in params.no_prior.lam_num_codes]
+
+
 def render_table1(rows: list[dict[str, Any]], params: Params) -> str:
     values = _table1_values(rows)
     if not values:
         return ""
+    extra = _no_prior_columns(params)
     parts = [
         "## Table 1: action decoding accuracy, VPT IDM vs LAM + action decoder",
         "",
         "Accuracy on every transition of held-out trajectories (held-out tasks, never trained on), "
         "mean ± standard error over seeds (number of seeds in brackets). "
         "The paper reports one set of numbers (its GoToDoorRandom data); we show them beside both envs. "
-        "Our VPT IDM is the LAM's own IDM network (the same encoder and input) trained on the labels, "
-        "so that the baseline is not handicapped (README, deviations).",
+        "With the egocentric prior (the default run): our VPT IDM is the LAM's own IDM network (the same encoder "
+        "and input) trained on the labels, so that the baseline is not handicapped (README, deviations). "
+        "Without it (`no_prior` in params.yaml): the vanilla LAM's IDM sees the whole difference map through a "
+        "flatten head (LAPO's network), at K = " + " and ".join(str(k) for k in params.no_prior.lam_num_codes)
+        + " codes, and the plain VPT IDM is that same network trained on the labels. Each pairing of one network "
+        "with itself is fair; the paper's gap is likely the LAM with the prior against an IDM without it.",
     ]
     for env in ENVS:
-        ns = sorted({n for (_, e, n) in values if e == env})
+        ns = sorted({n for (_, _, e, n) in values if e == env})
         if not ns:
             continue
         parts += ["", f"### {env}", "",
-                  "| labelled trajectories | VPT IDM (ours) | VPT IDM (paper) | action decoder (ours) | action decoder (paper) |",
-                  "|---:|---:|---:|---:|---:|"]
+                  "| labelled trajectories | VPT IDM, prior (ours) | VPT IDM (paper) | LAM + decoder, prior (ours) "
+                  "| action decoder (paper) | " + " | ".join(header for header, _, _ in extra) + " |",
+                  "|---:|---:|---:|---:|---:|" + "---:|" * len(extra)]
         for n in ns:
             paper = PAPER_TABLE1.get(n, {})
+            ours = [cell(values.get((variant, method, env, n))) for _, variant, method in extra]
             parts.append(
-                f"| {n} | {cell(values.get(('vpt_idm', env, n)))} | {paper_cell(paper.get('vpt_idm'))} "
-                f"| {cell(values.get(('lam_decoder', env, n)))} | {paper_cell(paper.get('lam_decoder'))} |"
+                f"| {n} | {cell(values.get((DEFAULT_VARIANT, 'vpt_idm', env, n)))} | {paper_cell(paper.get('vpt_idm'))} "
+                f"| {cell(values.get((DEFAULT_VARIANT, 'lam_decoder', env, n)))} | {paper_cell(paper.get('lam_decoder'))} | "
+                + " | ".join(ours) + " |"
             )
-        parts += [""] + table1_verdict(values, env)
+        parts += [""] + table1_verdict(values, env, params.no_prior.lam_num_codes)
+    return "\n".join(parts) + "\n"
+
+
+# The LAMs' statistics shown beside Table 1 (the report stage reads them from metrics files).
+LAM_STATISTICS = (("codes_in_use", "codes in use"), ("reconstruction_loss", "reconstruction loss"))
+
+
+def render_lam_codes(lams: dict[str, dict[str, list[float]]], params: Params) -> str:
+    """The LAMs behind Table 1's decoders, one row per variant: ``lams`` is variant -> statistic
+    (``codes_in_use``, ``reconstruction_loss``, ``purity/<env>``) -> values over seeds."""
+    if not any(lams.values()):
+        return ""
+    n = min(params.labelled.n_trajectories)
+    parts = [
+        "## The latent action models behind Table 1",
+        "",
+        "Per LAM, mean ± standard error over seeds: the codes in use in its last training window, its final "
+        "reconstruction loss, and the *purity* of its codes on each env's held-out transitions: the share of "
+        "transitions that carry their code's majority action, pooled over codes (from the code x action counts "
+        f"of its decoder at n = {n}; the LAM is the same at every n). A decoder of the codes alone can be no more "
+        "accurate than their purity.",
+        "",
+        "| LAM | " + " | ".join(label for _, label in LAM_STATISTICS) + " | "
+        + " | ".join(f"purity {env}" for env in ENVS) + " |",
+        "|:---|" + "---:|" * (len(LAM_STATISTICS) + len(ENVS)),
+    ]
+    for variant, label in _lams(params, params.no_prior.lam_num_codes):
+        stats = lams.get(variant, {})
+        cells = [cell(stats.get(key)) for key, _ in LAM_STATISTICS] + [cell(stats.get(f"purity/{env}")) for env in ENVS]
+        parts.append(f"| {label} | " + " | ".join(cells) + " |")
     return "\n".join(parts) + "\n"
 
 
@@ -268,12 +325,10 @@ def render_table2(rows: list[dict[str, Any]], params: Params) -> str:
 
 # --- Tables 3 and 4: VPT-BC and the LA policy over L and N ----------------------------------
 
-def _ablation_table(rows: list[dict[str, Any]], params: Params, table: int, method: str,
-                    paper: dict[tuple[int, int], tuple[float, float]]) -> list[str]:
+def _ablation_rows(values: dict[tuple, list[float]], params: Params, table: int, method: str,
+                   paper: dict[tuple[int, int], tuple[float, float]]) -> list[str]:
     """The shared layout of Tables 3 and 4: one row per (L, N), ours on both envs beside the paper's."""
-    values = aggregate(rows)
-    parts = ["", _returns_note(params) + " The paper reports GoToDoorRandom only.", "",
-             "| labelled trajectories (L) | unlabelled trajectories (N) | GoToDoorRandom best (ours) | final (ours) "
+    parts = ["| labelled trajectories (L) | unlabelled trajectories (N) | GoToDoorRandom best (ours) | final (ours) "
              "| best (paper) | GoToDoorNew best (ours) | final (ours) |",
              "|---:|---:|---:|---:|---:|---:|---:|"]
     for n_labelled in params.policies.n_labelled:
@@ -283,6 +338,26 @@ def _ablation_table(rows: list[dict[str, Any]], params: Params, table: int, meth
             parts.append(f"| {n_labelled} | {n} | {ours[0]} | {ours[1]} | {paper_cell(paper.get((n_labelled, n)))} "
                          f"| {ours[2]} | {ours[3]} |")
     return parts
+
+
+def _ablation_table(rows: list[dict[str, Any]], params: Params, table: int, method: str,
+                    paper: dict[tuple[int, int], tuple[float, float]]) -> list[str]:
+    """A table of Tables 3-4: the default pipeline's rows, then those without the prior (VPT-BC on
+    the plain VPT IDM's labels; the LA policy on each vanilla LAM of ``no_prior.policy_num_codes``)."""
+    parts = ["", _returns_note(params) + " The paper reports GoToDoorRandom only.", ""]
+    parts += _ablation_rows(aggregate(rows), params, table, method, paper)
+    for variant, heading in _no_prior_policies(params, method):
+        parts += ["", f"### Without the egocentric prior: {heading}", ""]
+        parts += _ablation_rows(aggregate(rows, variant), params, table, method, paper)
+    return parts
+
+
+def _no_prior_policies(params: Params, method: str) -> list[tuple[str, str]]:
+    """(variant, words) of each run of ``method`` (VPT-BC or the LA policy) without the prior."""
+    if method == "vpt_bc":
+        return [(NO_PRIOR_IDM, "VPT-BC on the plain VPT IDM's labels")]
+    return [(no_prior_lam(k), f"the LA policy on the vanilla LAM (K = {k}), decoded by its own decoder")
+            for k in params.no_prior.policy_num_codes]
 
 
 def _has_table(rows: list[dict[str, Any]], table: int) -> bool:
@@ -297,13 +372,14 @@ def render_table3(rows: list[dict[str, Any]], params: Params) -> str:
 
 
 def tables34_verdict(values: dict[tuple, list[float]], n_labelled: int, ns: list[int], metric: str,
-                     env: str = "GoToDoorRandom") -> list[str]:
+                     env: str = "GoToDoorRandom", setting: str = claims.TABLES34) -> list[str]:
     """The claims of Tables 3-4 (Insight #1 downstream) at one L: the LA policy above VPT-BC at
     each N, and gaining more from the smallest N to the largest (VPT-BC "scales worse")."""
-    found = [claims.la_policy_beats_vpt_bc(values, n_labelled, n, metric, CHECKPOINT[metric], env) for n in sorted(ns)]
+    checkpoint = CHECKPOINT[metric]
+    found = [claims.la_policy_beats_vpt_bc(values, n_labelled, n, metric, checkpoint, env, setting) for n in sorted(ns)]
     if ns:
-        found.append(claims.la_policy_scales_better(values, n_labelled, min(ns), max(ns), metric, CHECKPOINT[metric],
-                                                    env))
+        found.append(claims.la_policy_scales_better(values, n_labelled, min(ns), max(ns), metric, checkpoint, env,
+                                                    setting))
     return claim_lines(found)
 
 
@@ -312,10 +388,15 @@ def render_table4(rows: list[dict[str, Any]], params: Params) -> str:
         return ""
     parts = ["## Table 4: Latent Action Policy (an MLP cloned on LAM codes, decoded by the action decoder)"]
     parts += _ablation_table(rows, params, 4, "la_policy", PAPER_TABLE4) + [""]
-    values = aggregate(rows)
-    for n_labelled in params.policies.n_labelled:
-        for metric in CHECKPOINT:
-            parts += tables34_verdict(values, n_labelled, params.policies.n_unlabelled, metric)
+    # The default pipeline's claims, then each vanilla LAM's LA policy against VPT-BC on the plain IDM.
+    settings = [(claims.TABLES34, aggregate(rows))] + [
+        (f"Insight #1 downstream without the prior (vanilla LAM, K = {k}; plain VPT IDM)",
+         {**aggregate(rows, NO_PRIOR_IDM), **aggregate(rows, no_prior_lam(k))})
+        for k in params.no_prior.policy_num_codes]
+    for setting, values in settings:
+        for n_labelled in params.policies.n_labelled:
+            for metric in CHECKPOINT:
+                parts += tables34_verdict(values, n_labelled, params.policies.n_unlabelled, metric, setting=setting)
     return "\n".join(parts) + "\n"
 
 
@@ -443,15 +524,99 @@ def render_prompt_controls(rows: list[dict[str, Any]], params: Params) -> str:
     return "\n".join(parts) + "\n"
 
 
-# The tables in the order tables.md shows them.
+# --- Table 5 without the prior: the paper's pipeline end to end beside ours ------------------
+
+# Prompt-DTLA's two recipes: (its cell in the table, its words in a sentence).
+RECIPES = {"prompt_dtla": ("ours", "our recipe"), "prompt_dtla_paper": ("the paper's", "the paper's recipe")}
+
+
+def prompt_dtla_diagnosis(label: str, ours: dict[str, float | None], prior: dict[str, float | None],
+                          decoder: float | None) -> str | None:
+    """Why a Prompt-DTLA without the prior returns what it does, in one sentence: of the actions its
+    transformer gets wrong teacher-forced (1 − action accuracy), the decoder loses 1 − its Table 1
+    accuracy even given the LAM's own codes, and the transformer's codes the rest. ``ours`` and
+    ``prior``: metric -> mean of this row and of the same recipe with the prior. None where a number
+    is missing."""
+    code, action = (ours.get(metric) for metric in TEACHER_FORCED)
+    right, prior_right = ours.get("final_return"), prior.get("final_return")
+    if None in (code, action, right, decoder):
+        return None
+    versus = "" if prior_right is None else f" against {prior_right:.3f} with the prior ({right - prior_right:+.3f})"
+    with_prior = [f" (with the prior: {prior[m]:.3f})" if prior.get(m) is not None else "" for m in TEACHER_FORCED]
+    lost, by_decoder, by_latents = 1 - action, 1 - decoder, decoder - action
+    if by_latents <= 0:
+        cause = ("its predicted codes decode at least as well as the LAM's own, so what is lost is the decoder's: "
+                 "the latents are not the cause")
+    else:
+        cause = (f"of the {lost:.3f} of actions lost, {by_decoder:.3f} the decoder loses even given the LAM's own "
+                 f"code and {by_latents:.3f} the transformer's codes add: mostly "
+                 + ("the decoder" if by_decoder >= by_latents else "the latents the transformer learns from"))
+    return (f"- {label}: final return with the right prompt {right:.3f}{versus}. Teacher-forced, the transformer "
+            f"predicts the LAM's code on {code:.3f} of the held-out transitions{with_prior[0]}, and the decoder turns "
+            f"its prediction into the true action on {action:.3f}{with_prior[1]}; on the LAM's own codes the decoder "
+            f"is {decoder:.3f} accurate (Table 1). So {cause}.")
+
+
+def render_prompt_dtla_no_prior(rows: list[dict[str, Any]], params: Params) -> str:
+    """Table 5's 2 x 2 of Prompt-DTLA at each N of ``no_prior.prompt_dtla_n_unlabelled``: {the LAM with
+    the prior, each vanilla LAM} x {our recipe, the paper's}, with the prompt controls, the
+    teacher-forced accuracies and the decoder's Table 1 accuracy at L, and why each row without the
+    prior returns what it does."""
+    lams, ns = _lams(params, params.no_prior.policy_num_codes), params.no_prior.prompt_dtla_n_unlabelled
+    if len(lams) < 2 or not ns:
+        return ""
+    n_labelled = params.policies.table5_n_labelled
+    values = {variant: table5_values(rows, n_labelled, variant) for variant, _ in lams}
+    if not any(key[0] in RECIPES and key[2] in ns for by_key in values.values() for key in by_key):
+        return ""
+    table1 = _table1_values(rows)
+    metrics = ("best_return", *PROMPT_CONTROLS.values(), *TEACHER_FORCED)
+    parts = [
+        "## Table 5 without the prior: the paper's pipeline end to end beside ours",
+        "",
+        "Prompt-DTLA on the LAM with the egocentric prior and on the vanilla LAM, each trained by our recipe and by "
+        f"the paper's, each decoded by its own LAM's decoder at L = {n_labelled}; the rows with the prior are Table "
+        "5's. Returns as in Table 5 (*best*: the paper's protocol; the prompts' columns: the final checkpoint with "
+        "the right, a wrong and no prompt, as in the prompt controls). *Teacher-forced*: on the held-out prompt "
+        "demonstrations' transitions, given another demonstration of the task as prompt and the true history, the "
+        "share where the transformer's prediction, snapped to the nearest code, is the LAM's code (*code*), and "
+        "where the decoder turns it into the true action (*action*). *Decoder*: the decoder's Table 1 accuracy on "
+        "the LAM's own codes. Mean ± standard error over seeds.",
+    ]
+    for n in ns:
+        for env in ENVS:
+            parts += ["", f"### N = {n}, {env}", "",
+                      "| LAM | recipe | best | final, right prompt | wrong | none | teacher-forced code "
+                      f"| teacher-forced action | decoder (Table 1, n = {n_labelled}) |",
+                      "|:---|:---|---:|---:|---:|---:|---:|---:|---:|"]
+            sentences = []
+            for variant, lam in lams:
+                decoder = table1.get((variant, "lam_decoder", env, n_labelled))
+                for method, (recipe, recipe_words) in RECIPES.items():
+                    cells = [cell(values[variant].get((method, env, n, metric))) for metric in metrics]
+                    parts.append(f"| {lam} | {recipe} | " + " | ".join(cells + [cell(decoder)]) + " |")
+                    if variant != DEFAULT_VARIANT:
+                        ours, prior = ({m: mean_or_none(values[v].get((method, env, n, m))) for m in metrics}
+                                       for v in (variant, DEFAULT_VARIANT))
+                        sentences.append(prompt_dtla_diagnosis(f"{lam[0].upper()}{lam[1:]}, {recipe_words}", ours, prior,
+                                                               mean_or_none(decoder)))
+            sentences = [sentence for sentence in sentences if sentence]
+            parts += [""] + sentences if sentences else []
+    return "\n".join(parts) + "\n"
+
+
+# The tables after Table 1 and its LAMs, in the order tables.md shows them.
 TABLES: tuple[Callable[[list[dict[str, Any]], Params], str], ...] = (
-    render_table1, render_table2, render_table3, render_table4, render_table5, render_prompt_controls,
+    render_table2, render_table3, render_table4, render_table5, render_prompt_controls, render_prompt_dtla_no_prior,
 )
 
 
-def render_tables(rows: list[dict[str, Any]], params: Params, missing: Sequence[Path] = ()) -> str:
-    """tables.md: every table, and first the expected metrics files that were missing."""
-    sections = [render(rows, params) for render in TABLES]
+def render_tables(rows: list[dict[str, Any]], params: Params, missing: Sequence[Path] = (),
+                  lams: dict[str, dict[str, list[float]]] | None = None) -> str:
+    """tables.md: every table, and first the expected metrics files that were missing. ``lams``:
+    the LAMs' statistics beside Table 1 (:func:`render_lam_codes`), read by the report stage."""
+    sections = [render_table1(rows, params), render_lam_codes(lams or {}, params)]
+    sections += [render(rows, params) for render in TABLES]
     header = ("# Results\n\nGenerated by the `report` stage from `reports/results.csv` and `params.yaml`; "
               "do not edit by hand.\n\n" + CLAIMS_NOTE + "\n\n")
     if missing:

@@ -5,7 +5,9 @@ train / validation by :func:`dtla.training.action_models.labelled_split`), fit o
 the same rule, and score it on every transition of the held-out prompt files of both envs
 (``data/dataset/prompts_<env>.npz``: trajectories of held-out tasks, never trained on).
 Each stage is one n and fits every seed (``labelled.num_workers`` at a time); it writes
-``data/<kind>/n<n>/seed_<s>.pt`` and ``reports/metrics/table1/<kind>_n<n>/seed_<s>.json``.
+``data/<kind>/n<n>/seed_<s>.pt`` and ``reports/metrics/table1/<kind>_n<n>/seed_<s>.json``; the
+no-prior twins (``decoder_no_prior@<K>-<n>``, ``idm_no_prior@<n>``) write the paths of their
+:class:`~dtla.stages.outputs.Variant`.
 """
 
 from __future__ import annotations
@@ -32,14 +34,16 @@ from dtla.training.parallel import map_jobs
 METHODS = {"decoder": "lam_decoder", "idm": "vpt_idm"}
 
 
-def parse_grid_point(description: str) -> tuple[Params, int]:
-    """``--n-labelled`` from the command line, checked against params.yaml."""
+def parse_grid_point(description: str, on: str) -> tuple[Params, int, out.Variant]:
+    """``--n-labelled`` and the variant (``on``: see :func:`outputs.add_variant_argument`) from
+    the command line, checked against params.yaml."""
     parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--n-labelled", type=int, required=True)
+    out.add_variant_argument(parser, on)
     args = parser.parse_args()
     params = load_params()
     out.check_in_grid("n-labelled", args.n_labelled, params.labelled.n_trajectories)
-    return params, args.n_labelled
+    return params, args.n_labelled, out.variant_from(args, lambda: params.no_prior.lam_num_codes)
 
 
 def load_table1_data(
@@ -67,6 +71,7 @@ class SeedModel:
 
 def score(
     kind: str,
+    variant: out.Variant,
     seed: int,
     n_labelled: int,
     fit: FitResult,
@@ -83,12 +88,14 @@ def score(
     # Tidy rows of reports/results.csv (the report stage only gathers them).
     results = [
         {"table": 1, "method": METHODS[kind], "env": env, "n_labelled": n_labelled,
-         "n_unlabelled": n_unlabelled, "seed": seed, "metric": "accuracy", "value": value}
+         "n_unlabelled": n_unlabelled, "seed": seed, "metric": "accuracy", "value": value,
+         "variant": variant.name}
         for env, value in scores.items()
     ]
     state = {name: tensor.detach().cpu() for name, tensor in fit.model.state_dict().items()}
     return SeedModel(seed, model_config, state, {
         "kind": kind,
+        "variant": variant.name,
         "seed": seed,
         "n_labelled": n_labelled,
         "train_transitions": n_train,
@@ -103,24 +110,25 @@ def score(
     })
 
 
-def run_table1_stage(kind: str, params: Params, n_labelled: int, job: Callable[[int], SeedModel]) -> None:
+def run_table1_stage(kind: str, params: Params, n_labelled: int, variant: out.Variant,
+                     job: Callable[[int], SeedModel]) -> None:
     """Fit every seed's model side by side (``labelled.num_workers``); write the models and the
     metrics, each folder atomically."""
     started = time.perf_counter()
     # CUDA cannot be used in forked workers: on a GPU the seeds run one after another.
     workers = 1 if resolve_device(params.device) == "cuda" else params.labelled.num_workers
     results = map_jobs(job, params.seeds, workers)
-    with atomic_dir(out.action_model_dir(kind, n_labelled)) as folder:
+    with atomic_dir(out.action_model_dir(kind, n_labelled, variant)) as folder:
         for result in results:
-            save_checkpoint(folder / out.action_model(kind, result.seed, n_labelled).name, kind,
+            save_checkpoint(folder / out.action_model(kind, result.seed, n_labelled, variant).name, kind,
                             result.model_config, result.state_dict)
-    with atomic_dir(out.table1_metrics_dir(kind, n_labelled)) as folder:
+    with atomic_dir(out.table1_metrics_dir(kind, n_labelled, variant)) as folder:
         for result in results:
-            write_json(folder / out.table1_metrics(kind, result.seed, n_labelled).name, result.metrics)
+            write_json(folder / out.table1_metrics(kind, result.seed, n_labelled, variant).name, result.metrics)
     for result in results:
         m = result.metrics
         summary = ", ".join(f"{env} {value:.4f}" for env, value in m["accuracy"].items())
-        print(f"{kind}@{n_labelled} seed {result.seed}: {m['train_transitions']} + {m['validation_transitions']} "
+        print(f"{kind}{variant.suffix()}@{n_labelled} seed {result.seed}: {m['train_transitions']} + {m['validation_transitions']} "
               f"labelled transitions, best step {m['best_step']}/{m['steps_run']}, held-out accuracy {summary}")
-    print(f"{kind}@{n_labelled}: {time.perf_counter() - started:.0f} s, {len(results)} seeds "
-          f"-> {out.action_model_dir(kind, n_labelled)}")
+    print(f"{kind}{variant.suffix()}@{n_labelled}: {time.perf_counter() - started:.0f} s, {len(results)} seeds "
+          f"-> {out.action_model_dir(kind, n_labelled, variant)}")

@@ -4,6 +4,7 @@ Each seed's n labelled trajectories are labelled with latents by ``data/lam/seed
 and an MLP learns the true action from the latent (``decoder.latent``: the quantised code,
 as in Algorithm 1, or the latent before quantisation). Scored on the held-out transitions of
 both envs (Table 1); also records which true actions each latent code stands for there.
+``--no-prior-codes K`` (stage ``decoder_no_prior@<K>-<n>``): the same on the vanilla LAM of K codes.
 """
 
 from __future__ import annotations
@@ -23,8 +24,8 @@ from dtla.training.checkpoints import load_checkpoint
 from dtla.training.lam import encode_transitions
 
 
-def load_lam(seed: int) -> LatentActionModel:
-    payload = load_checkpoint(out.lam_model(seed), "lam")
+def load_lam(seed: int, variant: out.Variant = out.DEFAULT) -> LatentActionModel:
+    payload = load_checkpoint(out.lam_model(seed, variant), "lam")
     model = LatentActionModel(LAMConfig.model_validate(payload["config"]))
     model.load_state_dict(payload["state_dict"])
     return model.eval()
@@ -38,12 +39,12 @@ def label(lam: LatentActionModel, transitions: TransitionSet, latent: str) -> tu
 
 @run_stage
 def main() -> None:
-    params, n_labelled = parse_grid_point(__doc__.splitlines()[0])
+    params, n_labelled, variant = parse_grid_point(__doc__.splitlines()[0], on="lam")
     config, labelled = params.decoder, params.labelled
     resolve_device(params.device)  # validated; the decoder is small enough for the CPU
 
     def job(seed: int) -> SeedModel:
-        lam = load_lam(seed)
+        lam = load_lam(seed, variant)
         train, validation, tests, n_dataset = load_table1_data(n_labelled, labelled, seed)
         train_z, _ = label(lam, train, config.latent)
         validation_z, _ = label(lam, validation, config.latent)
@@ -57,11 +58,11 @@ def main() -> None:
         decoder.fit_standardisation(train_z)
         fit = fit_classifier(decoder, [train_z], train.actions, [validation_z], validation.actions,
                              labelled, config.learning_rate, seed)
-        return score("decoder", seed, n_labelled, fit, {"latent_dim": lam.config.code_dim, **config.model_dump()},
+        return score("decoder", variant, seed, n_labelled, fit, {"latent_dim": lam.config.code_dim, **config.model_dump()},
                      test_inputs, tests, len(train), len(validation), n_unlabelled=n_dataset,
                      extra={"code_action_counts": code_counts})
 
-    run_table1_stage("decoder", params, n_labelled, job)
+    run_table1_stage("decoder", params, n_labelled, variant, job)
 
 
 if __name__ == "__main__":

@@ -4,6 +4,8 @@ The same network as the LAM's IDM (:class:`dtla.models.inverse_dynamics.Transiti
 the Table 2 encoder with the same input and invariances), ending in 6 action logits instead
 of a latent, trained on (o_t, o_t+1) -> a_t of the same n labelled trajectories, with the same
 split and checkpoint rule as the decoder, and scored on the same held-out transitions.
+``--no-prior`` (stage ``idm_no_prior@<n>``): the plain network (``invariant_idm: false``), the
+vanilla LAM's IDM network, for the fair pairing without the prior.
 """
 
 from __future__ import annotations
@@ -20,8 +22,10 @@ from dtla.training.action_models import fit_classifier
 
 @run_stage
 def main() -> None:
-    params, n_labelled = parse_grid_point(__doc__.splitlines()[0])
+    params, n_labelled, variant = parse_grid_point(__doc__.splitlines()[0], on="idm")
     config, labelled = params.idm, params.labelled
+    if not variant.prior:
+        config = config.model_copy(update={"invariant_idm": False})
     device = resolve_device(params.device)
 
     def job(seed: int) -> SeedModel:
@@ -36,9 +40,9 @@ def main() -> None:
                              validation.actions.to(device), labelled, config.learning_rate, seed)
         fit.model.cpu()
         test_inputs = {env: [t.obs, t.next_obs] for env, t in tests.items()}
-        return score("idm", seed, n_labelled, fit, config.model_dump(), test_inputs, tests, len(train), len(validation))
+        return score("idm", variant, seed, n_labelled, fit, config.model_dump(), test_inputs, tests, len(train), len(validation))
 
-    run_table1_stage("idm", params, n_labelled, job)
+    run_table1_stage("idm", params, n_labelled, variant, job)
 
 
 if __name__ == "__main__":

@@ -6,7 +6,8 @@ of ``bc`` regresses the latent from the observation (MSE, as LAPO). The latent p
 not depend on L, so one is trained per seed, and its ``policies.eval_checkpoints``
 checkpoints are kept (``data/policies/la_policy_n<N>/seed_<s>_checkpoints.pt``): stage
 ``la_policy_eval@<L>-<N>`` scores them with the decoder of L. Training apart from the
-evaluation per L, each stage depends on exactly the models it loads.
+evaluation per L, each stage depends on exactly the models it loads. ``--no-prior-codes K``
+(stage ``la_policy_no_prior@<K>-<N>``): the same on the vanilla LAM of K codes.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from dtla.training.policies import train_policy_mlp
 
 @run_stage
 def main() -> None:
-    params, n_unlabelled, _ = parse_grid_point(__doc__.splitlines()[0], labelled=False)
+    params, n_unlabelled, _, variant, _ = parse_grid_point(__doc__.splitlines()[0], labelled=False, on="lam")
     out.check_in_grid("n-unlabelled", n_unlabelled, params.policies.n_unlabelled)
     config = params.policy_mlp
     steps = checkpoint_steps(config.steps_for(n_unlabelled), params.policies.eval_checkpoints)
@@ -41,7 +42,7 @@ def main() -> None:
         data = load_subset(store, params, seed, n_unlabelled)
         transitions = TransitionSet(torch.from_numpy(data.observations), torch.from_numpy(data.next_observations),
                                     torch.zeros(len(data.observations), dtype=torch.long))
-        latents, _ = label(load_lam(seed), transitions, params.decoder.latent)
+        latents, _ = label(load_lam(seed, variant), transitions, params.decoder.latent)
         kept: dict[str, dict[str, torch.Tensor]] = {}
 
         def keep(step: int, model: torch.nn.Module) -> None:
@@ -52,12 +53,12 @@ def main() -> None:
         return kept
 
     results = map_jobs(job, params.seeds, policy_workers(params))
-    with atomic_dir(out.la_policy_checkpoints(n_unlabelled, 0).parent) as folder:
+    with atomic_dir(out.la_policy_checkpoints(n_unlabelled, 0, variant).parent) as folder:
         for seed, kept in zip(params.seeds, results):
-            save_checkpoint(folder / out.la_policy_checkpoints(n_unlabelled, seed).name, "la_policy_checkpoints",
+            save_checkpoint(folder / out.la_policy_checkpoints(n_unlabelled, seed, variant).name, "la_policy_checkpoints",
                             config.model_dump(), kept)
-    print(f"la_policy@{n_unlabelled}: {time.perf_counter() - started:.0f} s, {len(results)} seeds x "
-          f"{len(steps)} checkpoints -> {out.la_policy_checkpoints(n_unlabelled, 0).parent}")
+    print(f"la_policy{variant.suffix()}@{n_unlabelled}: {time.perf_counter() - started:.0f} s, {len(results)} seeds x "
+          f"{len(steps)} checkpoints -> {out.la_policy_checkpoints(n_unlabelled, 0, variant).parent}")
 
 
 if __name__ == "__main__":

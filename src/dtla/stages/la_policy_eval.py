@@ -4,6 +4,7 @@ Each checkpoint of ``la_policy@<N>`` (one latent policy per seed) acts through t
 of ``decoder@<L>`` (its latent snapped to the nearest code, then decoded to an action),
 on the evaluation protocol of every policy (paper A.2). Writes the grid point's results as
 every policy stage does (``data/policies/la_policy_l<L>_n<N>``: the final models).
+``--no-prior-codes K`` (stage ``la_policy_eval_no_prior@<K>-<L>-<N>``): the vanilla LAM's policy and decoders.
 """
 
 from __future__ import annotations
@@ -19,13 +20,14 @@ from dtla.training.policies import MLPPolicy
 
 @run_stage
 def main() -> None:
-    stage = MLPStage.from_command_line(__doc__.splitlines()[0], labelled=True)
+    stage = MLPStage.from_command_line(__doc__.splitlines()[0], labelled=True, on="lam")
     config = stage.params.policy_mlp
 
     def job(seed: int) -> SeedResult:
         data = load_subset(stage.store, stage.params, seed, stage.n_unlabelled)
-        kept = load_checkpoint(out.la_policy_checkpoints(stage.n_unlabelled, seed), "la_policy_checkpoints")
-        decoder = load_decoder(seed, stage.n_labelled)
+        kept = load_checkpoint(out.la_policy_checkpoints(stage.n_unlabelled, seed, stage.variant),
+                               "la_policy_checkpoints")
+        decoder = load_decoder(seed, stage.n_labelled, stage.variant)
         evaluator = Evaluator(stage.plan, lambda model, env, specs, prompt: MLPPolicy(model, decoder))
         for step in stage.plan.checkpoint_steps:
             state = kept["state_dict"][str(step)]

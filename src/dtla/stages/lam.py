@@ -5,6 +5,10 @@ of ``data/dataset/train.npz`` and writes
 - ``data/lam/seed_<seed>/model.pt``: the LAM (IDM, quantiser, FDM) and its config;
 - ``reports/lam/seed_<seed>/``: DVCLive curves (reconstruction loss, perplexity, codes in use);
 - ``reports/metrics/lam/seed_<seed>.json``: the final values and the curves, for the report.
+
+``--no-prior-codes K`` (stage ``lam_no_prior@<K>``) trains the vanilla LAM instead: ``lam`` with
+``invariant_idm: false`` (the IDM sees the whole frame, flatten head: LAPO's network) and K codes,
+into ``data/lam_no_prior/k<K>``, ``reports/lam_no_prior/k<K>`` and ``reports/metrics/lam_no_prior/k<K>``.
 """
 
 from __future__ import annotations
@@ -38,9 +42,14 @@ class SeedLAM:
 
 @run_stage
 def main() -> None:
-    argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args()
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    out.add_variant_argument(parser, on="lam")
+    args = parser.parse_args()
     params = load_params()
+    variant = out.variant_from(args, lambda: params.no_prior.lam_num_codes)
     config = params.lam
+    if not variant.prior:
+        config = config.model_copy(update={"invariant_idm": False, "num_codes": variant.num_codes})
     device = resolve_device(params.device)
     # The unlabelled view only: the LAM's data path holds no actions.
     data = TrajectoryStore.load(Paths.train_trajectories).observations_only()
@@ -48,7 +57,7 @@ def main() -> None:
     def job(seed: int) -> SeedLAM:
         started = time.perf_counter()
         # DVCLive writes its curves as it goes; the folder is the stage's (DVC cleared it).
-        with Live(dir=str(out.lam_live_dir(seed)), dvcyaml=None, save_dvc_exp=False, report=None) as live:
+        with Live(dir=str(out.lam_live_dir(seed, variant)), dvcyaml=None, save_dvc_exp=False, report=None) as live:
             def log(row: dict[str, float]) -> None:
                 live.step = int(row["step"])
                 for key in CURVE_KEYS:
@@ -65,20 +74,21 @@ def main() -> None:
 
     # CUDA cannot be used in forked workers: on a GPU the seeds run one after another.
     results = map_jobs(job, params.seeds, 1 if device == "cuda" else config.num_workers)
-    with atomic_dir(out.LAM_MODELS) as folder:
+    models = out.lam_models_dir(variant)
+    with atomic_dir(models) as folder:
         for result in results:
-            path = folder / out.lam_model(result.seed).relative_to(out.LAM_MODELS)
+            path = folder / out.lam_model(result.seed, variant).relative_to(models)
             path.parent.mkdir(parents=True)
             save_checkpoint(path, "lam", config.model_dump(), result.state_dict)
-    with atomic_dir(out.LAM_METRICS) as folder:
+    with atomic_dir(out.lam_metrics_dir(variant)) as folder:
         for result in results:
-            write_json(folder / out.lam_metrics(result.seed).name, result.metrics)
+            write_json(folder / out.lam_metrics(result.seed, variant).name, result.metrics)
     for result in results:
         final = result.metrics["final"]
         print(
-            f"lam seed {result.seed}: {result.seconds:.0f} s, {config.train_steps} steps on "
+            f"lam{variant.suffix()} seed {result.seed}: {result.seconds:.0f} s, {config.train_steps} steps on "
             f"{result.metrics['transitions']} transitions, reconstruction loss {final['reconstruction_loss']:.4f}, "
-            f"perplexity {final['perplexity']:.2f}, {final['codes_in_use']} codes in use -> {out.lam_model(result.seed)}"
+            f"perplexity {final['perplexity']:.2f}, {final['codes_in_use']} codes in use -> {out.lam_model(result.seed, variant)}"
         )
 
 

@@ -9,52 +9,138 @@ measures time).
 
 from __future__ import annotations
 
+import argparse
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 from dtla.config import Params, ParamsError, Paths
 
+# --- Variants: the default pipeline, and the one without the egocentric prior ----------------
+@dataclass(frozen=True)
+class Variant:
+    """Which pipeline a model belongs to: the default one (the LAM and the VPT IDM with the
+    egocentric prior) or the one without the prior (``no_prior`` in params.yaml): the vanilla LAM
+    with ``num_codes`` codes and what is built on it, or the plain VPT IDM (``num_codes`` None)
+    and what is built on it. ``name`` is results.csv's ``variant`` column ("" for the default)."""
+
+    prior: bool = True
+    num_codes: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.prior and self.num_codes is not None:
+            raise ValueError("the default variant takes its K from lam.num_codes; num_codes is for no_prior only")
+
+    @property
+    def name(self) -> str:
+        if self.prior:
+            return ""
+        return "no_prior" if self.num_codes is None else f"no_prior_k{self.num_codes}"
+
+    def suffix(self) -> str:
+        """``""`` or ``"_no_prior_k60"``: appended to a stage's file names."""
+        return f"_{self.name}" if self.name else ""
+
+    def folder(self, kind: str) -> Path:
+        """``data/<kind>`` (default), ``data/<kind>_no_prior/k<K>`` or ``data/<kind>_no_prior``."""
+        if self.prior:
+            return Paths.data / kind
+        base = Paths.data / f"{kind}_no_prior"
+        return base if self.num_codes is None else base / f"k{self.num_codes}"
+
+
+DEFAULT = Variant()
+
+
+def no_prior(num_codes: int | None = None) -> Variant:
+    return Variant(prior=False, num_codes=num_codes)
+
+
 # --- Table 1: the LAM, the action decoder and the VPT IDM -----------------------------------
 TABLE1_METRICS = Paths.metrics / "table1"
-LAM_METRICS = Paths.metrics / "lam"
 
 
-LAM_MODELS = Paths.data / "lam"
+def _lam_variant(variant: Variant) -> Variant:
+    if not variant.prior and variant.num_codes is None:
+        raise ValueError("a LAM without the prior needs its num_codes (no_prior.lam_num_codes)")
+    return variant
 
 
-def lam_model(seed: int) -> Path:
-    return LAM_MODELS / f"seed_{seed}" / "model.pt"
+def lam_models_dir(variant: Variant = DEFAULT) -> Path:
+    """Stage ``lam``'s output folder (``data/lam``), or ``lam_no_prior@<K>``'s (``data/lam_no_prior/k<K>``)."""
+    return _lam_variant(variant).folder("lam")
 
 
-def lam_live_dir(seed: int) -> Path:
-    """DVCLive's folder of the LAM's training curves."""
-    return Paths.reports / "lam" / f"seed_{seed}"
+def lam_model(seed: int, variant: Variant = DEFAULT) -> Path:
+    return lam_models_dir(variant) / f"seed_{seed}" / "model.pt"
 
 
-def lam_metrics(seed: int) -> Path:
-    return LAM_METRICS / f"seed_{seed}.json"
+def lam_live_dir(seed: int, variant: Variant = DEFAULT) -> Path:
+    """DVCLive's folder of the LAM's training curves (``reports/lam[_no_prior/k<K>]/seed_<s>``)."""
+    return Paths.reports / lam_models_dir(variant).relative_to(Paths.data) / f"seed_{seed}"
 
 
-def action_model_dir(kind: str, n_labelled: int) -> Path:
-    """The output folder of stage ``<kind>@<n>`` (``kind``: ``decoder`` or ``idm``): every seed's model."""
-    return Paths.data / kind / f"n{n_labelled}"
+def lam_metrics_dir(variant: Variant = DEFAULT) -> Path:
+    """``reports/metrics/lam`` or ``reports/metrics/lam_no_prior/k<K>``."""
+    return Paths.metrics / lam_models_dir(variant).relative_to(Paths.data)
 
 
-def action_model(kind: str, seed: int, n_labelled: int) -> Path:
-    return action_model_dir(kind, n_labelled) / f"seed_{seed}.pt"
+def lam_metrics(seed: int, variant: Variant = DEFAULT) -> Path:
+    return lam_metrics_dir(variant) / f"seed_{seed}.json"
 
 
-def table1_metrics_dir(kind: str, n_labelled: int) -> Path:
-    return TABLE1_METRICS / f"{kind}_n{n_labelled}"
+def action_model_dir(kind: str, n_labelled: int, variant: Variant = DEFAULT) -> Path:
+    """The output folder of stage ``<kind>@<n>`` (``kind``: ``decoder`` or ``idm``): every seed's
+    model; ``data/decoder_no_prior/k<K>/n<n>``, ``data/idm_no_prior/n<n>`` without the prior."""
+    if kind == "decoder":
+        _lam_variant(variant)
+    elif variant.num_codes is not None:
+        raise ValueError("an IDM has no codes: its variant without the prior is no_prior()")
+    return variant.folder(kind) / f"n{n_labelled}"
 
 
-def table1_metrics(kind: str, seed: int, n_labelled: int) -> Path:
-    return table1_metrics_dir(kind, n_labelled) / f"seed_{seed}.json"
+def action_model(kind: str, seed: int, n_labelled: int, variant: Variant = DEFAULT) -> Path:
+    return action_model_dir(kind, n_labelled, variant) / f"seed_{seed}.pt"
+
+
+def table1_metrics_dir(kind: str, n_labelled: int, variant: Variant = DEFAULT) -> Path:
+    """``reports/metrics/table1/<kind>[_no_prior[_k<K>]]_n<n>``."""
+    action_model_dir(kind, n_labelled, variant)  # checks the pairing of kind and variant
+    return TABLE1_METRICS / f"{kind}{variant.suffix()}_n{n_labelled}"
+
+
+def table1_metrics(kind: str, seed: int, n_labelled: int, variant: Variant = DEFAULT) -> Path:
+    return table1_metrics_dir(kind, n_labelled, variant) / f"seed_{seed}.json"
 
 
 def check_in_grid(name: str, value: int, allowed: list[int]) -> None:
     """A command-line grid value must be one that params.yaml lists (dvc.yaml's matrix)."""
     if value not in allowed:
         raise ParamsError(f"--{name} {value} is not in params.yaml's list {allowed}; allowed: one of those")
+
+
+def add_variant_argument(parser: argparse.ArgumentParser, on: str) -> None:
+    """The command-line switch of a stage's no-prior twin: ``--no-prior-codes K`` where the model
+    is (built on) a LAM (``on="lam"``), ``--no-prior`` where it is (built on) the VPT IDM."""
+    if on == "lam":
+        parser.add_argument("--no-prior-codes", type=int, metavar="K",
+                            help="the vanilla LAM with K codes (no_prior in params.yaml) instead of the default LAM")
+    elif on == "idm":
+        parser.add_argument("--no-prior", action="store_true", help="the plain VPT IDM (no_prior in params.yaml)")
+    else:
+        raise ValueError(f"on = {on!r}; allowed: lam, idm")
+
+
+def variant_from(args: argparse.Namespace, allowed_codes: Callable[[], list[int]]) -> Variant:
+    """The variant the command line names; a K is checked against ``allowed_codes()`` (the list of
+    params.yaml that dvc.yaml's matrix takes it from), read only when a K is given."""
+    if getattr(args, "no_prior", False):
+        return no_prior()
+    k = getattr(args, "no_prior_codes", None)
+    if k is None:
+        return DEFAULT
+    check_in_grid("no-prior-codes", k, allowed_codes())
+    return no_prior(k)
 
 
 # --- Tables 3-5: the policies ----------------------------------------------------------------
@@ -72,25 +158,26 @@ POLICY_STAGES = {
 }
 
 
-def policy_stage_name(stage: str, n_unlabelled: int, n_labelled: int | None = None) -> str:
-    """``bc_n1000``, ``vpt_bc_l20_n1000``: the name of one grid point's files."""
+def policy_stage_name(stage: str, n_unlabelled: int, n_labelled: int | None = None,
+                      variant: Variant = DEFAULT) -> str:
+    """``bc_n1000``, ``vpt_bc_l20_n1000``, ``vpt_bc_no_prior_l20_n1000``: one grid point's files."""
     if stage not in POLICY_STAGES:
         raise ValueError(f"unknown policy stage {stage!r}; allowed: {', '.join(POLICY_STAGES)}")
     labelled = f"_l{n_labelled}" if n_labelled is not None else ""
-    return f"{stage}{labelled}_n{n_unlabelled}"
+    return f"{stage}{variant.suffix()}{labelled}_n{n_unlabelled}"
 
 
-def policy_metrics(stage: str, n_unlabelled: int, n_labelled: int | None = None) -> Path:
-    return POLICY_METRICS / f"{policy_stage_name(stage, n_unlabelled, n_labelled)}.json"
+def policy_metrics(stage: str, n_unlabelled: int, n_labelled: int | None = None, variant: Variant = DEFAULT) -> Path:
+    return POLICY_METRICS / f"{policy_stage_name(stage, n_unlabelled, n_labelled, variant)}.json"
 
 
-def policy_model(stage: str, n_unlabelled: int, n_labelled: int | None, seed: int) -> Path:
-    return POLICY_MODELS / policy_stage_name(stage, n_unlabelled, n_labelled) / f"seed_{seed}.pt"
+def policy_model(stage: str, n_unlabelled: int, n_labelled: int | None, seed: int, variant: Variant = DEFAULT) -> Path:
+    return POLICY_MODELS / policy_stage_name(stage, n_unlabelled, n_labelled, variant) / f"seed_{seed}.pt"
 
 
-def la_policy_checkpoints(n_unlabelled: int, seed: int) -> Path:
+def la_policy_checkpoints(n_unlabelled: int, seed: int, variant: Variant = DEFAULT) -> Path:
     """Every evaluation checkpoint of one seed's latent policy (stage ``la_policy@<N>``)."""
-    return POLICY_MODELS / f"la_policy_n{n_unlabelled}" / f"seed_{seed}_checkpoints.pt"
+    return POLICY_MODELS / policy_stage_name("la_policy", n_unlabelled, None, variant) / f"seed_{seed}_checkpoints.pt"
 
 
 def control_prompts(env_name: str) -> Path:
@@ -98,21 +185,25 @@ def control_prompts(env_name: str) -> Path:
     return CONTROL_PROMPTS / f"{env_name}.npz"
 
 
-def policy_grid(params: Params) -> list[tuple[str, int, int | None]]:
-    """(stage, N, L) of every policy stage of the current DAG (``dvc.yaml``'s matrices)."""
-    pol = params.policies
-    grid: list[tuple[str, int, int | None]] = [("bc", n, None) for n in pol.n_unlabelled]
-    grid += [("vpt_bc", n, l) for l in pol.n_labelled for n in pol.n_unlabelled]
-    grid += [("la_policy", n, l) for l in pol.n_labelled for n in pol.n_unlabelled]
-    grid += [("prompt_dtla", n, None) for n in params.prompt_dtla.n_unlabelled]
-    grid += [("prompt_dtla_paper", n, None) for n in params.prompt_dtla.paper_recipe_n_unlabelled]
+def policy_grid(params: Params) -> list[tuple[str, int, int | None, Variant]]:
+    """(stage, N, L, variant) of every policy stage of the current DAG (``dvc.yaml``'s matrices)."""
+    pol, prior = params.policies, params.no_prior
+    grid: list[tuple[str, int, int | None, Variant]] = [("bc", n, None, DEFAULT) for n in pol.n_unlabelled]
+    for variant in (DEFAULT, no_prior()):
+        grid += [("vpt_bc", n, l, variant) for l in pol.n_labelled for n in pol.n_unlabelled]
+    for variant in (DEFAULT, *(no_prior(k) for k in prior.policy_num_codes)):
+        grid += [("la_policy", n, l, variant) for l in pol.n_labelled for n in pol.n_unlabelled]
+    grid += [("prompt_dtla", n, None, DEFAULT) for n in params.prompt_dtla.n_unlabelled]
+    grid += [("prompt_dtla_paper", n, None, DEFAULT) for n in params.prompt_dtla.paper_recipe_n_unlabelled]
+    for variant in (no_prior(k) for k in prior.policy_num_codes):
+        grid += [(stage, n, None, variant) for stage in ("prompt_dtla", "prompt_dtla_paper")
+                 for n in prior.prompt_dtla_n_unlabelled]
     return grid
 
 
 def policy_metrics_files(params: Params) -> list[Path]:
     """The metrics file of every policy stage of the current DAG."""
-    return [policy_metrics(stage, n, l) for stage, n, l in policy_grid(params)]
-
+    return [policy_metrics(stage, n, l, variant) for stage, n, l, variant in policy_grid(params)]
 
 
 # --- Minari export: the dataset for offline-RL code outside this repository -------------------

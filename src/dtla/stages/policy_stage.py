@@ -32,15 +32,24 @@ from dtla.training.parallel import map_jobs
 from dtla.training.policies import train_policy_mlp
 
 
-def parse_grid_point(description: str, labelled: bool) -> tuple[Params, int, int | None]:
-    """``--n-unlabelled`` (and ``--n-labelled``) from the command line, checked against params.yaml."""
+def parse_grid_point(description: str, labelled: bool, on: str | None = None,
+                     extra: Callable[[argparse.ArgumentParser], None] | None = None,
+                     ) -> tuple[Params, int, int | None, out.Variant, argparse.Namespace]:
+    """``--n-unlabelled`` (and ``--n-labelled``, and the no-prior switch of a stage built ``on``
+    the LAM or the IDM, see :func:`outputs.add_variant_argument`) from the command line; a no-prior
+    K is checked against ``no_prior.policy_num_codes``."""
     parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--n-unlabelled", type=int, required=True)
     if labelled:
         parser.add_argument("--n-labelled", type=int, required=True)
+    if on is not None:
+        out.add_variant_argument(parser, on)
+    if extra is not None:
+        extra(parser)
     args = parser.parse_args()
     params = load_params()
-    return params, args.n_unlabelled, getattr(args, "n_labelled", None)
+    variant = out.variant_from(args, lambda: params.no_prior.policy_num_codes)
+    return params, args.n_unlabelled, getattr(args, "n_labelled", None), variant, args
 
 
 @dataclass(frozen=True)
@@ -51,15 +60,16 @@ class MLPStage:
     params: Params
     n_unlabelled: int
     n_labelled: int | None
+    variant: out.Variant
     store: TrajectoryStore
     device: str
     plan: EvaluationPlan
 
     @staticmethod
-    def from_command_line(description: str, labelled: bool) -> MLPStage:
-        params, n_unlabelled, n_labelled = parse_grid_point(description, labelled)
+    def from_command_line(description: str, labelled: bool, on: str | None = None) -> MLPStage:
+        params, n_unlabelled, n_labelled, variant, _ = parse_grid_point(description, labelled, on)
         check_grid(params, n_unlabelled, params.policies.n_unlabelled, n_labelled)
-        return MLPStage(params, n_unlabelled, n_labelled, train_store(), resolve_device(params.device),
+        return MLPStage(params, n_unlabelled, n_labelled, variant, train_store(), resolve_device(params.device),
                         evaluation_plan(params, params.policy_mlp.steps_for(n_unlabelled)))
 
     def train(self, data: SubsetData, targets: torch.Tensor, seed: int,
@@ -74,7 +84,7 @@ class MLPStage:
                           evaluations, extra or {})
 
     def run(self, stage: str, job: Callable[[int], SeedResult]) -> None:
-        run_policy_stage(stage, self.params, self.n_unlabelled, self.n_labelled, job)
+        run_policy_stage(stage, self.params, self.n_unlabelled, self.n_labelled, job, self.variant)
 
 
 def check_grid(params: Params, n_unlabelled: int, allowed_n: list[int], n_labelled: int | None = None) -> None:
@@ -103,16 +113,16 @@ def load_subset(store: TrajectoryStore, params: Params, seed: int, n_unlabelled:
     return SubsetData(subset, subset.observations[starts], subset.observations[nexts])
 
 
-def load_decoder(seed: int, n_labelled: int) -> ActionDecoder:
-    payload = load_checkpoint(out.action_model("decoder", seed, n_labelled), "decoder")
+def load_decoder(seed: int, n_labelled: int, variant: out.Variant = out.DEFAULT) -> ActionDecoder:
+    payload = load_checkpoint(out.action_model("decoder", seed, n_labelled, variant), "decoder")
     config = payload["config"]
     decoder = ActionDecoder(config["latent_dim"], config["hidden_sizes"], N_ACTIONS)
     decoder.load_state_dict(payload["state_dict"])
     return decoder.eval()
 
 
-def load_idm(seed: int, n_labelled: int) -> TransitionEncoder:
-    payload = load_checkpoint(out.action_model("idm", seed, n_labelled), "idm")
+def load_idm(seed: int, n_labelled: int, variant: out.Variant = out.DEFAULT) -> TransitionEncoder:
+    payload = load_checkpoint(out.action_model("idm", seed, n_labelled, variant), "idm")
     config = IDMConfig.model_validate(payload["config"])
     model = TransitionEncoder(config.encoder.channels, config.encoder.kernel_sizes, config.embedding_dim,
                               config.hidden_sizes, N_ACTIONS, config.idm_input, config.invariant_idm)
@@ -135,33 +145,37 @@ class SeedResult:
 
 
 RESULT_METRICS = ("best_return", "final_return", "best_fraction_of_optimal", "final_fraction_of_optimal",
-                  "final_return_wrong_prompt", "final_return_no_prompt")
+                  "final_return_wrong_prompt", "final_return_no_prompt",
+                  "teacher_forced_code_accuracy", "teacher_forced_action_accuracy")
 
 
-def result_rows(stage: str, n_unlabelled: int, result: SeedResult) -> list[dict[str, Any]]:
+def result_rows(stage: str, n_unlabelled: int, result: SeedResult, variant: out.Variant) -> list[dict[str, Any]]:
     method, table = out.POLICY_STAGES[stage]
     rows = []
     for n_labelled, summary in result.evaluations.items():
         for env, scores in summary["envs"].items():
             rows += [{"table": table, "method": method, "env": env, "n_labelled": n_labelled,
-                      "n_unlabelled": n_unlabelled, "seed": result.seed, "metric": metric, "value": scores[metric]}
-                     for metric in RESULT_METRICS if metric in scores]
+                      "n_unlabelled": n_unlabelled, "seed": result.seed, "metric": metric, "value": scores[metric],
+                      "variant": variant.name}
+                     for metric in RESULT_METRICS if scores.get(metric) is not None]
     return rows
 
 
 def run_policy_stage(
     stage: str, params: Params, n_unlabelled: int, n_labelled: int | None, job: Callable[[int], SeedResult],
+    variant: out.Variant = out.DEFAULT,
 ) -> None:
     """Run ``job`` for every seed side by side; write the models and the metrics atomically."""
     started = time.perf_counter()
     results = map_jobs(job, params.seeds, policy_workers(params))
-    model_dir = out.policy_model(stage, n_unlabelled, n_labelled, 0).parent
+    model_dir = out.policy_model(stage, n_unlabelled, n_labelled, 0, variant).parent
     with atomic_dir(model_dir) as folder:
         for result in results:
             save_checkpoint(folder / f"seed_{result.seed}.pt", result.model_kind, result.model_config, result.state_dict)
-    rows = [row for result in results for row in result_rows(stage, n_unlabelled, result)]
-    write_json(out.policy_metrics(stage, n_unlabelled, n_labelled), {
+    rows = [row for result in results for row in result_rows(stage, n_unlabelled, result, variant)]
+    write_json(out.policy_metrics(stage, n_unlabelled, n_labelled, variant), {
         "stage": stage,
+        "variant": variant.name,
         "n_unlabelled": n_unlabelled,
         "n_labelled": n_labelled,
         "seeds": {str(r.seed): {"subset": r.subset, "evaluations": {str(k): v for k, v in r.evaluations.items()},
@@ -173,7 +187,7 @@ def run_policy_stage(
         if row["metric"] == "final_return":
             finals.setdefault((row["env"], row["n_labelled"]), []).append(row["value"])
     summary = ", ".join(f"{env}{'' if l is None else f' L={l}'} {np.mean(v):.3f}" for (env, l), v in finals.items())
-    print(f"{out.policy_stage_name(stage, n_unlabelled, n_labelled)}: {time.perf_counter() - started:.0f} s, "
+    print(f"{out.policy_stage_name(stage, n_unlabelled, n_labelled, variant)}: {time.perf_counter() - started:.0f} s, "
           f"{len(results)} seeds; final return (mean over seeds) {summary}")
 
 

@@ -10,26 +10,32 @@ wrong-target prompt (stage ``control_prompts``) and with no prompt.
 
 ``--recipe paper`` is the paper's recipe, the row beside ours: Table 2's learning rate, no
 augmentation, trajectories stitched within tasks only; everything else as ours.
+``--no-prior-codes K`` (stages ``prompt_dtla[_paper]_no_prior@<K>-<N>``): on the vanilla LAM of K
+codes and its decoder. Each run also scores the final model teacher-forced on the held-out
+demonstrations (:func:`dtla.training.prompt_dtla.teacher_forced_accuracy`): how often it predicts
+the LAM's code, and the true action through the decoder.
 """
 
 from __future__ import annotations
 
-import argparse
-
 import numpy as np
 import torch
 
-from dtla.config import AugmentationConfig, Paths, load_params, resolve_device
+from dtla.config import AugmentationConfig, Paths, resolve_device
 from dtla.data.trajectories import TrajectoryStore
 from dtla.envs import ENV_NAMES, all_tasks
 from dtla.models.transformer import PromptTransformer, TransformerConfig
 from dtla.stages import outputs as out
 from dtla.stages import run_stage
 from dtla.stages.decoder import label
-from dtla.stages.policy_stage import SeedResult, check_grid, load_decoder, load_lam, load_subset, run_policy_stage, train_store, cpu_state
+from dtla.stages.policy_stage import (
+    SeedResult, check_grid, cpu_state, load_decoder, load_lam, load_subset, parse_grid_point, run_policy_stage, train_store,
+)
 from dtla.training.action_models import TransitionSet
 from dtla.training.evaluation import PROMPT_STREAM, Evaluator, evaluation_plan
-from dtla.training.prompt_dtla import LabelledTrajectories, PromptDTLAPolicy, Segment, train_prompt_dtla
+from dtla.training.prompt_dtla import (
+    LabelledTrajectories, PromptDTLAPolicy, Segment, teacher_forced_accuracy, train_prompt_dtla,
+)
 from dtla.training.rollout import EpisodeSpec
 
 
@@ -62,16 +68,24 @@ def assign_prompts(
     return chosen
 
 
+def actions_of(store: TrajectoryStore) -> list[np.ndarray]:
+    """Each trajectory's true actions: used only to score (the teacher-forced action accuracy)."""
+    return [store.trajectory(n).actions.astype(np.int64) for n in range(len(store))]
+
+
 @run_stage
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--n-unlabelled", type=int, required=True)
-    parser.add_argument("--recipe", choices=("ours", "paper"), default="ours")
-    args = parser.parse_args()
-    params = load_params()
+    params, n_unlabelled, _, variant, args = parse_grid_point(
+        __doc__.splitlines()[0], labelled=False, on="lam",
+        extra=lambda parser: parser.add_argument("--recipe", choices=("ours", "paper"), default="ours"))
     stage = "prompt_dtla" if args.recipe == "ours" else "prompt_dtla_paper"
-    allowed = params.prompt_dtla.n_unlabelled if args.recipe == "ours" else params.prompt_dtla.paper_recipe_n_unlabelled
-    check_grid(params, args.n_unlabelled, allowed)
+    if not variant.prior:
+        allowed = params.no_prior.prompt_dtla_n_unlabelled
+    elif args.recipe == "ours":
+        allowed = params.prompt_dtla.n_unlabelled
+    else:
+        allowed = params.prompt_dtla.paper_recipe_n_unlabelled
+    check_grid(params, n_unlabelled, allowed)
     config = params.prompt_dtla
     if args.recipe == "paper":
         config = config.model_copy(update={"learning_rate": config.paper_recipe_learning_rate,
@@ -82,19 +96,19 @@ def main() -> None:
     device = resolve_device(params.device)
     prompt_stores = {env: TrajectoryStore.load(Paths.prompt_trajectories(env)) for env in ENV_NAMES}
     control_stores = {env: TrajectoryStore.load(out.control_prompts(env)) for env in ENV_NAMES}
-    steps = config.steps_for(args.n_unlabelled)
+    steps = config.steps_for(n_unlabelled)
     plan = evaluation_plan(params, steps)
     eval_seed = params.policies.eval_seed
 
     def job(seed: int) -> SeedResult:
-        data = load_subset(store, params, seed, args.n_unlabelled)
-        lam = load_lam(seed)
+        data = load_subset(store, params, seed, n_unlabelled)
+        lam = load_lam(seed, variant)
         train_segments = segments(data.store, label_store(lam, data.store, latent_kind))
         _, inverse = np.unique(data.store.task_index, return_inverse=True)
         labelled = LabelledTrajectories(train_segments, [np.flatnonzero(inverse == k) for k in range(inverse.max() + 1)])
         pools = {kind: {env: (segments(s, label_store(lam, s, latent_kind)), s.task_index) for env, s in stores.items()}
                  for kind, stores in (("right", prompt_stores), ("wrong", control_stores))}
-        decoder = load_decoder(seed, n_labelled)
+        decoder = load_decoder(seed, n_labelled, variant)
 
         def make_policy(model, env: str, specs: list[EpisodeSpec], kind: str) -> PromptDTLAPolicy:
             prompts = [None] * len(specs) if kind == "none" else assign_prompts(env, specs, *pools[kind][env], eval_seed)
@@ -108,10 +122,14 @@ def main() -> None:
         model = PromptTransformer(model_config)
         evaluator = Evaluator(plan, make_policy)
         train_prompt_dtla(model, labelled, config, seed, plan.checkpoint_steps, evaluator, device)
+        summary = evaluator.summary(("right", "wrong", "none"))
+        for env, (pool, pool_tasks) in pools["right"].items():
+            summary["envs"][env].update(teacher_forced_accuracy(
+                model, decoder, pool, pool_tasks, actions_of(prompt_stores[env])))
         return SeedResult(seed, stage, {**model_config.__dict__, "train_steps": steps}, cpu_state(model),
-                          data.summary(), {n_labelled: evaluator.summary(("right", "wrong", "none"))})
+                          data.summary(), {n_labelled: summary})
 
-    run_policy_stage(stage, params, args.n_unlabelled, None, job)
+    run_policy_stage(stage, params, n_unlabelled, None, job, variant)
 
 
 if __name__ == "__main__":

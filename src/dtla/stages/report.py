@@ -1,10 +1,12 @@
 """Stage ``report``: gather every result into ``reports/results.csv`` and render the tables and figures.
 
 Reads only metrics files, never a model, and of those exactly the ones the current grid
-(``params.yaml``) makes: every decoder and IDM of Table 1 (seeds x labelled sizes) and every
-policy stage (:func:`dtla.stages.outputs.policy_metrics_files`), so a stale file left in a
-folder by another grid never leaks in; an expected file that is missing is named in
-``tables.md`` and warned about. Writes
+(``params.yaml``) makes: every decoder and IDM of Table 1 (seeds x labelled sizes), with and
+without the egocentric prior (:func:`action_models`), and every policy stage
+(:func:`dtla.stages.outputs.policy_metrics_files`), so a stale file left in a folder by another
+grid never leaks in; an expected file that is missing is named in ``tables.md`` and warned about.
+Beside Table 1 it also reads each LAM's metrics (with the prior and each K of
+``no_prior.lam_num_codes``) and its decoder's code x action counts at the smallest n. Writes
 - ``reports/results.csv`` (tidy: one row per seed, see :mod:`dtla.report.results`);
 - ``reports/tables.md`` (Tables 1-5 and the prompt controls, the paper's values beside ours,
   each claim with its 95% interval over seeds and verdict (:mod:`dtla.report.claims`), each bar
@@ -21,12 +23,14 @@ from __future__ import annotations
 
 import json
 import sys
+from collections import defaultdict
 from pathlib import Path
+from typing import Any, Callable
 
 from dtla.atomic import write_json, write_text
 from dtla.config import Params, Paths, load_params
 from dtla.report.figures import figure2, figure2_series, lam_curves_figure, latent_actions_figure, series_csv
-from dtla.report.results import gather_results, headline_metrics, read_csv, table5_values, to_csv
+from dtla.report.results import code_purity, gather_results, headline_metrics, read_csv, table5_values, to_csv
 from dtla.report.tables import render_tables
 from dtla.stages import run_stage
 from dtla.stages import outputs as out
@@ -40,21 +44,51 @@ FIGURE_ENV = "GoToDoorRandom"
 ACTION_MODEL_KINDS = ("decoder", "idm")
 
 
+def action_models(params: Params) -> list[tuple[str, out.Variant]]:
+    """(kind, variant) of every action model of Table 1: the default decoder and IDM, then the
+    decoder of each vanilla LAM (``no_prior.lam_num_codes``) and the plain IDM."""
+    return ([(kind, out.DEFAULT) for kind in ACTION_MODEL_KINDS]
+            + [("decoder", out.no_prior(k)) for k in params.no_prior.lam_num_codes] + [("idm", out.no_prior())])
+
+
+def lam_variants(params: Params) -> list[out.Variant]:
+    """The LAM with the prior, then the vanilla LAM at each K of ``no_prior.lam_num_codes``."""
+    return [out.DEFAULT] + [out.no_prior(k) for k in params.no_prior.lam_num_codes]
+
+
 def expected_metrics_files(params: Params) -> list[Path]:
     """The metrics file of every stage of the current DAG whose ``"results"`` rows make results.csv."""
-    table1 = [out.table1_metrics(kind, seed, n) for kind in ACTION_MODEL_KINDS
+    table1 = [out.table1_metrics(kind, seed, n, variant) for kind, variant in action_models(params)
               for seed in params.seeds for n in params.labelled.n_trajectories]
     return table1 + out.policy_metrics_files(params)
 
 
-def code_counts_by_seed(params: Params) -> dict[int, dict[str, list[int]]]:
-    """Each seed's code x action counts, from its decoder with the fewest labels (same LAM)."""
-    counts = {}
-    for seed in params.seeds:
-        path = out.table1_metrics("decoder", seed, min(params.labelled.n_trajectories))
-        if path.is_file():
-            counts[seed] = json.loads(path.read_text())["code_action_counts"][FIGURE_ENV]
-    return counts
+def _by_seed(params: Params, path_of: Callable[[int], Path]) -> dict[int, dict[str, Any]]:
+    """Each seed's metrics file of ``path_of(seed)`` that exists, parsed."""
+    return {seed: json.loads(path.read_text()) for seed in params.seeds if (path := path_of(seed)).is_file()}
+
+
+def code_counts_by_seed(params: Params, variant: out.Variant = out.DEFAULT) -> dict[int, dict[str, dict[str, list[int]]]]:
+    """Each seed's code x action counts per env, from its decoder with the fewest labels (same LAM)."""
+    n = min(params.labelled.n_trajectories)
+    return {seed: metrics["code_action_counts"]
+            for seed, metrics in _by_seed(params, lambda seed: out.table1_metrics("decoder", seed, n, variant)).items()}
+
+
+def lam_statistics(params: Params) -> dict[str, dict[str, list[float]]]:
+    """Per LAM variant (results.csv's name), each statistic of Table 1's LAM table over seeds: codes
+    in use and reconstruction loss at the end of training, the purity of its codes on each env."""
+    statistics = {}
+    for variant in lam_variants(params):
+        stats: dict[str, list[float]] = defaultdict(list)
+        for metrics in _by_seed(params, lambda seed: out.lam_metrics(seed, variant)).values():
+            for key in ("codes_in_use", "reconstruction_loss"):
+                stats[key].append(metrics["final"][key])
+        for counts in code_counts_by_seed(params, variant).values():
+            for env, env_counts in counts.items():
+                stats[f"purity/{env}"].append(code_purity(env_counts))
+        statistics[variant.name] = dict(stats)
+    return statistics
 
 
 @run_stage
@@ -66,17 +100,16 @@ def main() -> None:
     write_text(RESULTS, to_csv(rows))
     # Everything below is rendered from results.csv as written, so the file is their one source.
     rows = read_csv(RESULTS.read_text())
-    write_text(TABLES, render_tables(rows, params, missing))
+    write_text(TABLES, render_tables(rows, params, missing, lam_statistics(params)))
     write_json(HEADLINE, headline_metrics(rows, params.policies.table5_n_labelled, max(params.policies.n_unlabelled),
                                           min(params.labelled.n_trajectories)))
     series = figure2_series(table5_values(rows, params.policies.table5_n_labelled))
     write_text(FIGURE2_POINTS, series_csv(series))
     figure2(series, FIGURE2)
-    counts = code_counts_by_seed(params)
+    counts = {seed: by_env[FIGURE_ENV] for seed, by_env in code_counts_by_seed(params).items()}
     if counts:
         latent_actions_figure(counts, FIGURE_ENV, Paths.figures / "latent_actions.png")
-    curves = {seed: json.loads(out.lam_metrics(seed).read_text())["curves"]
-              for seed in params.seeds if out.lam_metrics(seed).is_file()}
+    curves = {seed: metrics["curves"] for seed, metrics in _by_seed(params, out.lam_metrics).items()}
     if curves:
         lam_curves_figure(curves, Paths.figures / "lam_curves.png")
     print(f"report: {len(rows)} result rows ({len(missing)} expected files missing) -> {RESULTS}, {TABLES}, "

@@ -3,7 +3,8 @@
 The seed's VPT IDM trained on L labelled trajectories (stage ``idm@<seed>-<L>``) labels the
 N unlabelled trajectories with actions; then BC on those labels, with the same MLP and
 recipe as ``bc``. Also records how many of the IDM's labels are right (the subset's true
-actions are used for nothing else).
+actions are used for nothing else). ``--no-prior`` (stage ``vpt_bc_no_prior@<L>-<N>``): on the
+plain VPT IDM's labels (``idm_no_prior@<L>``).
 """
 
 from __future__ import annotations
@@ -19,11 +20,11 @@ from dtla.training.policies import MLPPolicy
 
 @run_stage
 def main() -> None:
-    stage = MLPStage.from_command_line(__doc__.splitlines()[0], labelled=True)
+    stage = MLPStage.from_command_line(__doc__.splitlines()[0], labelled=True, on="idm")
 
     def job(seed: int) -> SeedResult:
         data = load_subset(stage.store, stage.params, seed, stage.n_unlabelled)
-        idm = load_idm(seed, stage.n_labelled)
+        idm = load_idm(seed, stage.n_labelled, stage.variant)
         labels = predict(idm, [torch.from_numpy(data.observations), torch.from_numpy(data.next_observations)])
         label_accuracy = float((labels.numpy() == data.store.actions).mean())
         evaluator = Evaluator(stage.plan, lambda model, env, specs, prompt: MLPPolicy(model))

@@ -331,6 +331,39 @@ def train_prompt_dtla(
     return train_with_checkpoints(model, optimiser, batch_loss, checkpoint_steps, on_checkpoint)
 
 
+@torch.no_grad()
+def teacher_forced_accuracy(model: PromptTransformer, decoder: nn.Module, demonstrations: Sequence[Segment],
+                            tasks: np.ndarray, actions: Sequence[np.ndarray], batch: int = 256) -> dict[str, float | None]:
+    """How well the model predicts the LAM's latents of held-out demonstrations given the true
+    history (teacher forcing), each after another demonstration of its task as its prompt (the
+    next of the task, cyclically), as at run time. ``teacher_forced_code_accuracy``: the share of
+    the demonstrations' transitions where the prediction, snapped to the nearest code, is the
+    LAM's code (None for continuous latents: no codes); ``teacher_forced_action_accuracy``: where
+    the decoder maps it to the true action. Beside the decoder's own accuracy (Table 1), it tells
+    whether a policy falls for the latents it learnt or for its decoder."""
+    model.eval()
+    decoder.eval()
+    sequences, owners = [], []
+    for task in np.unique(tasks):
+        members = np.flatnonzero(tasks == task)
+        for i, member in enumerate(members if len(members) > 1 else []):
+            sequences.append([demonstrations[members[(i + 1) % len(members)]], demonstrations[member]])
+            owners.append(member)
+    if not sequences:
+        raise ValueError("teacher forcing needs a task with two demonstrations; none has")
+    codes, hits, total = len(model.latents.codes) > 0, np.zeros(2), 0
+    for start in range(0, len(sequences), batch):
+        tokens = pack(sequences[start : start + batch], model.config.latent_dim)  # one sequence per row
+        own = tokens.has_target & (tokens.trajectory == 1)  # the demonstration's transitions, in order
+        snapped = model.latents.snap(predict(model, tokens)[own.to(model.start.device)]).cpu()
+        true_actions = torch.from_numpy(np.concatenate([actions[m] for m in owners[start : start + batch]]))
+        hits += [(snapped == tokens.targets[own]).all(dim=-1).sum().item() if codes else 0,
+                 (decoder(snapped).argmax(dim=1) == true_actions).sum().item()]
+        total += len(true_actions)
+    return {"teacher_forced_code_accuracy": float(hits[0] / total) if codes else None,
+            "teacher_forced_action_accuracy": float(hits[1] / total)}
+
+
 class PromptDTLAPolicy:
     """Algorithm 2 for a batch of episodes: each episode's prompt (or none), then its own history
     with the latents predicted so far; the decoder maps each predicted latent to an action.
