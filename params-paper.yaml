@@ -161,7 +161,7 @@ prompt_dtla:              # the causal transformer (paper section 3, Table 2)
   min_train_steps: 50000
   steps_per_trajectory: 1000.0   # large: every N reaches train_steps
   stitch_across_tasks: false  # the paper stitches trajectories of one task
-  bf16_autocast: true       # training's matrix products in bf16 (README, Prompt-DTLA speed)
+  bf16_autocast: auto       # training's products in bf16 where the CPU has it natively (README, speed)
   augmentation:           # off: the paper trains without it
     colour_permutation: false
     rotation: false

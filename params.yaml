@@ -160,7 +160,7 @@ prompt_dtla:              # the causal transformer (paper section 3, Table 2)
   min_train_steps: 1500
   steps_per_trajectory: 6.0
   stitch_across_tasks: true   # K trajectories of one target door, recoloured into one room (README)
-  bf16_autocast: true       # training's matrix products in bf16 (README, Prompt-DTLA speed)
+  bf16_autocast: auto       # training's products in bf16 where the CPU has it natively (README, speed)
   augmentation:
     colour_permutation: true
     rotation: false

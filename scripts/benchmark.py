@@ -381,6 +381,10 @@ def update_breakdown(inputs: Path) -> dict[str, float]:
     optimiser = adamw(model, config.learning_rate, config.weight_decay)
     rng = np.random.default_rng(0)
     bf16 = getattr(config, "bf16_autocast", False)
+    if bf16 == "auto":  # the code since bf16 became machine-dependent
+        from dtla.config import resolve_bf16_autocast
+
+        bf16 = resolve_bf16_autocast(bf16, "cpu")
     if hasattr(pd, "BatchAssembler"):
         assembler = pd.BatchAssembler(data, config.stitched_trajectories, config.stitch_across_tasks)
 

@@ -44,3 +44,13 @@ def test_yaml_error_names_the_line(tmp_path):
     path.write_text(yaml.safe_dump(default_params()) + "lam: [unclosed\n")
     with pytest.raises(ParamsError, match="not valid YAML at line"):
         load_params(path)
+
+
+def test_bf16_autocast_auto_follows_the_hardware():
+    import torch
+
+    from dtla.config import resolve_bf16_autocast
+
+    assert resolve_bf16_autocast(True, "cpu") is True and resolve_bf16_autocast(False, "cpu") is False
+    # Emulated bf16 is many times slower than fp32 (25x on an AVX2-only CPU): auto asks oneDNN.
+    assert resolve_bf16_autocast("auto", "cpu") == bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())

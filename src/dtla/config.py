@@ -266,8 +266,9 @@ class PromptDTLAConfig(TrainingBudget):
     stitch_across_tasks: bool = True
     # Matrix products of training in bf16 under torch.autocast (fp32 weights, optimiser,
     # attention and loss; evaluation in fp32): 6x faster products where the CPU has AMX or
-    # AVX512-BF16 (README, Prompt-DTLA speed); false: fp32 throughout.
-    bf16_autocast: bool = True
+    # AVX512-BF16, 25x slower where it has neither (README, Prompt-DTLA speed). "auto": bf16
+    # where the device computes it natively (resolve_bf16_autocast), else fp32; false: fp32 throughout.
+    bf16_autocast: Literal["auto"] | bool = "auto"
     # N of Prompt-DTLA's stages: every N of policies.n_unlabelled (Table 5 compares it with the
     # baselines there) and beyond (the paper's Figure 2 goes to all 10,000 trajectories).
     n_unlabelled: Annotated[list[Annotated[int, Field(ge=2)]], Field(min_length=1)] = [50, 100, 500, 1000, 10000]
@@ -481,6 +482,18 @@ def resolve_device(device: str) -> str:
     if device == "cuda" and not torch.cuda.is_available():
         raise ParamsError("device = 'cuda' but no CUDA device is available; allowed: auto, cpu")
     return device
+
+
+def resolve_bf16_autocast(setting: str | bool, device: str) -> bool:
+    """``auto``: bf16 autocast where ``device`` computes bf16 natively (CUDA with bf16; a CPU with
+    AVX512-BF16 or AMX, as oneDNN reports it); emulated bf16 is many times slower than fp32."""
+    import torch
+
+    if setting != "auto":
+        return bool(setting)
+    if device == "cuda":
+        return torch.cuda.is_bf16_supported()
+    return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
 
 
 class Paths:

@@ -545,8 +545,8 @@ def prompt_dtla_diagnosis(label: str, ours: dict[str, float | None], prior: dict
     with_prior = [f" (with the prior: {prior[m]:.3f})" if prior.get(m) is not None else "" for m in TEACHER_FORCED]
     lost, by_decoder, by_latents = 1 - action, 1 - decoder, decoder - action
     if by_latents <= 0:
-        cause = ("its predicted codes decode at least as well as the LAM's own, so what is lost is the decoder's: "
-                 "the latents are not the cause")
+        cause = ("its predicted codes decode at least as well as the LAM's own: what is lost is the decoder's, "
+                 "and the latents are not the cause")
     else:
         cause = (f"of the {lost:.3f} of actions lost, {by_decoder:.3f} the decoder loses even given the LAM's own "
                  f"code and {by_latents:.3f} the transformer's codes add: mostly "

@@ -19,7 +19,7 @@ import torch
 from torch import nn
 from torch.profiler import record_function
 
-from dtla.config import AugmentationConfig, PromptDTLAConfig
+from dtla.config import AugmentationConfig, PromptDTLAConfig, resolve_bf16_autocast
 from dtla.models.observation import SparseObservations, reference_room, varying_entries
 from dtla.models.transformer import PromptTransformer
 from dtla.training.augmentation import (
@@ -324,9 +324,10 @@ def train_prompt_dtla(
     model.to(device)
     optimiser = adamw(model, config.learning_rate, config.weight_decay)
     assembler = BatchAssembler(data, config.stitched_trajectories, config.stitch_across_tasks)
+    bf16 = resolve_bf16_autocast(config.bf16_autocast, torch.device(device).type)
 
     def batch_loss() -> torch.Tensor:
-        return training_loss(model, assembler.batch(config.batch_size, config.augmentation, rng), config.bf16_autocast)
+        return training_loss(model, assembler.batch(config.batch_size, config.augmentation, rng), bf16)
 
     return train_with_checkpoints(model, optimiser, batch_loss, checkpoint_steps, on_checkpoint)
 
