@@ -15,7 +15,7 @@ import re
 import yaml
 
 from conftest import REPO_ROOT
-from dtla.report.paper import PAPER_TABLE5
+from dtla.report.paper import PAPER_TABLE1, PAPER_TABLE5
 from dtla.report.results import (
     HEADLINE_METHODS, HEADLINE_N_UNLABELLED, PROMPT_CONTROLS, aggregate, mean_or_none, read_csv, table5_values,
 )
@@ -116,7 +116,11 @@ def test_the_wall_clock_lines_are_the_benchmark():
     text = block("reports/metrics/benchmark.json")
     assert f"**{BENCHMARK['dvc_repro_wall_s'] / 60:.1f} minutes**" in text
     assert f"mean busy cores {BENCHMARK['mean_busy_cores']:.2f}" in text
-    assert f"**{BENCHMARK['lam_sweep_wall_s'] / 60:.1f} minutes**" in text
+    if BENCHMARK["lam_sweep_wall_s"] is None:  # a run with --no-sweep says so
+        assert "The sweep point `dvc exp run -S lam.num_codes=30` was not timed in this run" in text
+    else:
+        assert f"**{BENCHMARK['lam_sweep_wall_s'] / 60:.1f} minutes**" in text
+    assert f"({len(BENCHMARK['repro']['stages'])} stages" in text
     assert f"{BENCHMARK['prompt_dtla_update_core_ms']:.1f} core-ms" in text
 
 
@@ -155,8 +159,11 @@ def test_the_table1_line_is_results_csv():
               if table == 1}
     ns = sorted({n for _, _, n in values})
     assert {env for _, env, _ in values} == set(ENVS)
-    (decoded,) = {f"{sum(v) / len(v):.3f}" for (method, _, _), v in values.items() if method == "lam_decoder"}
-    assert f"decodes {decoded} of held-out true actions at every n in {{{', '.join(map(str, ns))}}} and on both envs" in text
+    decoded = {env: {f"{sum(v) / len(v):.3f}" for (method, e, _), v in values.items() if method == "lam_decoder" and e == env}
+               for env in ENVS}
+    (random,), (new,) = decoded["GoToDoorRandom"], decoded["GoToDoorNew"]  # one value at every n
+    assert (f"decodes {random} (GoToDoorRandom) and {new} (GoToDoorNew) of held-out true actions at every n in "
+            f"{{{', '.join(map(str, ns))}}}") in text
     # "exactly as accurate on every seed": the IDM's accuracy is the decoder's, seed by seed.
     assert all(values[("vpt_idm", env, n)] == values[("lam_decoder", env, n)] for _, env, n in values)
     assert "exactly as accurate on every seed" in text
@@ -166,11 +173,59 @@ def test_the_table1_line_is_results_csv():
 
 
 def test_the_idm_label_accuracy_quoted_is_the_policies_metrics():
-    accuracies = [seed["idm_label_accuracy"] for path in sorted((METRICS / "policies").glob("vpt_bc_l*_n*.json"))
+    def label_accuracies(pattern: str) -> list[float]:
+        values = [seed["idm_label_accuracy"] for path in sorted((METRICS / "policies").glob(pattern))
                   for seed in json.loads(path.read_text())["seeds"].values()]
-    assert accuracies
+        assert values, pattern
+        return values
+
     text = words("reports/metrics/policies (idm_label_accuracy)")
+    accuracies = label_accuracies("vpt_bc_l*_n*.json")
     assert f"labels the subsets {100 * min(accuracies):.1f}-{100 * max(accuracies):.0f}% right" in text
+    plain = label_accuracies("vpt_bc_no_prior_l*_n*.json")
+    assert f"the plain IDM's labels are {100 * min(plain):.0f}-{100 * max(plain):.0f}% right" in text
+
+
+def table1_span(method: str, variant: str, env: str = "GoToDoorRandom") -> str:
+    """``lo-hi`` of Table 1's means over n (one value if they agree to 3 decimals)."""
+    means = [f"{sum(v) / len(v):.3f}" for (table, m, e, _, _, _), v in aggregate(RESULTS, variant).items()
+             if (table, m, e) == (1, method, env)]
+    assert means, (method, variant)
+    low, high = min(means), max(means)
+    return low if low == high else f"{low}-{high}"
+
+
+def test_the_no_prior_table1_line_is_results_csv():
+    text = words("reports/results.csv (table 1, no prior)")
+    assert f"plain VPT IDM decodes {table1_span('vpt_idm', 'no_prior')} of GoToDoorRandom's held-out actions" in text
+    assert (f"vanilla LAM + decoder {table1_span('lam_decoder', 'no_prior_k60')} at K = 60 and "
+            f"{table1_span('lam_decoder', 'no_prior_k6')} at K = 6") in text
+    for k in (60, 6):
+        codes = [json.loads(path.read_text())["final"]["codes_in_use"]
+                 for path in sorted((METRICS / "lam_no_prior" / f"k{k}").glob("seed_*.json"))]
+        assert len(codes) == 3 and f"{min(codes)}-{max(codes)} of {k}" in text, (k, codes)
+    paper = [by_method["vpt_idm"][0] for by_method in PAPER_TABLE1.values()]
+    assert f"(the paper's VPT: {min(paper):.2f}-{max(paper):.2f})" in text
+
+
+def test_the_no_prior_prompt_dtla_line_is_results_csv():
+    text = words("reports/results.csv (table 5, no prior)")
+    n_labelled = yaml.safe_load((REPO_ROOT / "params.yaml").read_text())["policies"]["table5_n_labelled"]
+    vanilla = table5_values(RESULTS, n_labelled, "no_prior_k60")
+
+    def mean(method: str, metric: str) -> str:
+        return two(round(mean_or_none(vanilla[(method, "GoToDoorNew", HEADLINE_N_UNLABELLED, metric)]), 4))
+
+    assert (f"scores {mean('prompt_dtla', 'final_return')} on GoToDoorNew at N = 1,000 with our recipe and "
+            f"{mean('prompt_dtla_paper', 'final_return')} with the paper's") in text
+    assert (f"against {two(table5_mean('prompt_dtla', 'GoToDoorNew', 'final_return'))} and "
+            f"{two(table5_mean('prompt_dtla_paper', 'GoToDoorNew', 'final_return'))} on the LAM with the prior") in text
+    assert f"predicts the vanilla LAM's code on {mean('prompt_dtla', 'teacher_forced_code_accuracy')}" in text
+    assert f"true action on only {mean('prompt_dtla', 'teacher_forced_action_accuracy')}" in text
+    decoder = [row["value"] for row in RESULTS if (row["table"], row["method"], row["variant"], row["env"],
+                                                   row["n_labelled"]) == (1, "lam_decoder", "no_prior_k60",
+                                                                          "GoToDoorNew", n_labelled)]
+    assert f"as it does the LAM's own codes ({two(sum(decoder) / len(decoder))}, Table 1 at L = {n_labelled})" in text
 
 
 def claim_verdicts(topic: str) -> list[str]:
@@ -193,13 +248,23 @@ def test_every_claim_line_of_tables_md_has_an_interval_and_a_verdict():
 def test_the_verdicts_quoted_are_those_of_tables_md():
     assert set(claim_verdicts("Insight #1, a LAM + decoder")) == {"contradicted"}
     assert "Insight #1 is contradicted under a fair baseline" in words("reports/results.csv (table 1)")
-    assert set(claim_verdicts("Tables 3-4")) == {"not resolved with 3 seeds"}
-    assert "Insight #1 downstream is not resolved with 3 seeds" in words("reports/metrics/policies (idm_label_accuracy)")
+    downstream = {line.split("): ")[0]: verdict for line, verdict in zip(
+        [line for line in TABLES.splitlines() if line.startswith("- Claim (Tables 3-4")], claim_verdicts("(Tables 3-4"))}
+    contradicted = {claim for claim, verdict in downstream.items() if verdict == "contradicted"}
+    assert contradicted and all("N = 1000, GoToDoorRandom, best checkpoint" in claim or "N = 50→1000" in claim
+                                for claim in contradicted), contradicted
+    assert set(downstream.values()) == {"contradicted", "not resolved with 3 seeds"}
+    assert ("Insight #1 downstream is contradicted at N = 1,000 on the best checkpoint and not resolved with 3 "
+            "seeds elsewhere") in words("reports/metrics/policies (idm_label_accuracy)")
+    no_prior = words("reports/results.csv (table 1, no prior)")
+    assert set(claim_verdicts("without the prior on either side")) == {"contradicted", "not resolved with 3 seeds"}
+    assert "the fair pairing without the prior goes the other way" in no_prior
+    paired = claim_verdicts("as the paper likely paired them")
+    assert paired == (["reproduces"] * 3 + ["not resolved with 3 seeds"] * 2) * 2
+    assert "reproduces at n = 10-20, not resolved at n = 50-75" in no_prior
     text = words("reports/tables.md (claims)")
-    assert claim_verdicts("by over 40%; N = 1000, final checkpoint") == ["reproduces"]
-    assert "Insight #2 reproduces on the final checkpoint" in text and "over 1.4x the best baseline" in text
-    assert claim_verdicts("by over 40%; N = 1000, best checkpoint") == ["not resolved with 3 seeds"]
-    assert "the ratio's interval reaches below 1.4x: not resolved with 3 seeds" in text
+    assert claim_verdicts("by over 40%; N = 1000") == ["not resolved with 3 seeds"] * 2
+    assert "Insight #2's ratio is not resolved with 3 seeds in this run" in text
     assert claim_verdicts("Prompt-DTLA scales with N; GoToDoorNew, N = 50→1000") == ["reproduces"] * 2
     assert "the gain from N = 50 to 1,000 reproduces on both checkpoints" in text
 
