@@ -28,8 +28,8 @@ LAM_TINY = {
     "decoder": {"hidden_sizes": [16]},
     "policies": {"n_unlabelled": [8, 16], "n_labelled": [2, 4]},
     "prompt_dtla": {"n_unlabelled": [8, 16]},
-    # The default pipeline only: the no-prior stages run in the shared tiny pipeline (tests/test_no_prior.py).
-    "no_prior": {"lam_num_codes": [], "policy_num_codes": []},
+    # One vanilla LAM and no policy on it (those run in the shared tiny pipeline: tests/test_no_prior.py).
+    "no_prior": {"lam_num_codes": [6], "policy_num_codes": []},
 }
 
 
@@ -60,7 +60,7 @@ def set_param(repo: Path, section: str, key: str, value) -> None:
 
 def test_repro_through_report_writes_table1(built):
     with open(built / "reports" / "results.csv") as handle:
-        rows = [row for row in csv.DictReader(handle) if row["table"] == "1"]
+        rows = [row for row in csv.DictReader(handle) if row["table"] == "1" and row["variant"] == ""]
     # 2 methods x 2 envs x 2 labelled sizes x 1 seed.
     assert len(rows) == 8
     assert {r["method"] for r in rows} == {"lam_decoder", "vpt_idm"}
@@ -78,7 +78,7 @@ def test_repro_through_report_writes_table1(built):
 
 def test_repro_through_report_fills_tables_3_to_5(built):
     with open(built / "reports" / "results.csv") as handle:
-        rows = [row for row in csv.DictReader(handle) if row["table"] != "1"]
+        rows = [row for row in csv.DictReader(handle) if row["table"] != "1" and row["variant"] == ""]
     cells = {(r["table"], r["method"], r["n_labelled"], r["n_unlabelled"]) for r in rows}
     # N in {8, 16}; L in {2, 4}; Table 5's L (and Prompt-DTLA's decoder) is 4.
     assert cells == ({("3", "vpt_bc", l, n) for l in ("2", "4") for n in ("8", "16")}
@@ -111,7 +111,7 @@ def test_the_la_policy_keeps_each_checkpoint_as_it_was(built):
 def test_subsets_are_the_same_for_every_method(built):
     subsets = {path.stem: json.loads(path.read_text())["seeds"]["0"]["subset"]
                for path in (built / "reports/metrics/policies").glob("*_n16.json")}
-    assert len(subsets) == 7 and len({json.dumps(s, sort_keys=True) for s in subsets.values()}) == 1
+    assert len(subsets) == 9 and len({json.dumps(s, sort_keys=True) for s in subsets.values()}) == 1
 
 
 def test_lam_param_change_reruns_the_lam_and_downstream_only(built):
@@ -135,7 +135,8 @@ def test_decoder_param_change_reruns_no_lam(built):
     set_param(built, "decoder", "learning_rate", 1.0e-3)
     try:
         # The LA policy trains on the LAM's latents; only its evaluation reads a decoder.
-        assert would_run(built) == {"decoder@2", "decoder@4", "la_policy_eval@2-8", "la_policy_eval@2-16",
+        assert would_run(built) == {"decoder@2", "decoder@4", "decoder_no_prior@6-2", "decoder_no_prior@6-4",
+                                    "la_policy_eval@2-8", "la_policy_eval@2-16",
                                     "la_policy_eval@4-8", "la_policy_eval@4-16", "prompt_dtla@8", "prompt_dtla@16",
                                     "prompt_dtla_paper@16", "report"}
     finally:
@@ -156,7 +157,7 @@ def test_a_new_table1_grid_point_reruns_only_the_report(built, tmp_path):
     repo = copy_repo(built, tmp_path / "repo")
     run(["dvc", "repro"], repo)  # the stages outside report's DAG too (the figures, the Minari export)
     set_param(repo, "labelled", "n_trajectories", [2, 4, 6])
-    run(["dvc", "repro", "-s", "decoder@6", "idm@6"], repo)
+    run(["dvc", "repro", "-s", "decoder@6", "idm@6", "decoder_no_prior@6-6", "idm_no_prior@6"], repo)
     status = json.loads(run(["dvc", "status", "--json"], repo).stdout)
     assert set(status) - {GATE} == {"report"}, status
 

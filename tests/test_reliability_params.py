@@ -81,6 +81,8 @@ BAD_PARAMS: list[tuple[str, dict[str, Any], list[str]]] = [
      ["no_prior.policy_num_codes = [60]", "K = [60]", "no_prior.lam_num_codes = [6]",
       "allowed: values of no_prior.lam_num_codes"]),
     ("no-prior-codes-zero", {"no_prior": {"lam_num_codes": [0]}}, ["no_prior.lam_num_codes", "0"]),
+    ("no-prior-without-a-lam", {"no_prior": {"lam_num_codes": [], "policy_num_codes": []}},
+     ["no_prior.lam_num_codes", "at least 1"]),
     ("no-prior-n-above-dataset", {"no_prior": {"prompt_dtla_n_unlabelled": [100]}},
      ["no_prior.prompt_dtla_n_unlabelled = [100]", "dataset.n_trajectories = 48", "each value in 2..48"]),
 ]

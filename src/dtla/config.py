@@ -292,7 +292,8 @@ class NoPriorConfig(Section):
     here; its VPT IDM is ``idm`` with ``invariant_idm: false`` (the same network)."""
 
     # K of the vanilla LAMs: 60 (LAPO's and the paper's), 6 = |A| (Genie's choice, paper section 2).
-    lam_num_codes: list[Annotated[int, Field(ge=1, le=4096)]] = [60, 6]
+    # At least one: the report reads their folder (reports/metrics/lam_no_prior).
+    lam_num_codes: Annotated[list[Annotated[int, Field(ge=1, le=4096)]], Field(min_length=1)] = [60, 6]
     # The vanilla LAMs under the LA policy and Prompt-DTLA (each one of lam_num_codes).
     policy_num_codes: list[Annotated[int, Field(ge=1, le=4096)]] = [60]
     # N of the no-prior Prompt-DTLA rows, both recipes (Table 5's 2 x 2 at N = 1,000).
