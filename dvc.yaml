@@ -32,6 +32,7 @@ stages:
       - src/dtla/models/expert.py
       - src/dtla/training/ppo.py
       - src/dtla/training/rollout.py
+      - src/dtla/training/optimisers.py
       - src/dtla/stages/expert.py
     params:
       - device
@@ -96,6 +97,7 @@ stages:
       - src/dtla/training/lam.py
       - src/dtla/training/checkpoints.py
       - src/dtla/training/parallel.py
+      - src/dtla/training/optimisers.py
       - src/dtla/stages/outputs.py
       - src/dtla/stages/lam.py
     params:
@@ -131,6 +133,7 @@ stages:
       - src/dtla/training/checkpoints.py
       - src/dtla/training/lam.py
       - src/dtla/training/parallel.py
+      - src/dtla/training/optimisers.py
       - src/dtla/stages/outputs.py
       - src/dtla/stages/action_stage.py
       - src/dtla/stages/decoder.py
@@ -163,6 +166,7 @@ stages:
       - src/dtla/training/action_models.py
       - src/dtla/training/checkpoints.py
       - src/dtla/training/parallel.py
+      - src/dtla/training/optimisers.py
       - src/dtla/stages/outputs.py
       - src/dtla/stages/action_stage.py
       - src/dtla/stages/idm.py
@@ -194,6 +198,7 @@ stages:
       - src/dtla/training/ppo.py
       - src/dtla/training/rollout.py
       - src/dtla/training/evaluation.py
+      - src/dtla/training/optimisers.py
       - src/dtla/stages/outputs.py
       - src/dtla/stages/control_prompts.py
     params:
@@ -222,6 +227,7 @@ stages:
       - src/dtla/training/parallel.py
       - src/dtla/training/policies.py
       - src/dtla/training/rollout.py
+      - src/dtla/training/optimisers.py
       - src/dtla/stages/outputs.py
       - src/dtla/stages/decoder.py
       - src/dtla/stages/policy_stage.py
@@ -263,6 +269,7 @@ stages:
       - src/dtla/training/parallel.py
       - src/dtla/training/policies.py
       - src/dtla/training/rollout.py
+      - src/dtla/training/optimisers.py
       - src/dtla/stages/outputs.py
       - src/dtla/stages/decoder.py
       - src/dtla/stages/policy_stage.py
@@ -303,6 +310,7 @@ stages:
       - src/dtla/training/lam.py
       - src/dtla/training/parallel.py
       - src/dtla/training/policies.py
+      - src/dtla/training/optimisers.py
       - src/dtla/stages/outputs.py
       - src/dtla/stages/decoder.py
       - src/dtla/stages/policy_stage.py
@@ -336,6 +344,7 @@ stages:
       - src/dtla/training/parallel.py
       - src/dtla/training/policies.py
       - src/dtla/training/rollout.py
+      - src/dtla/training/optimisers.py
       - src/dtla/stages/outputs.py
       - src/dtla/stages/policy_stage.py
       - src/dtla/stages/la_policy_eval.py
@@ -378,6 +387,7 @@ stages:
       - src/dtla/training/policies.py
       - src/dtla/training/prompt_dtla.py
       - src/dtla/training/rollout.py
+      - src/dtla/training/optimisers.py
       - src/dtla/stages/outputs.py
       - src/dtla/stages/decoder.py
       - src/dtla/stages/policy_stage.py
@@ -433,6 +443,7 @@ stages:
       - src/dtla/training/lam.py
       - src/dtla/training/checkpoints.py
       - src/dtla/training/parallel.py
+      - src/dtla/training/optimisers.py
       - src/dtla/stages/outputs.py
       - src/dtla/stages/lam.py
     params:
@@ -481,6 +492,7 @@ stages:
       - src/dtla/training/checkpoints.py
       - src/dtla/training/lam.py
       - src/dtla/training/parallel.py
+      - src/dtla/training/optimisers.py
       - src/dtla/stages/outputs.py
       - src/dtla/stages/action_stage.py
       - src/dtla/stages/decoder.py
@@ -534,6 +546,7 @@ stages:
       - src/dtla/training/parallel.py
       - src/dtla/training/policies.py
       - src/dtla/training/rollout.py
+      - src/dtla/training/optimisers.py
       - src/dtla/stages/outputs.py
       - src/dtla/stages/decoder.py
       - src/dtla/stages/policy_stage.py
@@ -563,6 +576,7 @@ stages:
       - src/dtla/training/lam.py
       - src/dtla/training/parallel.py
       - src/dtla/training/policies.py
+      - src/dtla/training/optimisers.py
       - src/dtla/stages/outputs.py
       - src/dtla/stages/decoder.py
       - src/dtla/stages/policy_stage.py
@@ -590,6 +604,7 @@ stages:
       - src/dtla/training/parallel.py
       - src/dtla/training/policies.py
       - src/dtla/training/rollout.py
+      - src/dtla/training/optimisers.py
       - src/dtla/stages/outputs.py
       - src/dtla/stages/policy_stage.py
       - src/dtla/stages/la_policy_eval.py
@@ -623,6 +638,7 @@ stages:
       - src/dtla/training/policies.py
       - src/dtla/training/prompt_dtla.py
       - src/dtla/training/rollout.py
+      - src/dtla/training/optimisers.py
       - src/dtla/stages/outputs.py
       - src/dtla/stages/decoder.py
       - src/dtla/stages/policy_stage.py

@@ -160,8 +160,10 @@ def measure_sweep(cwd: Path, env: dict[str, str], log_path: Path, where: str = "
     wall-clock and the stages it ran (the run is committed first: ``dvc exp run`` needs a commit),
     then the README's comparison commands on it (``"example"``, for ``reports/sweep_example.md``)."""
     subprocess.run(["git", "add", "-A"], cwd=cwd, check=True, capture_output=True)
-    subprocess.run(["git", "-c", "user.name=benchmark", "-c", "user.email=benchmark@localhost", "commit", "-qm",
-                    "benchmark: the full run"], cwd=cwd, check=True, capture_output=True)
+    staged = subprocess.run(["git", "diff", "--cached", "--quiet"], cwd=cwd).returncode != 0
+    if staged:  # a kept clone timed before (--sweep-in) holds this commit already
+        subprocess.run(["git", "-c", "user.name=benchmark", "-c", "user.email=benchmark@localhost", "commit", "-qm",
+                        "benchmark: the full run"], cwd=cwd, check=True, capture_output=True)
     started = time.perf_counter()
     result = subprocess.run(["dvc", "exp", "run", "-S", SWEEP_PARAM], cwd=cwd, env=env, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
@@ -359,7 +361,10 @@ def update_breakdown(inputs: Path) -> dict[str, float]:
     from dtla.config import load_params
     from dtla.models.transformer import PromptTransformer, TransformerConfig
     from dtla.training import prompt_dtla as pd
-    from dtla.training.policies import adamw
+    try:
+        from dtla.training.optimisers import adamw
+    except ImportError:  # the code before dtla.training.optimisers
+        from dtla.training.policies import adamw
 
     torch.set_num_threads(1)
     torch.manual_seed(0)

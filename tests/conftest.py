@@ -112,4 +112,21 @@ def in_tmp_dir(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     return tmp_path
 
 
+# The order in which pytest-xdist hands out the modules (`--dist loadfile --no-loadscope-reorder`,
+# pyproject.toml; each worker holds two at a time): the modules that build tiny pipelines first,
+# the shared one (tests/reliability_pipeline.py) beside those that build their own, so that no
+# worker waits for the shared build with nothing to do; then its readers; the quick modules,
+# in collection order, fill the gaps at the end.
+MODULES_FIRST = (
+    "test_reliability_determinism", "test_pipeline", "test_params_paper", "test_sweep", "test_params_tracking",
+    "test_reliability_params", "test_api", "test_benchmark", "test_dataset", "test_minari",
+    "test_reliability_interrupt", "test_reliability_remote", "test_exp_show", "test_no_prior", "test_ppo",
+)
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    rank = {name: i for i, name in enumerate(MODULES_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.stem, len(rank)))  # stable: each module's own order kept
+
+
 os.environ.setdefault("DVC_NO_ANALYTICS", "1")

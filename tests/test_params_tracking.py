@@ -17,7 +17,6 @@ import json
 import re
 import shlex
 import shutil
-import sys
 import tempfile
 from pathlib import Path
 
@@ -25,11 +24,12 @@ import pytest
 import yaml
 
 from conftest import REPO_ROOT, downstream, run
+from stage_runner import run_module
 from reliability_pipeline import PIPELINE_PARAMS, built_pipeline, copy_repo, one_stage_per_group, pipeline_stages
 
 pytestmark = pytest.mark.slow
 
-TRACER = Path(__file__).with_name("params_tracer.py")
+TRACER = "params_tracer"  # tests/params_tracer.py
 GATE = "validate_params"
 
 
@@ -74,7 +74,8 @@ def test_stage_tracks_exactly_the_params_it_reads(traced_repo, spec, tmp_path):
     words = shlex.split(spec.cmd)
     assert words[:2] == ["python", "-m"], spec.cmd
     trace = tmp_path / "read.json"
-    run([sys.executable, str(TRACER), str(trace), *words[2:]], traced_repo)
+    traced = run_module([TRACER, str(trace), *words[2:]], traced_repo)  # forked: tests/stage_runner.py
+    assert traced.returncode == 0, traced.stderr
     read = set(json.loads(trace.read_text()))
     tracked = tracked_params()[spec.name]
     exempt = matrix_paths(spec.group)

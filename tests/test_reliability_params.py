@@ -8,7 +8,6 @@ already exists, which must come out of the failed run byte for byte untouched.
 from __future__ import annotations
 
 import shlex
-import subprocess
 import time
 from pathlib import Path
 from typing import Any
@@ -26,6 +25,7 @@ from dtla.config import Params, ParamsError, Paths, load_params, parse_params
 from dtla.data.trajectories import FORMAT_VERSION, DataError, TrajectoryStore
 from dtla.envs import ENV_NAMES, all_tasks
 from dtla.training.checkpoints import CHECKPOINT_FORMAT_VERSION, load_checkpoint
+from stage_runner import run_module
 from reliability_pipeline import (
     PIPELINE_PARAMS, StageSpec, built_pipeline, copy_repo, file_hashes, one_stage_per_group, pipeline_stages, stage,
 )
@@ -282,8 +282,12 @@ def outputs(repo: Path) -> dict[str, str]:
 
 
 def run_stage_cmd(repo: Path, spec: StageSpec):
+    """The stage's ``python -m`` command, forked from a process that has its libraries imported
+    (tests/stage_runner.py): the seconds counted are the stage's own."""
+    words = shlex.split(spec.cmd)
+    assert words[:2] == ["python", "-m"], spec.cmd
     started = time.perf_counter()
-    result = subprocess.run(shlex.split(spec.cmd), cwd=repo, capture_output=True, text=True, timeout=STAGE_TIMEOUT_S)
+    result = run_module(words[2:], repo, STAGE_TIMEOUT_S)
     return result, time.perf_counter() - started
 
 

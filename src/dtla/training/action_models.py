@@ -23,6 +23,7 @@ from torch import nn
 
 from dtla.config import LabelledConfig
 from dtla.data.trajectories import TrajectoryStore
+from dtla.training.optimisers import adam, step as optimiser_step
 
 
 @dataclass(frozen=True)
@@ -85,7 +86,7 @@ def fit_classifier(
     """Train ``model`` (inputs -> action logits) by the shared rule of this module."""
     torch.manual_seed(seed)
     generator = torch.Generator().manual_seed(seed)
-    optimiser = torch.optim.Adam(model.parameters(), lr=learning_rate)
+    optimiser = adam(model.parameters(), learning_rate)
     loss_fn = nn.CrossEntropyLoss()
     best_score, best_accuracy, best_step = (-1.0, 0.0), -1.0, 0
     best_state = copy.deepcopy(model.state_dict())
@@ -97,7 +98,7 @@ def fit_classifier(
         loss = loss_fn(model(*(x[rows] for x in train_inputs)), train_actions[rows])
         optimiser.zero_grad(set_to_none=True)
         loss.backward()
-        optimiser.step()
+        optimiser_step(optimiser)
         if step % config.eval_every == 0 or step == config.max_steps:
             val, val_loss = _evaluate(model, validation_inputs, validation_actions)
             curve.append({"step": step, "train_loss": float(loss.detach()), "validation_accuracy": val,

@@ -19,6 +19,7 @@ import torch
 from dtla.config import LAMConfig
 from dtla.data.trajectories import ObservationTrajectories
 from dtla.models.lam import LatentActionModel, reconstruction_loss
+from dtla.training.optimisers import adam, step as optimiser_step
 
 
 @dataclass
@@ -67,7 +68,7 @@ def train_lam(
     generator = torch.Generator().manual_seed(seed)
     transitions = TransitionTensors.from_observations(data)
     model = LatentActionModel(config).to(device)
-    optimiser = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
+    optimiser = adam(model.parameters(), config.learning_rate)
     history = LAMHistory()
     sums: dict[str, float] = {}
     used = torch.zeros(config.num_codes, dtype=torch.bool)
@@ -87,7 +88,7 @@ def train_lam(
         optimiser.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), config.max_grad_norm)
-        optimiser.step()
+        optimiser_step(optimiser)
 
         used[out.quantised.indices.cpu()] = True
         for name, value in (

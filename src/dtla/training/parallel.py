@@ -45,9 +45,6 @@ def map_jobs(function: Callable[[Any], Any], jobs: Sequence[Any], workers: int) 
     """``[function(job) for job in jobs]``, in ``workers`` processes; results in job order."""
     global _CURRENT
     _CURRENT = (function, jobs, threads_per_job(len(jobs), workers))
-    # The first optimiser of a process imports torch's compiler stack (~2.5 s): do it once here
-    # so that forked workers inherit it instead of each paying for it.
-    torch.optim.AdamW([torch.zeros(1, requires_grad=True)])
     try:
         if workers <= 1 or len(jobs) <= 1 or "fork" not in multiprocessing.get_all_start_methods():
             return [_run(i) for i in range(len(jobs))]

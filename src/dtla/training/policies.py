@@ -21,14 +21,9 @@ from dtla.envs import N_ACTIONS
 from dtla.models.observation import SparseObservations
 from dtla.models.policy import ObservationMLP
 from dtla.training.augmentation import augment
+from dtla.training.optimisers import adamw, step as optimiser_step
 
 M = TypeVar("M", bound=nn.Module)
-
-
-def adamw(model: nn.Module, learning_rate: float, weight_decay: float) -> torch.optim.AdamW:
-    """AdamW, fused (one kernel for all parameters: on these small models the per-tensor
-    loop of the default implementation costs more than the gradient)."""
-    return torch.optim.AdamW(model.parameters(), lr=learning_rate, weight_decay=weight_decay, fused=True)
 
 
 def train_policy_mlp(
@@ -75,7 +70,7 @@ def train_with_checkpoints(
         loss = batch_loss()
         optimiser.zero_grad(set_to_none=True)
         loss.backward()
-        optimiser.step()
+        optimiser_step(optimiser)
         if step == pending[0]:
             pending.pop(0)
             model.eval()

@@ -20,6 +20,7 @@ from gymnasium.vector import AutoresetMode, SyncVectorEnv
 from dtla.config import ExpertConfig
 from dtla.envs import ENV_IDS
 from dtla.models.expert import ExpertActorCritic, ExpertNetConfig
+from dtla.training.optimisers import adam, step as optimiser_step
 from dtla.training.rollout import GoalConditionedPolicy
 
 
@@ -49,7 +50,7 @@ def train_ppo(
     np.random.seed(config.seed)
     envs = make_vector_env("GoToDoorRandom", config.num_envs, max_steps)
     agent = ExpertActorCritic(ExpertNetConfig(hidden_sizes=tuple(config.hidden_sizes))).to(device)
-    optimiser = torch.optim.Adam(agent.parameters(), lr=config.learning_rate, eps=1e-5)
+    optimiser = adam(agent.parameters(), config.learning_rate, eps=1e-5)
 
     n_envs, horizon = config.num_envs, config.rollout_steps
     batch_size = n_envs * horizon
@@ -153,7 +154,7 @@ def _update(agent, optimiser, config: ExpertConfig, minibatch_size, batch_size,
             optimiser.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(agent.parameters(), config.max_grad_norm)
-            optimiser.step()
+            optimiser_step(optimiser)
             with torch.no_grad():
                 approx_kl = ((ratio - 1) - log_ratio).mean()
             stats = {

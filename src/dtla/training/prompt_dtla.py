@@ -25,7 +25,8 @@ from dtla.models.transformer import PromptTransformer
 from dtla.training.augmentation import (
     coloured_cells, colour_tables, door_colours, permute_colours, recolour_room, rotate, target_door,
 )
-from dtla.training.policies import adamw, train_with_checkpoints
+from dtla.training.optimisers import adamw
+from dtla.training.policies import train_with_checkpoints
 
 _PAD_OBSERVATION = reference_room()
 # Tokens per packed training row: about two stitched sequences of ~16 tokens (K = 2 expert

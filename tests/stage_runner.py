@@ -1,0 +1,71 @@
+"""Run a ``python -m MODULE ARGS`` command in a process forked from one that has imported its libraries.
+
+A stage process spends 2-3 s importing torch, gymnasium, DVCLive and matplotlib before it reads
+its first param; the tests that run single stages (a bad param, a damaged input file, the params
+tracer: ~110 runs) fork them from a server that imported those once (multiprocessing's
+forkserver, one per test worker). Each run is still a process of its own, started the way
+``python -m`` starts it (``runpy`` with ``__main__``), in the given working directory. The server
+imports no module that reads ``params.yaml`` (``dtla.stages.*``, ``dtla.api``), so the params
+tracer still sees the stage import ``dtla.config.load_params`` after it wrapped it.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import runpy
+import subprocess
+import sys
+import tempfile
+import traceback
+from pathlib import Path
+
+PRELOAD = ["torch", "gymnasium", "minigrid", "dvclive", "matplotlib.pyplot", "pandas", "dtla.training.prompt_dtla",
+           "dtla.training.ppo", "dtla.training.lam", "dtla.training.action_models", "dtla.training.evaluation"]
+
+_CONTEXT = multiprocessing.get_context("forkserver")
+_CONTEXT.set_forkserver_preload(PRELOAD)
+
+
+def run_module(argv: list[str], cwd: Path, timeout: float | None = None) -> subprocess.CompletedProcess:
+    """``python -m argv[0] *argv[1:]`` in ``cwd``: its exit code, stdout and stderr."""
+    with tempfile.TemporaryDirectory() as scratch:
+        out, err = Path(scratch) / "stdout", Path(scratch) / "stderr"
+        child = _CONTEXT.Process(target=_main, args=(list(argv), str(cwd), str(out), str(err)))
+        child.start()
+        child.join(timeout)
+        if child.exitcode is None:
+            child.kill()
+            child.join()
+            raise subprocess.TimeoutExpired(argv, timeout or 0.0, _text(out), _text(err))
+        return subprocess.CompletedProcess(argv, child.exitcode, _text(out), _text(err))
+
+
+def _text(path: Path) -> str:
+    return path.read_text() if path.is_file() else ""  # the child may die before it opens them
+
+
+def _main(argv: list[str], cwd: str, out: str, err: str) -> None:
+    """The child: stdout and stderr into the files, ``argv[0]`` run as ``__main__``, its exit code."""
+    os.chdir(cwd)
+    for fd, path in ((1, out), (2, err)):
+        handle = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
+        os.dup2(handle, fd)
+        os.close(handle)
+    sys.argv = argv
+    code = 0
+    try:
+        runpy.run_module(argv[0], run_name="__main__", alter_sys=True)
+    except SystemExit as stop:
+        if stop.code is None or isinstance(stop.code, int):
+            code = stop.code or 0
+        else:  # sys.exit("message"), as the interpreter reports it
+            print(stop.code, file=sys.stderr)
+            code = 1
+    except BaseException:
+        traceback.print_exc()
+        code = 1
+    finally:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    os._exit(code)
