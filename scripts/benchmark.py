@@ -557,7 +557,7 @@ def render(summary: dict) -> str:
         "",
         "| measurement | value |",
         "|---|---:|",
-        *[f"| {name} | {_number(value)} |" for name, value in micro.items()],
+        *[f"| {name} | {_number(micro[name])} |" for name in sorted(micro)],
         "",
         "## Stages",
         "",
@@ -596,8 +596,11 @@ def _breakdown_lines(summary: dict) -> list[str]:
     breakdowns = summary.get("update_breakdown_ms") or {}
     if not breakdowns:
         return []
-    labels = list(breakdowns)
-    phases = [p for p in breakdowns[labels[-1]] if p != "total"]
+    # The same table from the run's summary or from benchmark.json (whose keys are sorted): the
+    # code before first, the phases in the order of an update, then the forward's parts.
+    labels = sorted(breakdowns, key=lambda label: not label.startswith("before"))
+    phases = [p for p in (*BREAKDOWN_PHASES, *(f"forward: {part}" for part in FORWARD_PARTS))
+              if any(p in b for b in breakdowns.values())]
     lines = [
         f"## Where a Prompt-DTLA update goes (N = {BREAKDOWN_N:,}, batch 128, one thread, ms)",
         "",
@@ -609,7 +612,7 @@ def _breakdown_lines(summary: dict) -> list[str]:
         "|---|" + "---:|" * len(labels),
     ]
     for phase in [*phases, "total"]:
-        cells = [f"{b[phase]:.2f}" if phase in b else "" for b in breakdowns.values()]
+        cells = [f"{breakdowns[label][phase]:.2f}" if phase in breakdowns[label] else "" for label in labels]
         name = f"**{phase}**" if phase == "total" else phase
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     evaluation = summary.get("evaluation_breakdown_s") or {}
@@ -712,7 +715,8 @@ def main() -> None:
     }
     if sweep:
         write_text(out_dir / SWEEP_EXAMPLE, sweep.pop("example"))
-    write_json(out_dir / "metrics" / "benchmark.json", _rounded(summary))
+    summary = _rounded(summary)  # benchmarks.md shows what benchmark.json holds (sweep_only renders it again)
+    write_json(out_dir / "metrics" / "benchmark.json", summary)
     write_text(out_dir / "benchmarks.md", render(summary))
     print(f"benchmark: dvc repro {repro.wall_s:.1f} s, mean busy cores {summary['mean_busy_cores']:.2f}; "
           f"wrote {out_dir / 'benchmarks.md'} and {out_dir / 'metrics' / 'benchmark.json'}")
