@@ -405,7 +405,23 @@ stages:
       - policies.final_eval_episodes
       - policies.eval_seed
       - policies.num_workers
-      - prompt_dtla
+      # The recipe, key by key: not the grids (prompt_dtla.n_unlabelled names the stage), so that
+      # a new N adds its stage and reruns no other.
+      - prompt_dtla.stitched_trajectories
+      - prompt_dtla.n_layers
+      - prompt_dtla.n_heads
+      - prompt_dtla.embedding_dim
+      - prompt_dtla.feedforward_dim
+      - prompt_dtla.dropout
+      - prompt_dtla.weight_decay
+      - prompt_dtla.batch_size
+      - prompt_dtla.train_steps
+      - prompt_dtla.min_train_steps
+      - prompt_dtla.steps_per_trajectory
+      - prompt_dtla.bf16_autocast
+      - prompt_dtla.learning_rate
+      - prompt_dtla.augmentation
+      - prompt_dtla.stitch_across_tasks
     outs:
       - data/policies/prompt_dtla_n${item.n}
       - reports/metrics/policies/prompt_dtla_n${item.n}.json:
@@ -417,7 +433,34 @@ stages:
       n: ${prompt_dtla.paper_recipe_n_unlabelled}
     cmd: python -m dtla.stages.prompt_dtla --recipe paper --n-unlabelled ${item.n}
     deps: *prompt_dtla_deps
-    params: *prompt_dtla_params
+    params: &prompt_dtla_paper_params
+      - seeds
+      - device
+      - env
+      - dataset.new_tasks
+      - decoder.latent
+      - policies.table5_n_labelled
+      - policies.min_trajectories_per_task
+      - policies.eval_checkpoints
+      - policies.eval_episodes
+      - policies.final_eval_episodes
+      - policies.eval_seed
+      - policies.num_workers
+      # The recipe, key by key: not the grids (prompt_dtla.paper_recipe_n_unlabelled names the
+      # stage), so that a new N adds its stage and reruns no other.
+      - prompt_dtla.stitched_trajectories
+      - prompt_dtla.n_layers
+      - prompt_dtla.n_heads
+      - prompt_dtla.embedding_dim
+      - prompt_dtla.feedforward_dim
+      - prompt_dtla.dropout
+      - prompt_dtla.weight_decay
+      - prompt_dtla.batch_size
+      - prompt_dtla.train_steps
+      - prompt_dtla.min_train_steps
+      - prompt_dtla.steps_per_trajectory
+      - prompt_dtla.bf16_autocast
+      - prompt_dtla.paper_recipe_learning_rate  # the recipe's own; its augmentation and stitching are fixed
     outs:
       - data/policies/prompt_dtla_paper_n${item.n}
       - reports/metrics/policies/prompt_dtla_paper_n${item.n}.json:
@@ -655,7 +698,7 @@ stages:
       n: ${no_prior.prompt_dtla_n_unlabelled}
     cmd: python -m dtla.stages.prompt_dtla --recipe paper --no-prior-codes ${item.k} --n-unlabelled ${item.n}
     deps: *prompt_dtla_no_prior_deps
-    params: *prompt_dtla_params
+    params: *prompt_dtla_paper_params
     outs:
       - data/policies/prompt_dtla_paper_no_prior_k${item.k}_n${item.n}
       - reports/metrics/policies/prompt_dtla_paper_no_prior_k${item.k}_n${item.n}.json:

@@ -113,14 +113,16 @@ def in_tmp_dir(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
 
 
 # The order in which pytest-xdist hands out the modules (`--dist loadfile --no-loadscope-reorder`,
-# pyproject.toml; each worker holds two at a time): the modules that build tiny pipelines first,
-# the shared one (tests/reliability_pipeline.py) beside those that build their own, so that no
-# worker waits for the shared build with nothing to do; then its readers; the quick modules,
-# in collection order, fill the gaps at the end.
+# pyproject.toml; a worker gets the next module when at most two of its tests are left): first
+# the module whose first test builds the shared tiny pipeline (tests/reliability_pipeline.py),
+# beside the modules that make their own repositories, so that no worker waits for the shared
+# build with nothing to do; then the shared pipeline's readers, the longest first; the quick
+# modules, in collection order, fill the gaps at the end.
 MODULES_FIRST = (
-    "test_reliability_determinism", "test_pipeline", "test_params_paper", "test_sweep", "test_params_tracking",
-    "test_reliability_params", "test_api", "test_benchmark", "test_dataset", "test_minari",
-    "test_reliability_interrupt", "test_reliability_remote", "test_exp_show", "test_no_prior", "test_ppo",
+    "test_reliability_determinism", "test_benchmark", "test_dataset", "test_minari", "test_ppo",
+    "test_pipeline", "test_sweep", "test_api", "test_params_paper", "test_params_tracking",
+    "test_reliability_params", "test_reliability_interrupt", "test_reliability_remote", "test_exp_show",
+    "test_no_prior",
 )
 
 

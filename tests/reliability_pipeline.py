@@ -24,15 +24,12 @@ from filelock import FileLock
 
 from conftest import REPO_ROOT, make_dvc_repo, run, tiny_params
 
-# The tiny params with one seed, an expert that trains for several seconds (so that the
-# interruption test can kill it mid-run) and short LAM / labelled-model budgets.
-PIPELINE_PARAMS: dict[str, Any] = tiny_params({
-    "seeds": [0],
-    "expert": {"total_env_steps": 8192},
-    "lam": {"train_steps": 30, "warmup_steps": 5, "log_every": 10, "batch_size": 32},
-    "labelled": {"max_steps": 50, "eval_every": 25, "patience": 2},
-})
-PPO_UPDATES = 8192 // (4 * 64)  # total_env_steps // (num_envs * rollout_steps)
+# The tiny params with one seed. Its expert trains 8 PPO updates of about 0.3 s each: the
+# interruption test kills it after 4 (it watches the training log, not the clock).
+PIPELINE_OVERRIDES: dict[str, Any] = {"seeds": [0]}
+PIPELINE_PARAMS: dict[str, Any] = tiny_params(PIPELINE_OVERRIDES)
+_EXPERT = PIPELINE_PARAMS["expert"]
+PPO_UPDATES = _EXPERT["total_env_steps"] // (_EXPERT["num_envs"] * _EXPERT["rollout_steps"])
 
 
 @dataclass(frozen=True)

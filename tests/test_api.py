@@ -1,9 +1,10 @@
 """``dtla.load_policy`` and ``python -m dtla.play`` on a tiny trained grid.
 
-One tiny `dvc repro` of BC, the LA policy (trained and scored) and Prompt-DTLA (and what they need). Through the
-API each reproduces the returns its stage's evaluation reported on the same episodes, and
-Prompt-DTLA acts as the evaluation's batched rollouts do, step for step; ``python -m
-dtla.play`` runs, writes a GIF, and stops with one line on each kind of bad input.
+In a copy of the shared tiny pipeline, BC (trained longer) and the LA policy and Prompt-DTLA
+(scored on more final episodes) run again. Through the API each reproduces the returns its
+stage's evaluation reported on the same episodes, and Prompt-DTLA acts as the evaluation's
+batched rollouts do, step for step; ``python -m dtla.play`` runs, writes a GIF, and stops with
+one line on each kind of bad input.
 """
 
 from __future__ import annotations
@@ -16,8 +17,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+import yaml
 
-from conftest import make_dvc_repo, run, tiny_params
+from conftest import deep_update, run
 
 pytestmark = pytest.mark.slow
 
@@ -31,28 +33,22 @@ from dtla.stages.prompt_dtla import assign_prompts, label_store, segments  # noq
 from dtla.training.evaluation import evaluation_plan  # noqa: E402
 from dtla.training.prompt_dtla import PromptDTLAPolicy  # noqa: E402
 from dtla.training.rollout import run_episodes, score_episodes  # noqa: E402
+from reliability_pipeline import PIPELINE_PARAMS, built_pipeline, copy_repo  # noqa: E402
 
 torch.set_num_threads(1)  # as the stages: the machine's cores are shared
 N = 16
 # BC trains long enough to solve some of the 32 final episodes (a reproduced return of 0 would
-# prove little); one L; the smallest LAM and transformer.
-API_TINY = {
-    "seeds": [0],
-    "lam": {"train_steps": 6, "warmup_steps": 2, "log_every": 3, "batch_size": 16, "num_codes": 8,
-            "code_dim": 8, "embedding_dim": 16, "hidden_sizes": [16]},
-    "labelled": {"n_trajectories": [4], "max_steps": 10, "eval_every": 5, "patience": 2},
-    "decoder": {"hidden_sizes": [16]},
-    "policies": {"final_eval_episodes": 32},
-    "policy_mlp": {"train_steps": 300, "min_train_steps": 300},
-    "prompt_dtla": {"embedding_dim": 16, "n_heads": 2, "feedforward_dim": 16},
-}
-# (method, L of its decoder) of the policies built; Table 5's L is 4 in the tiny params.
+# prove little); the rest is the shared tiny pipeline's (one seed, Table 5's L = 4).
+API_PARAMS = deep_update(PIPELINE_PARAMS, {"policies": {"final_eval_episodes": 32},
+                                           "policy_mlp": {"train_steps": 300, "min_train_steps": 300}})
+# (method, L of its decoder) of the policies built.
 BUILT = [("bc", None), ("la_policy", 4), ("prompt_dtla", 4)]
 
 
 @pytest.fixture(scope="module")
 def built(tmp_path_factory) -> Path:
-    repo = make_dvc_repo(tmp_path_factory.mktemp("api") / "repo", tiny_params(API_TINY))
+    repo = copy_repo(built_pipeline(tmp_path_factory), tmp_path_factory.mktemp("api") / "repo")
+    (repo / "params.yaml").write_text(yaml.safe_dump(API_PARAMS, sort_keys=False))
     # The LA policy is trained by la_policy@N and scored, per L, by la_policy_eval@L-N.
     run(["dvc", "repro", *(f"{method}@{N}" if l is None or method != "la_policy" else f"la_policy_eval@{l}-{N}"
                            for method, l in BUILT)], repo)

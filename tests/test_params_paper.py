@@ -8,16 +8,16 @@ every stage, differ from ``params.yaml`` in nothing else, validate, and run: its
 
 from __future__ import annotations
 
-from pathlib import Path
+import re
 from typing import Any
 
 import pytest
 import yaml
 
-from conftest import REPO_ROOT, TINY_OVERRIDES, deep_update, make_dvc_repo, run
+from conftest import REPO_ROOT, TINY_OVERRIDES, deep_update, downstream, run
 from dtla.config import load_params, parse_params
 from dtla.training.evaluation import checkpoint_steps
-from reliability_pipeline import pipeline_stages
+from reliability_pipeline import PIPELINE_OVERRIDES, built_pipeline, copy_repo, pipeline_stages
 
 PAPER_FILE = REPO_ROOT / "params-paper.yaml"
 
@@ -65,11 +65,11 @@ def paper_params() -> dict[str, Any]:
 
 
 def tiny_twin(params: dict[str, Any]) -> dict[str, Any]:
-    """``params`` with every step count, episode count and data size shrunk to seconds (the tiny
-    pipeline's), and the rest (the recipe: augmentation, widths, heads) kept. The paper's
-    "every N trains for train_steps" and "no early stop" survive the shrinking."""
-    twin = deep_update(params, {**TINY_OVERRIDES, "seeds": [0], "expert": {**TINY_OVERRIDES["expert"],
-                                                                          "total_env_steps": 4096}})
+    """``params`` with every step count, episode count and data size shrunk to seconds (the shared
+    tiny pipeline's budgets: tests/reliability_pipeline.py), and the rest (the recipe:
+    augmentation, widths, heads) kept. The paper's "every N trains for train_steps" and "no early
+    stop" survive the shrinking."""
+    twin = deep_update(deep_update(params, TINY_OVERRIDES), PIPELINE_OVERRIDES)
     for section in ("policy_mlp", "prompt_dtla"):
         twin[section]["min_train_steps"] = twin[section]["train_steps"]
     twin["labelled"]["patience"] = twin["labelled"]["max_steps"] // twin["labelled"]["eval_every"]
@@ -114,10 +114,24 @@ def test_tiny_twin_keeps_the_recipe_and_shrinks_the_budgets():
     assert {key for key in paper if paper[key] != flat[key]} >= {"lam.train_steps", "expert.total_env_steps"}
 
 
+# The stages whose params the paper's file changes beyond its budgets: the policies' recipes
+# (no augmentation, stitching within tasks, Table 2's learning rate, a fixed number of updates).
+POLICY_GROUPS = {"bc", "vpt_bc", "la_policy", "la_policy_eval", "prompt_dtla", "prompt_dtla_paper", "vpt_bc_no_prior",
+                 "la_policy_no_prior", "la_policy_eval_no_prior", "prompt_dtla_no_prior", "prompt_dtla_paper_no_prior"}
+
+
 @pytest.mark.slow
-def test_tiny_twin_of_the_paper_params_runs_end_to_end(tmp_path: Path):
-    repo = make_dvc_repo(tmp_path / "repo", tiny_twin(paper_params()))
-    run(["dvc", "repro"], repo)
+def test_tiny_twin_of_the_paper_params_runs_end_to_end(tmp_path_factory):
+    """In a copy of the shared tiny pipeline, whose budgets the twin has: the stages that the
+    paper's recipe changes run on the twin's params, and DVC finds the others (the expert, the
+    dataset, the LAMs, IDMs and decoders: the same params) up to date; then every stage of the
+    DAG is in the lock and nothing is left to run."""
+    repo = copy_repo(built_pipeline(tmp_path_factory), tmp_path_factory.mktemp("paper") / "repo")
+    (repo / "params.yaml").write_text(yaml.safe_dump(tiny_twin(paper_params()), sort_keys=False))
+    output = run(["dvc", "repro"], repo).stdout
+    ran = set(re.findall(r"^Running stage '([^']+)':", output, re.MULTILINE))
+    policies = {spec.name for spec in pipeline_stages() if spec.group in POLICY_GROUPS}
+    assert ran == {"validate_params"} | downstream(policies, repo), sorted(ran)
     lock = yaml.safe_load((repo / "dvc.lock").read_text())
     assert set(lock["stages"]) == {spec.name for spec in pipeline_stages()}
     assert "Data and pipelines are up to date." in run(["dvc", "status"], repo).stdout

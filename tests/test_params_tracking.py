@@ -6,9 +6,9 @@ set must be covered by the keys the stage lists under ``params:`` in ``dvc.yaml`
 change of a value it reads would not rerun it), and every listed key must be read (else a
 change would rerun it for nothing). The paths interpolated into the stage's own ``matrix:``
 (``labelled.n_trajectories`` for ``decoder@<n>``) are exempt: they name the stage and are read only to check the
-command line. Then DVC itself: ``dvc exp run -S lam.num_codes=...`` reruns the LAMs and what
-depends on them, not the expert, the dataset or the IDMs; an unchanged params file reruns
-nothing. A stage added to ``dvc.yaml`` joins both tests by itself.
+command line. Then DVC itself: an unchanged params file reruns nothing (that a LAM param reruns
+the LAMs and what depends on them, and nothing else, ``tests/test_sweep.py`` checks on its two
+experiments). A stage added to ``dvc.yaml`` joins both tests by itself.
 """
 
 from __future__ import annotations
@@ -23,9 +23,9 @@ from pathlib import Path
 import pytest
 import yaml
 
-from conftest import REPO_ROOT, downstream, run
+from conftest import REPO_ROOT, run
 from stage_runner import run_module
-from reliability_pipeline import PIPELINE_PARAMS, built_pipeline, copy_repo, one_stage_per_group, pipeline_stages
+from reliability_pipeline import PIPELINE_PARAMS, built_pipeline, copy_repo, one_stage_per_group
 
 pytestmark = pytest.mark.slow
 
@@ -100,14 +100,3 @@ def committed_repo(tmp_path_factory) -> Path:
 
 def test_unchanged_params_rerun_nothing(committed_repo):
     assert stages_run(run(["dvc", "exp", "run"], committed_repo).stdout) == set()
-
-
-def test_a_lam_param_reruns_the_lams_and_their_dependants_only(committed_repo):
-    lams = {spec.name for spec in pipeline_stages() if spec.group == "lam"}
-    num_codes = PIPELINE_PARAMS["lam"]["num_codes"] // 2
-    ran = stages_run(run(["dvc", "exp", "run", "-S", f"lam.num_codes={num_codes}"], committed_repo).stdout)
-    # The gate tracks the whole file; its output, a constant stamp, reruns nobody.
-    assert ran == {GATE} | downstream(lams, committed_repo)
-    assert {"decoder@2", "report"} <= ran
-    assert not ran & {"expert", "dataset", "tasks_figure"}
-    assert not {name for name in ran if name.split("@")[0] in {"idm", "bc", "vpt_bc"}}

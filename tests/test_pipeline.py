@@ -1,48 +1,51 @@
 """The whole pipeline end to end in a throwaway DVC repository: the LAM, decoder and IDM stages
 (Table 1), the policy stages (Tables 3-5) and the report.
 
-One tiny `dvc repro` through `report` (every upstream stage at its tiny size), then which
-stages a params change would rerun (`dvc status` and the DAG).
+The shared tiny pipeline (tests/reliability_pipeline.py) gets a second point on each policy grid
+(N in {8, 16}, L in {2, 4}) and `dvc repro report` builds only the new stages and the report
+(each stage tracks only its own grid point); then which stages a params change would rerun
+(`dvc status` and the DAG).
 """
 
 from __future__ import annotations
 
 import csv
 import json
+import re
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Iterator
 
 import pytest
 import yaml
 
-from conftest import downstream, make_dvc_repo, run, tiny_params
-from reliability_pipeline import copy_repo
+from conftest import deep_update, downstream, run, tiny_params
+from reliability_pipeline import PIPELINE_PARAMS, built_pipeline, copy_repo
 
 pytestmark = pytest.mark.slow
 
-LAM_TINY = {
-    "seeds": [0],
-    "lam": {"train_steps": 6, "warmup_steps": 2, "log_every": 3, "batch_size": 16, "num_codes": 8,
-            "code_dim": 8, "embedding_dim": 16, "hidden_sizes": [16]},
-    "labelled": {"n_trajectories": [2, 4], "max_steps": 10, "eval_every": 5, "patience": 2},
-    "idm": {"embedding_dim": 16, "hidden_sizes": [16]},
-    "decoder": {"hidden_sizes": [16]},
-    "policies": {"n_unlabelled": [8, 16], "n_labelled": [2, 4]},
-    "prompt_dtla": {"n_unlabelled": [8, 16]},
-    # One vanilla LAM and no policy on it (those run in the shared tiny pipeline: tests/test_no_prior.py).
-    "no_prior": {"lam_num_codes": [6], "policy_num_codes": []},
-}
-
-
-@pytest.fixture(scope="module")
-def built(tmp_path_factory) -> Path:
-    repo = make_dvc_repo(tmp_path_factory.mktemp("lam") / "repo", tiny_params(LAM_TINY))
-    run(["dvc", "repro", "report"], repo)
-    return repo
+# Two N and two L (Table 1's two labelled sizes are the shared pipeline's own).
+GRID = {"policies": {"n_unlabelled": [8, 16], "n_labelled": [2, 4]}, "prompt_dtla": {"n_unlabelled": [8, 16]}}
+GRID_PARAMS = deep_update(PIPELINE_PARAMS, GRID)
+NO_PRIOR_K = GRID_PARAMS["no_prior"]["policy_num_codes"][0]  # the vanilla LAM under the policies
 
 
 # The params gate (if the pipeline has one) reruns on any params change, but its output is
 # a constant stamp, so nothing reruns because of it.
 GATE = "validate_params"
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory) -> Path:
+    repo = copy_repo(built_pipeline(tmp_path_factory), tmp_path_factory.mktemp("grid") / "repo")
+    (repo / "params.yaml").write_text(yaml.safe_dump(GRID_PARAMS, sort_keys=False))
+    before = set(yaml.safe_load((repo / "dvc.lock").read_text())["stages"])
+    ran = set(re.findall(r"^Running stage '([^']+)':", run(["dvc", "repro", "report"], repo).stdout, re.MULTILINE))
+    # A new grid point adds its stages and reruns no other (each tracks its own N and L, not the
+    # lists): only the new ones run, and the report and the params gate, which read every list.
+    new = set(yaml.safe_load((repo / "dvc.lock").read_text())["stages"]) - before
+    assert new and ran == new | {GATE, "report"}, sorted(ran ^ (new | {GATE, "report"}))
+    return repo
 
 
 def would_run(repo: Path) -> set[str]:
@@ -52,10 +55,18 @@ def would_run(repo: Path) -> set[str]:
     return downstream(set(json.loads(status)) - {GATE}, repo, "report")
 
 
-def set_param(repo: Path, section: str, key: str, value) -> None:
-    params = yaml.safe_load((repo / "params.yaml").read_text())
+@contextmanager
+def changed_param(repo: Path, section: str, key: str, value) -> Iterator[None]:
+    """``params.yaml``'s ``section.key`` set to ``value`` inside the block, then restored."""
+    path = repo / "params.yaml"
+    original = path.read_text()
+    params = yaml.safe_load(original)
     params[section][key] = value
-    (repo / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    path.write_text(yaml.safe_dump(params, sort_keys=False))
+    try:
+        yield
+    finally:
+        path.write_text(original)
 
 
 def test_repro_through_report_writes_table1(built):
@@ -111,44 +122,45 @@ def test_the_la_policy_keeps_each_checkpoint_as_it_was(built):
 def test_subsets_are_the_same_for_every_method(built):
     subsets = {path.stem: json.loads(path.read_text())["seeds"]["0"]["subset"]
                for path in (built / "reports/metrics/policies").glob("*_n16.json")}
-    assert len(subsets) == 9 and len({json.dumps(s, sort_keys=True) for s in subsets.values()}) == 1
+    # BC, VPT-BC at 2 L, the LA policy scored at 2 L, Prompt-DTLA in both recipes; and without the
+    # prior VPT-BC at 2 L, the LA policy at 2 L and Prompt-DTLA in both recipes.
+    assert len(subsets) == 13 and len({json.dumps(s, sort_keys=True) for s in subsets.values()}) == 1
+
+
+# The stages downstream of a decoder at Table 5's L, prior and vanilla: Prompt-DTLA (both recipes).
+PROMPT_DTLA = {"prompt_dtla@8", "prompt_dtla@16", "prompt_dtla_paper@16",
+               f"prompt_dtla_no_prior@{NO_PRIOR_K}-16", f"prompt_dtla_paper_no_prior@{NO_PRIOR_K}-16"}
 
 
 def test_lam_param_change_reruns_the_lam_and_downstream_only(built):
-    set_param(built, "lam", "num_codes", 6)
-    try:
-        assert would_run(built) == {"lam", "decoder@2", "decoder@4", "la_policy@8", "la_policy@16", "la_policy_eval@2-8", "la_policy_eval@2-16", "la_policy_eval@4-8", "la_policy_eval@4-16",
-                                    "prompt_dtla@8", "prompt_dtla@16", "prompt_dtla_paper@16", "report"}
-    finally:
-        set_param(built, "lam", "num_codes", 8)
+    codes = GRID_PARAMS["lam"]["num_codes"]
+    with changed_param(built, "lam", "num_codes", codes // 2):
+        # The vanilla LAMs take their K from no_prior.lam_num_codes, not from lam.num_codes.
+        assert would_run(built) == {"lam", "decoder@2", "decoder@4", "la_policy@8", "la_policy@16",
+                                    "la_policy_eval@2-8", "la_policy_eval@2-16", "la_policy_eval@4-8",
+                                    "la_policy_eval@4-16", "prompt_dtla@8", "prompt_dtla@16", "prompt_dtla_paper@16",
+                                    "report"}
 
 
 def test_prompt_dtla_param_reruns_only_prompt_dtla_and_the_report(built):
-    set_param(built, "prompt_dtla", "dropout", 0.2)
-    try:
-        assert would_run(built) == {"prompt_dtla@8", "prompt_dtla@16", "prompt_dtla_paper@16", "report"}
-    finally:
-        set_param(built, "prompt_dtla", "dropout", 0.1)
+    with changed_param(built, "prompt_dtla", "dropout", 0.2):
+        assert would_run(built) == PROMPT_DTLA | {"report"}
 
 
 def test_decoder_param_change_reruns_no_lam(built):
-    set_param(built, "decoder", "learning_rate", 1.0e-3)
-    try:
+    with changed_param(built, "decoder", "learning_rate", 1.0e-3):
         # The LA policy trains on the LAM's latents; only its evaluation reads a decoder.
-        assert would_run(built) == {"decoder@2", "decoder@4", "decoder_no_prior@6-2", "decoder_no_prior@6-4",
-                                    "la_policy_eval@2-8", "la_policy_eval@2-16",
-                                    "la_policy_eval@4-8", "la_policy_eval@4-16", "prompt_dtla@8", "prompt_dtla@16",
-                                    "prompt_dtla_paper@16", "report"}
-    finally:
-        set_param(built, "decoder", "learning_rate", 3.0e-4)
+        k = NO_PRIOR_K
+        assert would_run(built) == {"decoder@2", "decoder@4", f"decoder_no_prior@{k}-2", f"decoder_no_prior@{k}-4",
+                                    "la_policy_eval@2-8", "la_policy_eval@2-16", "la_policy_eval@4-8",
+                                    "la_policy_eval@4-16", f"la_policy_eval_no_prior@{k}-2-8",
+                                    f"la_policy_eval_no_prior@{k}-2-16", f"la_policy_eval_no_prior@{k}-4-8",
+                                    f"la_policy_eval_no_prior@{k}-4-16", "report"} | PROMPT_DTLA
 
 
 def test_table5_labelled_size_reruns_only_what_reads_it(built):
-    set_param(built, "policies", "table5_n_labelled", 2)
-    try:
-        assert would_run(built) == {"prompt_dtla@8", "prompt_dtla@16", "prompt_dtla_paper@16", "report"}
-    finally:
-        set_param(built, "policies", "table5_n_labelled", 4)
+    with changed_param(built, "policies", "table5_n_labelled", 2):
+        assert would_run(built) == PROMPT_DTLA | {"report"}
 
 
 def test_a_new_table1_grid_point_reruns_only_the_report(built, tmp_path):
@@ -156,15 +168,17 @@ def test_a_new_table1_grid_point_reruns_only_the_report(built, tmp_path):
     the report is out of date (``dvc status`` sees a changed folder only once it exists)."""
     repo = copy_repo(built, tmp_path / "repo")
     run(["dvc", "repro"], repo)  # the stages outside report's DAG too (the figures, the Minari export)
-    set_param(repo, "labelled", "n_trajectories", [2, 4, 6])
-    run(["dvc", "repro", "-s", "decoder@6", "idm@6", "decoder_no_prior@6-6", "idm_no_prior@6"], repo)
+    params = yaml.safe_load((repo / "params.yaml").read_text())
+    params["labelled"]["n_trajectories"] = [2, 4, 6]
+    (repo / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    run(["dvc", "repro", "-s", "decoder@6", "idm@6", f"decoder_no_prior@{NO_PRIOR_K}-6", "idm_no_prior@6"], repo)
     status = json.loads(run(["dvc", "status", "--json"], repo).stdout)
     assert set(status) - {GATE} == {"report"}, status
 
 
 def test_decoder_without_its_lam_stops_with_one_line(tmp_path):
     """A missing LAM model is refused before any work: one line, exit code 2."""
-    (tmp_path / "params.yaml").write_text(yaml.safe_dump(tiny_params(LAM_TINY), sort_keys=False))
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(tiny_params(), sort_keys=False))
     result = run(["python", "-m", "dtla.stages.decoder", "--n-labelled", "2"], tmp_path, check=False)
     assert result.returncode == 2
     assert result.stderr.strip() == ("error: model file data/lam/seed_0/model.pt is missing: "

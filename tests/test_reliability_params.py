@@ -27,7 +27,7 @@ from dtla.envs import ENV_NAMES, all_tasks
 from dtla.training.checkpoints import CHECKPOINT_FORMAT_VERSION, load_checkpoint
 from stage_runner import run_module
 from reliability_pipeline import (
-    PIPELINE_PARAMS, StageSpec, built_pipeline, copy_repo, file_hashes, one_stage_per_group, pipeline_stages, stage,
+    PIPELINE_PARAMS, StageSpec, built_pipeline, copy_repo, file_hashes, one_stage_per_group, stage,
 )
 
 # (id, override of the valid tiny params, what the one-line error must contain:

@@ -2,20 +2,23 @@
 
 Two values of ``lam.num_codes`` are queued with one ``dvc exp run --queue -S key=a,b``, run by
 ``dvc queue start -j 2`` (two workers side by side), and both experiments must come out of
-``dvc exp show --json`` finished, each with its own value.
+``dvc exp show --json`` finished, each with its own value. Each reran the LAMs and what depends
+on them, and nothing else (its ``dvc queue logs``): not the expert, the dataset or the IDMs, whose
+params it did not change (issue 7; ``tests/test_params_tracking.py`` checks the keys stage by stage).
 """
 
 from __future__ import annotations
 
 import json
+import re
 import time
 from pathlib import Path
 from typing import Any, Iterator
 
 import pytest
 
-from conftest import run
-from reliability_pipeline import PIPELINE_PARAMS, built_pipeline, copy_repo
+from conftest import downstream, run
+from reliability_pipeline import PIPELINE_PARAMS, built_pipeline, copy_repo, pipeline_stages
 
 pytestmark = pytest.mark.slow
 
@@ -64,3 +67,15 @@ def test_queued_sweep_runs_both_values(repo):
     for rev in finished:  # each experiment ran through to the report's headline metrics
         metrics = rev["data"]["metrics"]
         assert "reports/metrics/headline.json" in metrics, sorted(metrics)
+
+    # Each experiment's own log: the LAMs and their dependants reran, nothing else. The gate
+    # tracks the whole file; its output, a constant stamp, reruns nobody.
+    lams = {spec.name for spec in pipeline_stages() if spec.group == "lam"}
+    expected = {"validate_params"} | downstream(lams, repo)
+    assert {"decoder@2", "report"} <= expected and not expected & {"expert", "dataset", "tasks_figure"}
+    assert not {name for name in expected if name.split("@")[0] in {"idm", "bc", "vpt_bc"}}
+    tasks = re.findall(r"^(\w+)\s.*\bSuccess\b", status, re.MULTILINE)
+    assert len(tasks) == 2, status
+    for task in tasks:
+        log = run(["dvc", "queue", "logs", task], repo).stdout
+        assert set(re.findall(r"Running stage '([^']+)':", log)) == expected, log
