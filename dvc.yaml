@@ -9,6 +9,9 @@ stages:
     deps:
       - src/dtla/config.py
       - src/dtla/stages/validate_params.py
+      - src/dtla/atomic.py
+      - src/dtla/data
+      - src/dtla/envs
     params:
       - params.yaml:
     outs:
@@ -20,6 +23,9 @@ stages:
       - data/params_valid.txt
       - src/dtla/envs
       - src/dtla/stages/tasks_figure.py
+      - src/dtla/atomic.py
+      - src/dtla/config.py
+      - src/dtla/data
     outs:
       - reports/figures/tasks.png:
           cache: false
@@ -34,6 +40,10 @@ stages:
       - src/dtla/training/rollout.py
       - src/dtla/training/optimisers.py
       - src/dtla/stages/expert.py
+      - src/dtla/atomic.py
+      - src/dtla/config.py
+      - src/dtla/data
+      - src/dtla/training/checkpoints.py
     params:
       - device
       - env
@@ -59,6 +69,11 @@ stages:
       - src/dtla/models/expert.py
       - src/dtla/training/rollout.py
       - src/dtla/stages/dataset.py
+      - src/dtla/atomic.py
+      - src/dtla/config.py
+      - src/dtla/training/checkpoints.py
+      - src/dtla/training/optimisers.py
+      - src/dtla/training/ppo.py
     params:
       - env
       - dataset
@@ -77,6 +92,8 @@ stages:
       - src/dtla/data
       - src/dtla/stages/outputs.py
       - src/dtla/stages/minari_export.py
+      - src/dtla/atomic.py
+      - src/dtla/config.py
     params:
       - env.max_steps
     outs:
@@ -100,6 +117,10 @@ stages:
       - src/dtla/training/optimisers.py
       - src/dtla/stages/outputs.py
       - src/dtla/stages/lam.py
+      - src/dtla/atomic.py
+      - src/dtla/config.py
+      - src/dtla/data
+      - src/dtla/envs
     params:
       - seeds
       - device
@@ -137,6 +158,10 @@ stages:
       - src/dtla/stages/outputs.py
       - src/dtla/stages/action_stage.py
       - src/dtla/stages/decoder.py
+      - src/dtla/atomic.py
+      - src/dtla/config.py
+      - src/dtla/data
+      - src/dtla/envs
     params: &decoder_params
       - seeds
       - device
@@ -170,6 +195,10 @@ stages:
       - src/dtla/stages/outputs.py
       - src/dtla/stages/action_stage.py
       - src/dtla/stages/idm.py
+      - src/dtla/atomic.py
+      - src/dtla/config.py
+      - src/dtla/data
+      - src/dtla/envs
     params:
       - seeds
       - device
@@ -201,6 +230,9 @@ stages:
       - src/dtla/training/optimisers.py
       - src/dtla/stages/outputs.py
       - src/dtla/stages/control_prompts.py
+      - src/dtla/atomic.py
+      - src/dtla/config.py
+      - src/dtla/training/checkpoints.py
     params:
       - env
       - dataset.new_tasks
@@ -232,6 +264,9 @@ stages:
       - src/dtla/stages/decoder.py
       - src/dtla/stages/policy_stage.py
       - src/dtla/stages/bc.py
+      - src/dtla/atomic.py
+      - src/dtla/config.py
+      - src/dtla/stages/action_stage.py
     params:
       - seeds
       - device
@@ -274,6 +309,9 @@ stages:
       - src/dtla/stages/decoder.py
       - src/dtla/stages/policy_stage.py
       - src/dtla/stages/vpt_bc.py
+      - src/dtla/atomic.py
+      - src/dtla/config.py
+      - src/dtla/stages/action_stage.py
     params: &mlp_eval_params
       - seeds
       - device
@@ -315,6 +353,10 @@ stages:
       - src/dtla/stages/decoder.py
       - src/dtla/stages/policy_stage.py
       - src/dtla/stages/la_policy.py
+      - src/dtla/atomic.py
+      - src/dtla/config.py
+      - src/dtla/stages/action_stage.py
+      - src/dtla/training/rollout.py
     params: &la_policy_params
       - seeds
       - device
@@ -348,6 +390,13 @@ stages:
       - src/dtla/stages/outputs.py
       - src/dtla/stages/policy_stage.py
       - src/dtla/stages/la_policy_eval.py
+      - src/dtla/atomic.py
+      - src/dtla/config.py
+      - src/dtla/stages/action_stage.py
+      - src/dtla/stages/decoder.py
+      - src/dtla/training/action_models.py
+      - src/dtla/training/augmentation.py
+      - src/dtla/training/lam.py
     params:
       - seeds
       - device
@@ -392,6 +441,9 @@ stages:
       - src/dtla/stages/decoder.py
       - src/dtla/stages/policy_stage.py
       - src/dtla/stages/prompt_dtla.py
+      - src/dtla/atomic.py
+      - src/dtla/config.py
+      - src/dtla/stages/action_stage.py
     params: &prompt_dtla_params
       - seeds
       - device
@@ -489,6 +541,10 @@ stages:
       - src/dtla/training/optimisers.py
       - src/dtla/stages/outputs.py
       - src/dtla/stages/lam.py
+      - src/dtla/atomic.py
+      - src/dtla/config.py
+      - src/dtla/data
+      - src/dtla/envs
     params:
       - seeds
       - device
@@ -539,6 +595,10 @@ stages:
       - src/dtla/stages/outputs.py
       - src/dtla/stages/action_stage.py
       - src/dtla/stages/decoder.py
+      - src/dtla/atomic.py
+      - src/dtla/config.py
+      - src/dtla/data
+      - src/dtla/envs
     params: *decoder_params
     outs:
       - data/decoder_no_prior/k${item.k}/n${item.n}
@@ -594,6 +654,9 @@ stages:
       - src/dtla/stages/decoder.py
       - src/dtla/stages/policy_stage.py
       - src/dtla/stages/vpt_bc.py
+      - src/dtla/atomic.py
+      - src/dtla/config.py
+      - src/dtla/stages/action_stage.py
     params: *mlp_eval_params
     outs:
       - data/policies/vpt_bc_no_prior_l${item.l}_n${item.n}
@@ -624,6 +687,10 @@ stages:
       - src/dtla/stages/decoder.py
       - src/dtla/stages/policy_stage.py
       - src/dtla/stages/la_policy.py
+      - src/dtla/atomic.py
+      - src/dtla/config.py
+      - src/dtla/stages/action_stage.py
+      - src/dtla/training/rollout.py
     params: *la_policy_params
     outs:
       - data/policies/la_policy_no_prior_k${item.k}_n${item.n}
@@ -651,6 +718,13 @@ stages:
       - src/dtla/stages/outputs.py
       - src/dtla/stages/policy_stage.py
       - src/dtla/stages/la_policy_eval.py
+      - src/dtla/atomic.py
+      - src/dtla/config.py
+      - src/dtla/stages/action_stage.py
+      - src/dtla/stages/decoder.py
+      - src/dtla/training/action_models.py
+      - src/dtla/training/augmentation.py
+      - src/dtla/training/lam.py
     params: *mlp_eval_params
     outs:
       - data/policies/la_policy_no_prior_k${item.k}_l${item.l}_n${item.n}
@@ -686,6 +760,9 @@ stages:
       - src/dtla/stages/decoder.py
       - src/dtla/stages/policy_stage.py
       - src/dtla/stages/prompt_dtla.py
+      - src/dtla/atomic.py
+      - src/dtla/config.py
+      - src/dtla/stages/action_stage.py
     params: *prompt_dtla_params
     outs:
       - data/policies/prompt_dtla_no_prior_k${item.k}_n${item.n}
@@ -723,6 +800,9 @@ stages:
       - src/dtla/stages/prompt_dtla.py
       - src/dtla/api.py
       - src/dtla/stages/rollout_figure.py
+      - src/dtla/atomic.py
+      - src/dtla/config.py
+      - src/dtla/stages/action_stage.py
     params:
       - env
       - dataset.new_tasks
@@ -750,6 +830,10 @@ stages:
       - src/dtla/report
       - src/dtla/stages/outputs.py
       - src/dtla/stages/report.py
+      - src/dtla/atomic.py
+      - src/dtla/config.py
+      - src/dtla/data
+      - src/dtla/envs
     params:             # the grid (which files to read) and Table 2's values
       - seeds
       - labelled

@@ -1,16 +1,25 @@
-"""Run a stage module and record which params it reads: ``python params_tracer.py OUT.json MODULE ARGS...``.
+"""Run a stage module and record which params it reads and which of ``src/dtla`` it imports:
+``python params_tracer.py OUT.json MODULE ARGS...``.
 
 :func:`dtla.config.load_params` is wrapped before the stage module is imported, so the stage
 gets a :class:`Traced` view of its :class:`~dtla.config.Params`: reading a field records its
 dotted path (``lam.train_steps``). A method that ``dtla.config`` defines (``steps_for``) runs on
 the view, so the fields it reads are recorded one by one; a method of pydantic's own
 (``model_dump``) records every field of the section, since it may read any of them; ``model_copy(update=...)``
-gives a view of the copy that records the reads of every field but the replaced ones. The paths
-read are written to OUT.json when the stage ends, however it ends.
+gives a view of the copy that records the reads of every field but the replaced ones.
+
+The ``dtla`` modules the stage imports: every import statement it executes (``builtins.__import__``
+is wrapped; lazy imports inside functions included), with the module-level imports of each
+module imported, transitively (read from its source: a module imported before the tracer
+started, as the test's forkserver preloads some, ran them then). Both sets (``params``, and
+``sources`` as paths under ``src/``) are written to OUT.json when the stage ends, however it ends.
 """
 
 from __future__ import annotations
 
+import ast
+import builtins
+import importlib.util
 import inspect
 import json
 import runpy
@@ -58,15 +67,86 @@ class Traced:
         return Traced(copy, self._prefix, self._untraced | frozenset(update or {}))
 
 
+IMPORTED: set[str] = set()
+
+
+def _record_imports() -> None:
+    original = builtins.__import__
+
+    def recording(name, globals=None, locals=None, fromlist=(), level=0):
+        absolute = name
+        if level:  # relative: resolved against the importing module's package
+            package = (globals or {}).get("__package__") or ""
+            base = package.rsplit(".", level - 1)[0] if level > 1 else package
+            absolute = f"{base}.{name}" if name else base
+        if absolute == "dtla" or absolute.startswith("dtla."):
+            IMPORTED.add(absolute)
+            IMPORTED.update(f"{absolute}.{item}" for item in fromlist or () if item != "*")
+        return original(name, globals, locals, fromlist, level)
+
+    builtins.__import__ = recording
+
+
+def _source(module: str) -> Path | None:
+    """The module's source file; None for a name that is no module (a class imported from one)."""
+    try:
+        spec = importlib.util.find_spec(module) if module else None
+    except (ModuleNotFoundError, ValueError):  # a name inside a module that is not a package
+        return None
+    return Path(spec.origin) if spec and spec.origin and spec.origin.endswith(".py") else None
+
+
+def _module_level_imports(module: str, path: Path) -> set[str]:
+    """The dtla modules that ``module``'s top-level statements import (not inside functions or
+    classes, nor under ``if TYPE_CHECKING:``)."""
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    found: set[str] = set()
+    statements = list(ast.parse(path.read_text()).body)
+    while statements:
+        node = statements.pop()
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+            statements.extend(node.orelse)
+        elif isinstance(node, (ast.If, ast.Try, ast.With)):
+            statements.extend(node.body + getattr(node, "orelse", []) + getattr(node, "finalbody", [])
+                              + [s for handler in getattr(node, "handlers", []) for s in handler.body])
+        elif isinstance(node, ast.Import):
+            found.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                parent = package.rsplit(".", node.level - 1)[0] if node.level > 1 else package
+                base = f"{parent}.{base}" if base else parent
+            found.add(base)
+            found.update(f"{base}.{alias.name}" for alias in node.names)
+    return {name for name in found if name == "dtla" or name.startswith("dtla.")}
+
+
+def imported_sources(modules: set[str]) -> list[str]:
+    """Paths under ``src/`` of ``modules``, their packages and their module-level imports, transitively."""
+    seen: set[str] = set()
+    todo = list(modules)
+    while todo:
+        module = todo.pop()
+        if module in seen or _source(module) is None:
+            continue  # a name imported from a module that is no module of its own
+        seen.add(module)
+        parts = module.split(".")
+        todo.extend(".".join(parts[:i]) for i in range(1, len(parts)))
+        todo.extend(_module_level_imports(module, _source(module)))
+    src = Path(config.__file__).resolve().parents[1]
+    return sorted(str(_source(m).resolve().relative_to(src.parent)) for m in seen)
+
+
 def main() -> None:
     out, module = Path(sys.argv[1]), sys.argv[2]
     original = config.load_params
     config.load_params = lambda *args, **kwargs: Traced(original(*args, **kwargs))
     sys.argv = [module, *sys.argv[3:]]
+    _record_imports()
     try:
         runpy.run_module(module, run_name="__main__", alter_sys=True)
     finally:
-        out.write_text(json.dumps(sorted(READ)))
+        out.write_text(json.dumps({"params": sorted(READ), "sources": imported_sources(IMPORTED | {module})}))
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ experiments). A stage added to ``dvc.yaml`` joins both tests by itself.
 
 from __future__ import annotations
 
+import ast
 import json
 import re
 import shlex
@@ -69,14 +70,26 @@ def traced_repo(tmp_path_factory) -> Path:
     return copy_repo(built_pipeline(tmp_path_factory), tmp_path_factory.mktemp("traced") / "repo")
 
 
+_TRACES: dict[str, dict[str, list[str]]] = {}
+
+
+def trace(repo: Path, spec) -> dict[str, list[str]]:
+    """The stage's command run once under the tracer (forked: tests/stage_runner.py): the params
+    it read and the ``src/`` files it imported."""
+    if spec.name not in _TRACES:
+        words = shlex.split(spec.cmd)
+        assert words[:2] == ["python", "-m"], spec.cmd
+        with tempfile.TemporaryDirectory() as scratch:
+            out = Path(scratch) / "trace.json"
+            traced = run_module([TRACER, str(out), *words[2:]], repo)
+            assert traced.returncode == 0, traced.stderr
+            _TRACES[spec.name] = json.loads(out.read_text())
+    return _TRACES[spec.name]
+
+
 @pytest.mark.parametrize("spec", [s for s in one_stage_per_group() if s.name != GATE], ids=lambda s: s.name)
-def test_stage_tracks_exactly_the_params_it_reads(traced_repo, spec, tmp_path):
-    words = shlex.split(spec.cmd)
-    assert words[:2] == ["python", "-m"], spec.cmd
-    trace = tmp_path / "read.json"
-    traced = run_module([TRACER, str(trace), *words[2:]], traced_repo)  # forked: tests/stage_runner.py
-    assert traced.returncode == 0, traced.stderr
-    read = set(json.loads(trace.read_text()))
+def test_stage_tracks_exactly_the_params_it_reads(traced_repo, spec):
+    read = set(trace(traced_repo, spec)["params"])
     tracked = tracked_params()[spec.name]
     exempt = matrix_paths(spec.group)
 
@@ -84,6 +97,35 @@ def test_stage_tracks_exactly_the_params_it_reads(traced_repo, spec, tmp_path):
     assert not untracked, f"{spec.name} reads {sorted(untracked)} but dvc.yaml does not list them under params:"
     unread = {key for key in tracked if not any(covers(key, path) or covers(path, key) for path in read)}
     assert not unread, f"{spec.name} lists {sorted(unread)} under params: but never reads them"
+
+
+# Imported by every stage, computing nothing a stage writes: the lazy public API (``load_policy``),
+# and ``run_stage``, which turns a bad param or input into one line on stderr and exit code 2.
+# Listing them would rerun the whole DAG for an edit that cannot change an output.
+COMPUTES_NOTHING = {"src/dtla/__init__.py", "src/dtla/stages/__init__.py"}
+
+
+def is_empty(source: str) -> bool:
+    """A package ``__init__.py`` with nothing but (at most) a docstring."""
+    body = ast.parse((REPO_ROOT / source).read_text()).body
+    return all(isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant) for node in body)
+
+
+@pytest.mark.parametrize("spec", one_stage_per_group(), ids=lambda s: s.name)
+def test_stage_depends_on_exactly_the_code_it_imports(traced_repo, spec):
+    """Each ``src/dtla`` file the stage imports is one of its deps (or in a folder that is), so
+    that a change to it reruns the stage; and each ``src/`` dep holds a file it imports."""
+    imported = set(trace(traced_repo, spec)["sources"])
+    code = [dep for dep in spec.deps if dep.startswith("src/")]
+
+    def in_dep(source: str, dep: str) -> bool:
+        return source == dep or source.startswith(dep.rstrip("/") + "/")
+
+    missing = {source for source in imported - COMPUTES_NOTHING
+               if not is_empty(source) and not any(in_dep(source, dep) for dep in code)}
+    assert not missing, f"{spec.name} imports {sorted(missing)}, which dvc.yaml does not list under its deps"
+    unused = {dep for dep in code if not any(in_dep(source, dep) for source in imported)}
+    assert not unused, f"{spec.name} lists {sorted(unused)} under its deps but imports nothing from them"
 
 
 def stages_run(output: str) -> set[str]:
