@@ -66,10 +66,17 @@ def run(cmd: list[str], cwd: Path, check: bool = True, env: dict[str, str] | Non
     return result
 
 
-def downstream(names: set[str], repo: Path, target: str | None = None) -> set[str]:
-    """``names`` and every stage that depends on one of them, from ``dvc dag`` (of ``target``)."""
+def dag_edges(repo: Path, target: str | None = None) -> list[tuple[str, str]]:
+    """The (upstream, downstream) stage pairs of ``dvc dag`` (of ``target``)."""
     dag = ["dvc", "dag", "--dot"] + ([target] if target else [])
-    edges = re.findall(r'"([^"]+)" -> "([^"]+)"', run(dag, repo).stdout)
+    return re.findall(r'"([^"]+)" -> "([^"]+)"', run(dag, repo).stdout)
+
+
+def downstream(names: set[str], repo: Path, target: str | None = None,
+               edges: list[tuple[str, str]] | None = None) -> set[str]:
+    """``names`` and every stage that depends on one of them, from ``dvc dag`` (of ``target``;
+    or from ``edges`` already read)."""
+    edges = dag_edges(repo, target) if edges is None else edges
     reached, frontier = set(names), list(names)
     while frontier:
         stage = frontier.pop()
@@ -120,7 +127,7 @@ def in_tmp_dir(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
 # modules, in collection order, fill the gaps at the end.
 MODULES_FIRST = (
     "test_reliability_determinism", "test_benchmark", "test_dataset", "test_minari", "test_ppo",
-    "test_pipeline", "test_sweep", "test_api", "test_params_paper", "test_params_tracking",
+    "test_pipeline", "test_sweep", "test_params_paper", "test_api", "test_params_tracking",
     "test_reliability_params", "test_reliability_interrupt", "test_reliability_remote", "test_exp_show",
     "test_no_prior",
 )

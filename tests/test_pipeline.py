@@ -19,7 +19,7 @@ from typing import Iterator
 import pytest
 import yaml
 
-from conftest import deep_update, downstream, run, tiny_params
+from conftest import dag_edges, deep_update, downstream, run, tiny_params
 from reliability_pipeline import PIPELINE_PARAMS, built_pipeline, copy_repo
 
 pytestmark = pytest.mark.slow
@@ -48,11 +48,16 @@ def built(tmp_path_factory) -> Path:
     return repo
 
 
+_EDGES: dict[Path, list[tuple[str, str]]] = {}
+
+
 def would_run(repo: Path) -> set[str]:
     """The stages `dvc repro report` would run: those whose own deps or params changed
-    (`dvc status`), and everything downstream of them in the DAG."""
+    (`dvc status`), and everything downstream of them in the DAG (read once per repository: the
+    params these tests change are values, not grids, so the stages and their edges stay)."""
     status = run(["dvc", "status", "--json", "--with-deps", "report"], repo).stdout
-    return downstream(set(json.loads(status)) - {GATE}, repo, "report")
+    edges = _EDGES.setdefault(repo, dag_edges(repo, "report"))
+    return downstream(set(json.loads(status)) - {GATE}, repo, edges=edges)
 
 
 @contextmanager
