@@ -66,6 +66,11 @@ def run(cmd: list[str], cwd: Path, check: bool = True, env: dict[str, str] | Non
     return result
 
 
+def stages_run(output: str) -> set[str]:
+    """The stages a ``dvc repro`` / ``dvc exp run`` printed as run ("Running stage 'x':")."""
+    return set(re.findall(r"^Running stage '([^']+)':", output, re.MULTILINE))
+
+
 def dag_edges(repo: Path, target: str | None = None) -> list[tuple[str, str]]:
     """The (upstream, downstream) stage pairs of ``dvc dag`` (of ``target``)."""
     dag = ["dvc", "dag", "--dot"] + ([target] if target else [])

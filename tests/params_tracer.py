@@ -74,11 +74,7 @@ def _record_imports() -> None:
     original = builtins.__import__
 
     def recording(name, globals=None, locals=None, fromlist=(), level=0):
-        absolute = name
-        if level:  # relative: resolved against the importing module's package
-            package = (globals or {}).get("__package__") or ""
-            base = package.rsplit(".", level - 1)[0] if level > 1 else package
-            absolute = f"{base}.{name}" if name else base
+        absolute = importlib.util.resolve_name("." * level + name, (globals or {}).get("__package__")) if level else name
         if absolute == "dtla" or absolute.startswith("dtla."):
             IMPORTED.add(absolute)
             IMPORTED.update(f"{absolute}.{item}" for item in fromlist or () if item != "*")
@@ -112,10 +108,8 @@ def _module_level_imports(module: str, path: Path) -> set[str]:
         elif isinstance(node, ast.Import):
             found.update(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom):
-            base = node.module or ""
-            if node.level:
-                parent = package.rsplit(".", node.level - 1)[0] if node.level > 1 else package
-                base = f"{parent}.{base}" if base else parent
+            base = importlib.util.resolve_name("." * node.level + (node.module or ""), package) if node.level \
+                else node.module
             found.add(base)
             found.update(f"{base}.{alias.name}" for alias in node.names)
     return {name for name in found if name == "dtla" or name.startswith("dtla.")}
@@ -123,18 +117,18 @@ def _module_level_imports(module: str, path: Path) -> set[str]:
 
 def imported_sources(modules: set[str]) -> list[str]:
     """Paths under ``src/`` of ``modules``, their packages and their module-level imports, transitively."""
-    seen: set[str] = set()
+    sources: dict[str, Path] = {}
     todo = list(modules)
     while todo:
         module = todo.pop()
-        if module in seen or _source(module) is None:
-            continue  # a name imported from a module that is no module of its own
-        seen.add(module)
+        if module in sources or (path := _source(module)) is None:
+            continue  # seen, or a name imported from a module that is no module of its own
+        sources[module] = path
         parts = module.split(".")
         todo.extend(".".join(parts[:i]) for i in range(1, len(parts)))
-        todo.extend(_module_level_imports(module, _source(module)))
-    src = Path(config.__file__).resolve().parents[1]
-    return sorted(str(_source(m).resolve().relative_to(src.parent)) for m in seen)
+        todo.extend(_module_level_imports(module, path))
+    root = Path(config.__file__).resolve().parents[2]  # the folder that holds src/
+    return sorted(str(path.resolve().relative_to(root)) for path in sources.values())
 
 
 def main() -> None:

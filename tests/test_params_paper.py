@@ -8,13 +8,12 @@ every stage, differ from ``params.yaml`` in nothing else, validate, and run: its
 
 from __future__ import annotations
 
-import re
 from typing import Any
 
 import pytest
 import yaml
 
-from conftest import REPO_ROOT, TINY_OVERRIDES, deep_update, downstream, run
+from conftest import REPO_ROOT, TINY_OVERRIDES, deep_update, downstream, run, stages_run
 from dtla.config import load_params, parse_params
 from dtla.training.evaluation import checkpoint_steps
 from reliability_pipeline import PIPELINE_OVERRIDES, built_pipeline, copy_repo, pipeline_stages
@@ -128,8 +127,7 @@ def test_tiny_twin_of_the_paper_params_runs_end_to_end(tmp_path_factory):
     DAG is in the lock and nothing is left to run."""
     repo = copy_repo(built_pipeline(tmp_path_factory), tmp_path_factory.mktemp("paper") / "repo")
     (repo / "params.yaml").write_text(yaml.safe_dump(tiny_twin(paper_params()), sort_keys=False))
-    output = run(["dvc", "repro"], repo).stdout
-    ran = set(re.findall(r"^Running stage '([^']+)':", output, re.MULTILINE))
+    ran = stages_run(run(["dvc", "repro"], repo).stdout)
     policies = {spec.name for spec in pipeline_stages() if spec.group in POLICY_GROUPS}
     assert ran == {"validate_params"} | downstream(policies, repo), sorted(ran)
     lock = yaml.safe_load((repo / "dvc.lock").read_text())

@@ -24,7 +24,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from conftest import REPO_ROOT, run
+from conftest import REPO_ROOT, run, stages_run
 from stage_runner import run_module
 from reliability_pipeline import PIPELINE_PARAMS, built_pipeline, copy_repo, one_stage_per_group
 
@@ -126,10 +126,6 @@ def test_stage_depends_on_exactly_the_code_it_imports(traced_repo, spec):
     assert not missing, f"{spec.name} imports {sorted(missing)}, which dvc.yaml does not list under its deps"
     unused = {dep for dep in code if not any(in_dep(source, dep) for source in imported)}
     assert not unused, f"{spec.name} lists {sorted(unused)} under its deps but imports nothing from them"
-
-
-def stages_run(output: str) -> set[str]:
-    return set(re.findall(r"^Running stage '([^']+)':", output, re.MULTILINE))
 
 
 @pytest.fixture

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import csv
 import json
-import re
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
@@ -19,7 +18,7 @@ from typing import Iterator
 import pytest
 import yaml
 
-from conftest import dag_edges, deep_update, downstream, run, tiny_params
+from conftest import dag_edges, deep_update, downstream, run, stages_run, tiny_params
 from reliability_pipeline import PIPELINE_PARAMS, built_pipeline, copy_repo
 
 pytestmark = pytest.mark.slow
@@ -40,7 +39,7 @@ def built(tmp_path_factory) -> Path:
     repo = copy_repo(built_pipeline(tmp_path_factory), tmp_path_factory.mktemp("grid") / "repo")
     (repo / "params.yaml").write_text(yaml.safe_dump(GRID_PARAMS, sort_keys=False))
     before = set(yaml.safe_load((repo / "dvc.lock").read_text())["stages"])
-    ran = set(re.findall(r"^Running stage '([^']+)':", run(["dvc", "repro", "report"], repo).stdout, re.MULTILINE))
+    ran = stages_run(run(["dvc", "repro", "report"], repo).stdout)
     # A new grid point adds its stages and reruns no other (each tracks its own N and L, not the
     # lists): only the new ones run, and the report and the params gate, which read every list.
     new = set(yaml.safe_load((repo / "dvc.lock").read_text())["stages"]) - before
@@ -173,12 +172,10 @@ def test_a_new_table1_grid_point_reruns_only_the_report(built, tmp_path):
     the report is out of date (``dvc status`` sees a changed folder only once it exists)."""
     repo = copy_repo(built, tmp_path / "repo")
     run(["dvc", "repro"], repo)  # the stages outside report's DAG too (the figures, the Minari export)
-    params = yaml.safe_load((repo / "params.yaml").read_text())
-    params["labelled"]["n_trajectories"] = [2, 4, 6]
-    (repo / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
-    run(["dvc", "repro", "-s", "decoder@6", "idm@6", f"decoder_no_prior@{NO_PRIOR_K}-6", "idm_no_prior@6"], repo)
-    status = json.loads(run(["dvc", "status", "--json"], repo).stdout)
-    assert set(status) - {GATE} == {"report"}, status
+    with changed_param(repo, "labelled", "n_trajectories", [2, 4, 6]):
+        run(["dvc", "repro", "-s", "decoder@6", "idm@6", f"decoder_no_prior@{NO_PRIOR_K}-6", "idm_no_prior@6"], repo)
+        status = json.loads(run(["dvc", "status", "--json"], repo).stdout)
+        assert set(status) - {GATE} == {"report"}, status
 
 
 def test_decoder_without_its_lam_stops_with_one_line(tmp_path):

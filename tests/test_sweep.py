@@ -17,7 +17,7 @@ from typing import Any, Iterator
 
 import pytest
 
-from conftest import downstream, run
+from conftest import downstream, run, stages_run
 from reliability_pipeline import PIPELINE_PARAMS, built_pipeline, copy_repo, pipeline_stages
 
 pytestmark = pytest.mark.slow
@@ -78,4 +78,4 @@ def test_queued_sweep_runs_both_values(repo):
     assert len(tasks) == 2, status
     for task in tasks:
         log = run(["dvc", "queue", "logs", task], repo).stdout
-        assert set(re.findall(r"Running stage '([^']+)':", log)) == expected, log
+        assert stages_run(log) == expected, log
