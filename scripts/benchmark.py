@@ -137,7 +137,7 @@ def measure_repro(cwd: Path, targets: list[str], env: dict[str, str], log_path: 
 
 
 SWEEP_PARAM = "lam.num_codes=30"  # the README's sweep point
-# The code before the speed-up (issue: three times faster), timed beside the current one.
+# The code before the Prompt-DTLA speed-up (docs/performance.md), timed beside the current one.
 BASELINE_REF = "014fb1b807113e0458a1531f01094859392efca2"
 
 
@@ -175,7 +175,7 @@ def measure_sweep(cwd: Path, env: dict[str, str], log_path: Path, where: str = "
     return {"params": SWEEP_PARAM, "wall_s": wall, "stages_run": ran, "example": sweep_example(cwd, env, where, result.stdout)}
 
 
-# What README "Comparing experiments" shows after the sweep point, as a person types it; captured
+# What README "Change a parameter and compare" shows after the sweep point, as a person types it; captured
 # in a 200-column terminal into reports/sweep_example.md, which the README quotes
 # (tests/test_readme.py checks the quote, and that every line fits 200 columns).
 SWEEP_EXAMPLE = "sweep_example.md"

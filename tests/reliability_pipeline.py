@@ -1,4 +1,4 @@
-"""Helpers shared by the reliability tests (issue 4): one tiny pipeline, run once per session.
+"""Helpers shared by the reliability tests: one tiny pipeline, run once per pytest run.
 
 Several test modules need a repository in which every stage has already run (to check that a
 bad input leaves its outputs untouched, to compare a rerun's hashes, to push to a remote).

@@ -1,4 +1,4 @@
-"""``scripts/benchmark.py`` times one ``dvc repro`` in a fresh clone (issue 7), here of a few tiny stages
+"""``scripts/benchmark.py`` times one ``dvc repro`` in a fresh clone, here of a few tiny stages
 (matrix stages among them, whose lock DVC writes once, after the last)."""
 
 from __future__ import annotations

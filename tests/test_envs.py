@@ -1,4 +1,4 @@
-"""The GoToDoor rules against hand-worked cases (issue: environments)."""
+"""The GoToDoor rules against hand-worked cases (paper A.3, XLand-MiniGrid's rules)."""
 
 from __future__ import annotations
 

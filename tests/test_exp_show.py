@@ -1,4 +1,4 @@
-"""``dvc exp show`` a person can read (issue 15): after one ``dvc exp run`` its metric columns are
+"""``dvc exp show`` a person can read: after one ``dvc exp run`` its metric columns are
 the headline numbers only (``reports/metrics/headline.json``, the pipeline's only DVC metrics), at
 most 30 of them, and they come first, right after the experiment's own columns."""
 

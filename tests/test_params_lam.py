@@ -1,7 +1,7 @@
 """Bad values in the lam / labelled / decoder / idm sections stop with one clear line.
 
-(The issue 4 cases for ``lam`` and the labelled grid also run in test_reliability_params.py;
-these are the rest of this issue's sections, and the stages' command-line grid check.)
+(The bad-input cases for ``lam`` and the labelled grid also run in test_reliability_params.py;
+these are the rest of these sections' cases, and the stages' command-line grid check.)
 """
 
 from __future__ import annotations

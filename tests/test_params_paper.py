@@ -1,4 +1,4 @@
-"""``params-paper.yaml``: the paper's budgets, valid, and runnable (issue 7).
+"""``params-paper.yaml``: the paper's budgets, valid, and runnable.
 
 It must hold the step counts and evaluation schedule of paper Table 2 and appendix A.2 for
 every stage, differ from ``params.yaml`` in nothing else, validate, and run: its tiny twin
@@ -20,7 +20,7 @@ from reliability_pipeline import PIPELINE_OVERRIDES, built_pipeline, copy_repo, 
 
 PAPER_FILE = REPO_ROOT / "params-paper.yaml"
 
-# Paper Table 2 and appendix A.2 (reference notes), key by key.
+# Paper Table 2 and appendix A.2, key by key.
 PAPER_VALUES: dict[str, Any] = {
     "expert.total_env_steps": 20_000_000,  # the authors' PPO: 20M frames
     "lam.train_steps": 50_000,  # Table 2: 50k LAM updates ...

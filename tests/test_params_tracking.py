@@ -1,4 +1,4 @@
-"""Each stage tracks exactly the params it reads (issue 7).
+"""Each stage tracks exactly the params it reads.
 
 Two views of one property. Each stage's command runs once more in a copy of the tiny
 pipeline under :mod:`params_tracer`, which records every params path the stage reads; that

@@ -1,4 +1,4 @@
-"""What ``dvc.yaml``, ``.gitignore`` and ``.dvcignore`` promise, checked without running a stage (issue 7)."""
+"""What ``dvc.yaml``, ``.gitignore`` and ``.dvcignore`` promise, checked without running a stage."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from reliability_pipeline import pipeline_stages
 
 def test_the_only_metrics_are_the_headline():
     # `dvc exp show` and `dvc metrics diff` print every metric of every file declared as DVC
-    # metrics: only the headline numbers are, so that they fit a 200-column terminal (issue 15);
+    # metrics: only the headline numbers are, so that they fit a 200-column terminal;
     # the per-stage files are plain outputs (still committed, cache: false) that the report reads.
     metrics = {path: spec.name for spec in pipeline_stages() for path in spec.metrics}
     assert metrics == {"reports/metrics/headline.json": "report"}

@@ -1,7 +1,7 @@
 """The README quotes no result by hand: each number it gives as a result of the default run is
 read here from the file the DAG writes (``reports/metrics/*.json``, ``reports/results.csv``,
 ``reports/tables.md``) or the benchmark writes (``reports/metrics/benchmark.json``), and must be
-the same (issue: one source per number); so must each verdict it states.
+the same (one source per number); so must each verdict it states.
 
 The README marks each such block with an HTML comment naming its source file, so a reader of
 the rendered page sees nothing, and a number that drifts from its file fails this test.

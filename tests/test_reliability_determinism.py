@@ -1,8 +1,8 @@
-"""The same params and seed give byte-identical outputs (issue 4, "Determinism").
+"""The same params and seed give byte-identical outputs.
 
 The tiny pipeline runs, then every stage runs again (``dvc repro -f`` in a committed copy); the
 md5 that ``dvc.lock`` records for every out (models, datasets, metrics, DVCLive training curves)
-must agree, and, since no stage writes wall-clock, ``git status`` stays clean (issue 7).
+must agree, and, since no stage writes wall-clock, ``git status`` stays clean.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""A stage killed at any point leaves no file that could pass for a finished output (issue 4).
+"""A stage killed at any point leaves no file that could pass for a finished output.
 
 Outputs are written to a temporary path and renamed (:mod:`dtla.atomic`). Checked three ways: a
 file writer killed with SIGKILL just before its rename leaves nothing under the final name; a

@@ -1,6 +1,6 @@
-"""Bad input stops a stage before any work, with one clear line (issue 4, "Bad input").
+"""Bad input stops a stage before any work, with one clear line.
 
-Each case of the issue's list is checked twice: by :func:`parse_params` (fast, every case and
+Each case of the list below is checked twice: by :func:`parse_params` (fast, every case and
 its variants) and by running real stage commands in a tiny repository whose every output
 already exists, which must come out of the failed run byte for byte untouched.
 """
@@ -257,7 +257,7 @@ def test_bad_model_file_is_refused(tmp_path, damage, expected):
 STAGE_TIMEOUT_S = 60  # a stage that ignored a bad input would train on; stop it, and fail
 WITHIN_SECONDS = 20  # python + torch start-up on a busy 2-core machine is 2-5 s
 
-# The issue's list, one case each, spread over the stages in turn: each stage meets a bad
+# The bad inputs, one case each, spread over the stages in turn: each stage meets a bad
 # value in a section it does not read, which shows that it validates the whole file.
 STAGE_CASES = ["lam-num-codes-zero", "lam-code-dim-zero", "expert-learning-rate-zero",
                "more-labelled-than-dataset", "one-trajectory-per-task", "empty-seed-list",

@@ -1,8 +1,8 @@
-"""Results travel through a DVC remote (issue 4, "Results that travel").
+"""Results travel through a DVC remote.
 
 The tiny pipeline's outputs are pushed to a local-directory remote (the same commands work
 with an S3 or SSH remote); a fresh ``git clone`` pulls them and then has nothing to rerun, even
-once its Python has written byte-code into the source folders that stages depend on (issue 7).
+once its Python has written byte-code into the source folders that stages depend on.
 """
 
 from __future__ import annotations

@@ -287,7 +287,7 @@ def test_headline_metrics_keys_and_values():
     assert headline["random/bc"] is None  # N = 50 only; best returns are not headline numbers
     assert headline_metrics(rows, 20, 50, 10)["random/bc"] == 0.4
     assert headline_metrics(rows, 20, 1000, 20)["table1/idm"] == 0.5
-    # Short keys: `dvc exp show` prints one column per key (README, "Comparing experiments").
+    # Short keys: `dvc exp show` prints one column per key (README, "Change a parameter and compare").
     assert max(map(len, headline)) <= 16
 
 

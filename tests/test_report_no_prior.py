@@ -1,4 +1,4 @@
-"""The report without the egocentric prior (issue 13, items 1-3): results.csv's variant column,
+"""The report without the egocentric prior: results.csv's variant column,
 Table 1's no-prior columns, claims and LAM table, Tables 3-4's no-prior rows, Table 5's 2 x 2,
 each against numbers worked out by hand."""
 

@@ -1,10 +1,10 @@
-"""A parameter sweep through DVC's experiment queue, as README "Sharing and scaling" shows (issue 7).
+"""A parameter sweep through DVC's experiment queue, as README "Sharing and scaling" shows.
 
 Two values of ``lam.num_codes`` are queued with one ``dvc exp run --queue -S key=a,b``, run by
 ``dvc queue start -j 2`` (two workers side by side), and both experiments must come out of
 ``dvc exp show --json`` finished, each with its own value. Each reran the LAMs and what depends
 on them, and nothing else (its ``dvc queue logs``): not the expert, the dataset or the IDMs, whose
-params it did not change (issue 7; ``tests/test_params_tracking.py`` checks the keys stage by stage).
+params it did not change (``tests/test_params_tracking.py`` checks the keys stage by stage).
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Typed, validated params: the only reader of ``params.yaml``.
 
 Every stage calls :func:`load_params` first, which validates the *whole* file, so a bad
-value anywhere stops the first stage that runs, before any work (issue: reliability).
+value anywhere stops the first stage that runs, before any work.
 Each section is a pydantic model with ``extra="forbid"`` and strict types: an unknown key,
 a wrong type or an out-of-range value raises :class:`ParamsError`, whose one-line message
 names the key, the value and what is allowed.
@@ -65,7 +65,7 @@ class ExpertConfig(Section):
     value_coef: Annotated[float, Field(ge=0.0)] = 0.5
     max_grad_norm: Annotated[float, Field(gt=0.0)] = 0.5
     hidden_sizes: Annotated[list[PositiveInt], Field(min_length=1)] = [64, 64]
-    # Issue bar: at least 200 greedy episodes per environment on held-out tasks.
+    # 200 greedy episodes per env on held-out tasks: a success rate near 0.99 has a standard error of ~0.007.
     eval_episodes: PositiveInt = 200
 
     @model_validator(mode="after")
@@ -123,7 +123,7 @@ class LAMConfig(Section):
     # The IDM's view of a transition: "difference" o_t+1 - o_t (the authors' code) or "pair".
     idm_input: Literal["difference", "pair"] = "difference"
     # See each transition in the agent's frame, centre the change, pool the bottleneck over
-    # the grid: a latent cannot say where the agent is or which way it faces (README, deviations).
+    # the grid: a latent cannot say where the agent is or which way it faces (docs/deviations.md).
     invariant_idm: bool = True
     learning_rate: LearningRate = 3.0e-4
     warmup_steps: Annotated[int, Field(ge=0)] = 100
@@ -191,7 +191,7 @@ class PoliciesConfig(Section):
     # The L of Table 5 and of Prompt-DTLA's decoder (paper: 20).
     table5_n_labelled: PositiveInt = 20
     # A subset of N trajectories spreads over as many tasks as it can, with at least this
-    # many trajectories per task (Prompt-DTLA stitches K = 2 of one task; README, deviations).
+    # many trajectories per task (Prompt-DTLA stitches K = 2 of one task; docs/deviations.md).
     min_trajectories_per_task: Annotated[int, Field(ge=1, le=8)] = 2
     # Paper A.2: 20 evaluations spread over training, 50 rollouts each, on held-out tasks.
     eval_checkpoints: Annotated[int, Field(ge=1, le=1000)] = 20
@@ -206,7 +206,7 @@ class PoliciesConfig(Section):
 
 
 class AugmentationConfig(Section):
-    """Symmetries of GoToDoor that keep a (sequence of) observation(s) meaningful (README, deviations).
+    """Symmetries of GoToDoor that keep a (sequence of) observation(s) meaningful (docs/deviations.md).
 
     ``colour_permutation``: the six training colours shuffled consistently over the doors and
     the ball (the target door unchanged); ``rotation``: the room turned by a random multiple
@@ -262,11 +262,11 @@ class PromptDTLAConfig(TrainingBudget):
     batch_size: Annotated[int, Field(ge=1, le=8192)] = 128
     augmentation: AugmentationConfig = AugmentationConfig()
     # Stitch trajectories of any tasks with the same target door, recoloured into one room
-    # (the colour symmetry: README, deviations); false: only trajectories of one task.
+    # (the colour symmetry: docs/deviations.md); false: only trajectories of one task.
     stitch_across_tasks: bool = True
     # Matrix products of training in bf16 under torch.autocast (fp32 weights, optimiser,
     # attention and loss; evaluation in fp32): 6x faster products where the CPU has AMX or
-    # AVX512-BF16, 25x slower where it has neither (README, Prompt-DTLA speed). "auto": bf16
+    # AVX512-BF16, 25x slower where it has neither (docs/performance.md). "auto": bf16
     # where the device computes it natively (resolve_bf16_autocast), else fp32; false: fp32 throughout.
     bf16_autocast: Literal["auto"] | bool = "auto"
     # N of Prompt-DTLA's stages: every N of policies.n_unlabelled (Table 5 compares it with the
@@ -287,7 +287,7 @@ class PromptDTLAConfig(TrainingBudget):
 
 class NoPriorConfig(Section):
     """The pipeline without the egocentric prior, beside the default (Table 1's latent-action-space
-    study, Tables 3-5's rows without the prior; README). Its LAMs are ``lam`` with
+    study, Tables 3-5's rows without the prior; docs/deviations.md). Its LAMs are ``lam`` with
     ``invariant_idm: false`` (the IDM sees the whole frame, flatten head: LAPO's network) at each K
     here; its VPT IDM is ``idm`` with ``invariant_idm: false`` (the same network)."""
 

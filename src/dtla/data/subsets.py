@@ -6,7 +6,7 @@ notes: the same BC on 1,000 trajectories of 1,000 tasks scored 0.59, on 125 task
 So a subset spreads over as many tasks as it can while keeping at least
 ``min_per_task`` trajectories of each (Prompt-DTLA stitches K = 2 of one task): N / 2 random
 training tasks x 2 random trajectories of each, up to every task of the dataset
-(README, deviations).
+(docs/deviations.md).
 """
 
 from __future__ import annotations

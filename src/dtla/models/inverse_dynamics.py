@@ -5,7 +5,7 @@ Paper section 3 and A.1: the Table 2 encoder on a transition, then an embedding 
 latent action (LAM, ``code_dim`` 64) or the action logits (VPT IDM, 6). Sharing one class
 keeps the Table 1 baseline's network identical to the LAM's.
 
-Two choices beyond the paper's text (README, deviations):
+Two choices beyond the paper's text (docs/deviations.md):
 - ``idm_input="difference"``: the encoder sees o_t+1 - o_t of the one-hot planes, as the
   authors' code does; ``"pair"`` stacks [o_t, o_t+1] as LAPO does.
 - ``invariant=True``: the transition is turned into the agent's frame (the room rotated so
@@ -13,7 +13,7 @@ Two choices beyond the paper's text (README, deviations):
   that the changed cells sit at the middle of the grid (:func:`centre_change`), and the
   encoder's 3x3 bottleneck is averaged over the grid instead of flattened, so the output
   depends on how the agent moved *relative to itself*, not on where it is or which way it
-  faces. Without it, the LAM's codes name the new position or heading (reference notes),
+  faces. Without it, the LAM's codes name the new position or heading (the no-prior LAMs: docs/deviations.md),
   and codes missing from a few labelled trajectories become decoding errors.
 """
 

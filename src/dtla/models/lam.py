@@ -6,7 +6,7 @@
   skips) on o_t; z_t enters at the bottleneck, where it is concatenated with the flattened
   bottleneck map and mixed by an ``embedding_dim`` layer (LAPO injects it there too).
   It predicts each cell's tile, colour and state as logits: the observation is categorical,
-  so the reconstruction loss is the cross-entropy of each channel (README, deviations: the
+  so the reconstruction loss is the cross-entropy of each channel (docs/deviations.md: the
   paper writes a squared error, for images).
 The FDM is the training signal only; later stages use the IDM and the quantiser.
 """

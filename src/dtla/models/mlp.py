@@ -28,7 +28,7 @@ class ActionDecoder(nn.Module):
 
     The LAM's codes can sit close together, far from the origin (the codebook starts at, and
     follows, the IDM's outputs); standardising makes their differences visible to an MLP
-    trained at the paper's small learning rate (README, deviations).
+    trained at the paper's small learning rate (docs/deviations.md).
     """
 
     def __init__(self, latent_dim: int, hidden_sizes: Sequence[int], n_actions: int) -> None:

@@ -2,7 +2,7 @@
 
 The (9, 9, 3) uint8 observation is categorical (tile, colour, state: see
 ``dtla.envs.gotodoor``), so it is embedded as one-hot planes, one group per channel
-(README, deviations: the paper does not say how it embeds symbolic observations).
+(docs/deviations.md: the paper does not say how it embeds symbolic observations).
 
 Rotation: turning the room 90 degrees clockwise (as drawn, y pointing down) maps cell
 (x, y) to (8 - y, x) and heading h to h + 1 (east -> south): the doors sit at the middle of
@@ -182,7 +182,7 @@ class GridEmbedding(nn.Module):
     """``nn.Linear`` on the one-hot planes of an observation, computed sparsely (see above).
 
     A colour never seen in training (GoToDoorNew's pink) has its own rows, which no gradient
-    reaches: the model sees pink as a door of an untrained colour (README, deviations).
+    reaches: the model sees pink as a door of an untrained colour (docs/deviations.md).
     """
 
     def __init__(self, out_features: int) -> None:

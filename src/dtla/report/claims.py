@@ -1,5 +1,5 @@
 """The paper's claims checked on our seeds: each compared quantity, its 95% confidence interval
-over seeds, and a verdict (issue 13, item 5). ``tables.py`` only formats what these return.
+over seeds, and a verdict. ``tables.py`` only formats what these return.
 
 Seeds are the replicates: each method's value at a grid point is one number per seed (the
 return of a whole evaluation), and an interval says how far the seeds' mean could be from the
@@ -140,7 +140,7 @@ class Pairing:
 
 
 def table1_pairings(lam_num_codes: Sequence[int]) -> list[Pairing]:
-    """Table 1's claims (issue 13): the fair pairings, the same network on both sides (with the
+    """Table 1's claims: the fair pairings, the same network on both sides (with the
     egocentric prior; without it, one per vanilla LAM's K), then the paper's likely one, a LAM
     with the prior against an IDM without it. The paper's direction: the decoder above the IDM."""
     return [

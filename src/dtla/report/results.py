@@ -1,6 +1,6 @@
 """``reports/results.csv``: every result of every stage, in one tidy table.
 
-Columns (issue 3): ``table, method, env, n_labelled, n_unlabelled, seed, metric, value``, one
+Columns: ``table, method, env, n_labelled, n_unlabelled, seed, metric, value``, one
 row per seed; an empty cell where a column does not apply. Stages write their own rows into
 their metrics JSON under ``"results"``; :func:`gather_results` only collects them from the exact
 files of the current grid (the report stage derives the list from the params), so a new table's
@@ -183,8 +183,8 @@ PROMPT_CONTROLS = {"right": "final_return", "wrong": "final_return_wrong_prompt"
 # Prompt-DTLA's teacher-forced accuracies: of the transformer's codes, and of the actions they decode to.
 TEACHER_FORCED = ("teacher_forced_code_accuracy", "teacher_forced_action_accuracy")
 # headline.json is the pipeline's only DVC metric (dvc.yaml), so its keys are the metric columns of
-# `dvc exp show`: few and short, so that a row fits a 200-column terminal (README, "Comparing
-# experiments"). Short name -> results.csv name.
+# `dvc exp show`: few and short, so that a row fits a 200-column terminal (README, "Change a
+# parameter and compare"). Short name -> results.csv name.
 HEADLINE_ENVS = {"new": "GoToDoorNew", "random": "GoToDoorRandom"}
 HEADLINE_METHODS = {"bc": "bc", "vpt_bc": "vpt_bc", "la_policy": "la_policy", "dtla": "prompt_dtla"}
 HEADLINE_TABLE1 = {"lam": "lam_decoder", "idm": "vpt_idm"}

@@ -92,7 +92,7 @@ def _table1_values(rows: list[dict[str, Any]]) -> dict[tuple[str, str, str, int]
 def table1_verdict(values: dict[tuple[str, str, str, int], list[float]], env: str,
                    lam_num_codes: Sequence[int] = ()) -> list[str]:
     """The claims of Insight #1 at each n, one per pairing (:func:`claims.table1_pairings`), and
-    the bar of issue 3 (the default decoder against the paper's), checked on one env's numbers."""
+    our bar (the default decoder against the paper's), checked on one env's numbers."""
     ns = sorted({n for (_, _, e, n) in values if e == env})
     lines = claim_lines([claims.decoder_beats_idm(values, env, n, pairing)
                          for pairing in claims.table1_pairings(lam_num_codes) for n in ns])

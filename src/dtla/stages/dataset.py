@@ -64,7 +64,7 @@ def main() -> None:
             new_eval_tasks(config.new_tasks, env.split_seed), config.prompts_per_task, NEW_PROMPT_STREAM),
     }
     summary: dict[str, dict[str, float | int]] = {}
-    # The three files appear in data/dataset together, or not at all (issue 4: interruption).
+    # The three files appear in data/dataset together, or not at all (an interrupted stage leaves none).
     with atomic_dir(Paths.dataset_dir) as folder:
         for path, (tasks, per_task, stream) in plans.items():
             specs = episode_specs(tasks, per_task, seed=config.seed * 1000 + stream)

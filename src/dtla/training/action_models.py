@@ -1,7 +1,7 @@
 """Supervised action models of Table 1: the action decoder p(a | z) and the VPT IDM.
 
 Both learn from the same n labelled trajectories with the same rule, so that the
-comparison is fair (issue 3: the baseline gets the same care):
+comparison is fair (the baseline gets the same care as the method):
 - the labelled trajectories are the first n of a seeded permutation of the dataset
   (nested: the 10 of seed s are among its 15), and the last ``validation_fraction`` of
   them (at least one) are held out for validation;

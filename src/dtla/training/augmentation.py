@@ -1,4 +1,4 @@
-"""Symmetries of GoToDoor that make a new task from an old one (README, deviations).
+"""Symmetries of GoToDoor that make a new task from an old one (docs/deviations.md).
 
 - Colour permutation: the six training colours shuffled consistently over the doors and the
   ball; walls (grey), the agent's cell (always red) and the unseen pink are left alone, so the
@@ -12,7 +12,7 @@ stays two trajectories of one (new) task.
 
 The colour symmetry also makes one task of two: a trajectory recoloured door by door into
 another room with the same target door (:func:`recolour_room`) is an expert trajectory of that
-room's task (README, Prompt-DTLA: stitching across tasks).
+room's task (docs/deviations.md, Prompt-DTLA: stitching across tasks).
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 ``torch.optim`` prepares each optimiser for ``torch.compile``: ``step`` imports ``torch._dynamo``
 to mark graph breaks, and the other methods sit in ``torch._disable_dynamo`` wrappers whose first
 call imports it too. The import takes ~2 s of a stage's ~5 s start-up (measured on the tiny
-pipeline's stages: README, speed), in every stage process, and nothing here compiles. So
+pipeline's stages: docs/performance.md), in every stage process, and nothing here compiles. So
 :func:`step` runs the optimiser's own update the way its wrapper does when nothing compiles
 (gradients off, no step hooks: none is ever registered here), and the optimisers made here hand
 the ``torch._disable_dynamo`` wrappers the plain methods, which is what they call when nothing

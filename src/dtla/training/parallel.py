@@ -1,4 +1,4 @@
-"""Run the seeds of one grid point side by side (issue: use both cores).
+"""Run the seeds of one grid point side by side, so that every core is busy.
 
 On these small models two one-thread processes beat one two-thread process by 1.4-1.7x, so
 each job gets its own process and one thread; fewer jobs than workers (one seed alone, or

@@ -2,7 +2,7 @@
 
 One recipe for the three (so they differ only in their targets): AdamW with weight decay,
 dropout, minibatches drawn with replacement, each sample augmented by one draw of
-:mod:`dtla.training.augmentation` (README, deviations); cross-entropy on actions (BC, VPT-BC)
+:mod:`dtla.training.augmentation` (docs/deviations.md); cross-entropy on actions (BC, VPT-BC)
 or MSE on latent actions (LA policy, as LAPO). A callback scores the checkpoints
 (:class:`dtla.training.evaluation.Evaluator`).
 """

@@ -31,7 +31,7 @@ from dtla.training.policies import train_with_checkpoints
 _PAD_OBSERVATION = reference_room()
 # Tokens per packed training row: about two stitched sequences of ~16 tokens (K = 2 expert
 # trajectories of ~8 observations). Shorter rows make the masked attention cheaper; first-fit
-# decreasing keeps them ~96% full (measured at N = 1,000: README, Prompt-DTLA speed).
+# decreasing keeps them ~96% full (measured at N = 1,000: docs/performance.md).
 PACKED_ROW_LENGTH = 32
 
 
@@ -158,7 +158,7 @@ def stitched_batch(
 
     ``groups`` are tasks; or, ``across_tasks``, trajectories of any task with the same target
     door, the first K - 1 recoloured into the last one's room, which makes them K trajectories
-    of the last one's task (the colour symmetry; README, Prompt-DTLA).
+    of the last one's task (the colour symmetry; docs/deviations.md, Prompt-DTLA).
     """
     groups = [g for g in groups if len(g) >= k]
     tasks = rng.integers(len(groups), size=batch_size)
@@ -297,7 +297,7 @@ class BatchAssembler:
 def training_loss(model: PromptTransformer, tokens: Tokens, bf16_autocast: bool) -> torch.Tensor:
     """Algorithm 1, line 21: the MSE between predicted and LAM latents, both standardised, at
     every token that has a target. With ``bf16_autocast`` the matrix products run in bf16
-    (fp32 weights, attention and loss: README, Prompt-DTLA speed)."""
+    (fp32 weights, attention and loss: docs/performance.md)."""
     device = model.start.device
     with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16_autocast):
         predicted = predict(model, tokens, standardised=True)  # (B, T, D)
@@ -403,7 +403,7 @@ class PromptDTLAPolicy:
         predicted = self.model.step(self.cache, SparseObservations.from_numpy(observations).to(self.device),
                                     self.previous, full(self.timestep == 0, torch.bool),
                                     full(self.timestep, torch.long), self.trajectory)
-        latent = self.model.latents.snap(predicted)  # a latent action is a code (README, deviations)
+        latent = self.model.latents.snap(predicted)  # a latent action is a code (docs/deviations.md)
         self.previous = latent[:, None]
         self.timestep += 1
         return self.decoder(latent.cpu()).argmax(dim=1).numpy()
