@@ -4,7 +4,9 @@ read here from the file the DAG writes (``reports/metrics/*.json``, ``reports/re
 the same (one source per number); so must each verdict it states.
 
 The README marks each such block with an HTML comment naming its source file, so a reader of
-the rendered page sees nothing, and a number that drifts from its file fails this test.
+the rendered page sees nothing, and a number that drifts from its file fails this test. The same
+holds for the blocks that docs/deviations.md (the expert and the dataset) and docs/performance.md
+(the benchmark's wall-clock) quote.
 """
 
 from __future__ import annotations
@@ -21,6 +23,8 @@ from dtla.report.results import (
 )
 
 README = (REPO_ROOT / "README.md").read_text()
+DEVIATIONS = (REPO_ROOT / "docs" / "deviations.md").read_text()
+PERFORMANCE = (REPO_ROOT / "docs" / "performance.md").read_text()
 METRICS = REPO_ROOT / "reports" / "metrics"
 HEADLINE = json.loads((METRICS / "headline.json").read_text())
 BENCHMARK = json.loads((METRICS / "benchmark.json").read_text())
@@ -31,16 +35,16 @@ ROWS = {"BC": "bc", "VPT-BC (L = 20)": "vpt_bc", "LA policy (L = 20)": "la_polic
         "Prompt-DTLA, paper's recipe": "prompt_dtla_paper"}
 
 
-def block(source: str) -> str:
-    """The README's lines after the marker ``<!-- from <source> -->``, up to the next blank line or marker."""
-    match = re.search(rf"<!-- from {re.escape(source)} -->\n(.*?)\n(?:\s*\n|\s*<!-- from )", README, re.DOTALL)
-    assert match, f"README.md has no block marked <!-- from {source} -->"
+def block(source: str, document: str = README) -> str:
+    """The document's lines after the marker ``<!-- from <source> -->``, up to the next blank line or marker."""
+    match = re.search(rf"<!-- from {re.escape(source)} -->\n(.*?)\n(?:\s*\n|\s*<!-- from )", document, re.DOTALL)
+    assert match, f"no block marked <!-- from {source} -->"
     return match.group(1)
 
 
-def words(source: str) -> str:
-    """The block as one line (the README wraps its sentences anywhere)."""
-    return " ".join(block(source).split())
+def words(source: str, document: str = README) -> str:
+    """The block as one line (the documents wrap their sentences anywhere)."""
+    return " ".join(block(source, document).split())
 
 
 def two(value: float) -> str:
@@ -113,7 +117,7 @@ def test_the_sweep_example_is_the_benchmarks_capture():
 
 
 def test_the_wall_clock_lines_are_the_benchmark():
-    text = block("reports/metrics/benchmark.json")
+    text = block("reports/metrics/benchmark.json", PERFORMANCE)
     assert f"**{BENCHMARK['dvc_repro_wall_s'] / 60:.1f} minutes**" in text
     assert f"mean busy cores {BENCHMARK['mean_busy_cores']:.2f}" in text
     if BENCHMARK["lam_sweep_wall_s"] is None:  # a run with --no-sweep says so
@@ -125,7 +129,7 @@ def test_the_wall_clock_lines_are_the_benchmark():
 
 
 def test_the_update_breakdown_quoted_is_the_benchmark():
-    text = words("reports/metrics/benchmark.json (update)")
+    text = words("reports/metrics/benchmark.json (update)", PERFORMANCE)
     totals = {label.split()[0]: times["total"] for label, times in BENCHMARK["update_breakdown_ms"].items()}
     before, after = totals["before"], totals["after"]
     assert f"from {before:.1f} to {after:.1f} ms" in text
@@ -133,7 +137,7 @@ def test_the_update_breakdown_quoted_is_the_benchmark():
 
 def test_the_expert_line_is_its_metrics():
     expert = json.loads((METRICS / "expert.json").read_text())
-    text = words("reports/metrics/expert.json")
+    text = words("reports/metrics/expert.json", DEVIATIONS)
     assert {expert[env]["episodes"] for env in ENVS} == {200} and "200 episodes" in text
     (success,) = {f"{expert[env]['success_rate']:.3f}" for env in ENVS}
     assert f"success {success} on both" in text
@@ -144,7 +148,7 @@ def test_the_expert_line_is_its_metrics():
 def test_the_dataset_line_is_its_metrics():
     dataset = json.loads((METRICS / "dataset.json").read_text())
     train, random, new = (dataset[k] for k in ("train", "prompts_GoToDoorRandom", "prompts_GoToDoorNew"))
-    text = words("reports/metrics/dataset.json")
+    text = words("reports/metrics/dataset.json", DEVIATIONS)
     assert f"{train['trajectories']:,} trajectories on {train['tasks']:,} training tasks" in text
     assert f"mean length {train['mean_length']:.2f}, {train['mean_fraction_of_optimal']:.3f} of optimal" in text
     assert train["success_rate"] == 1.0 and "every one a success" in text
