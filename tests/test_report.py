@@ -1,5 +1,6 @@
 """results.csv and tables.md: tidy rows, mean +- standard error by hand, the claims' intervals and
-verdicts by hand, Figure 2's points and the paper's beside them."""
+verdicts by hand, their families, the glance table and claims.png, Figure 2's points and the
+paper's beside them."""
 
 from __future__ import annotations
 
@@ -14,14 +15,14 @@ from scipy import stats
 
 from dtla.config import LAMConfig, Params
 from dtla.report import claims
-from dtla.report.figures import figure2, figure2_series, paper_points, series_csv
+from dtla.report import families as fam
+from dtla.report.claims import Claim, Family, Interval
+from dtla.report.figures import claims_figure, figure2, figure2_series, paper_points, series_csv
 from dtla.report.results import (
-    COLUMNS, ResultsError, aggregate, check_row, gather_results, headline_metrics, mean_and_standard_error, read_csv,
-    table5_values, to_csv,
+    COLUMNS, ResultsError, check_row, gather_results, headline_metrics, mean_and_standard_error, read_csv,
+    table1_values, table5_values, to_csv,
 )
-from dtla.report.tables import (
-    prompt_bar, render_tables, table1_verdict, table5_bars, table5_claim, tables34_verdict,
-)
+from dtla.report.tables import prompt_bar, render_family, render_glance, render_tables, table1_bar, table5_bars
 from dtla.stages import report as report_stage
 from dtla.stages.outputs import policy_metrics, table1_metrics
 
@@ -110,13 +111,21 @@ def test_the_three_verdicts():
     assert (lone.low, lone.high) == (-math.inf, math.inf) and claims.verdict(lone, 0.0) == "not resolved with 1 seed"
 
 
+VERDICT_ROW = re.compile(r"\| .* \| [+-]?\d+\.\d+×? \| (?:\[.*\]|no interval \(.*\)).* \| \*\*(.*)\*\* \|")
+
+
 def verdict_of(line: str) -> str:
-    """The verdict a claim line ends with (and checks that it ends with one of the three)."""
-    match = re.fullmatch(r"- Claim \(.*\): .*, (?:95% CI \[.*\]|no interval \(.*\)).*: \*\*(.*)\*\*", line)
+    """The verdict a detail table's row ends with (and checks that it is one of the three)."""
+    match = VERDICT_ROW.fullmatch(line)
     assert match, line
     verdict = match.group(1)
     assert verdict in ("reproduces", "contradicted") or re.fullmatch(r"not resolved with \d+ seeds?", verdict), line
     return verdict
+
+
+def only(families: list[Family], key: str) -> Family:
+    (found,) = [f for f in families if f.key == key]
+    return found
 
 
 def test_table1_claims_and_rendering():
@@ -125,17 +134,94 @@ def test_table1_claims_and_rendering():
     rows += [row("lam_decoder", 20, s, 0.95) for s in range(3)] + [row("vpt_idm", 20, s, 0.96) for s in range(3)]
     text = render_tables(rows, Params())
     assert "| 10 | 0.810 ± 0.006 (3) | 0.81 ± 0.01 | 0.980 ± 0.006 (3) | 0.97 ± 0.01 |" in text
-    lines = table1_verdict({("", "lam_decoder", "GoToDoorRandom", 10): [0.98, 0.97, 0.99],
-                            ("", "vpt_idm", "GoToDoorRandom", 10): [0.80, 0.82, 0.81],
-                            ("", "lam_decoder", "GoToDoorRandom", 20): [0.95] * 3,
-                            ("", "vpt_idm", "GoToDoorRandom", 20): [0.96] * 3}, "GoToDoorRandom")
+    found = fam.table1_families(rows, Params())
+    assert [f.key for f in found] == ["insight-1-fair-prior"]  # no results without the prior: no such family
+    ten, twenty = found[0].claims
     # n = 10: 0.17, SE sqrt(2 * 0.0001 / 3) = 0.008165, df 4: ± 0.022670. n = 20: -0.01 on every seed.
-    assert lines[0] == ("- Claim (Insight #1, a LAM + decoder beats an IDM trained on the same labels; GoToDoorRandom, "
-                        "n = 10): decoder − VPT IDM accuracy +0.170, 95% CI [+0.147, +0.193]: **reproduces**")
-    assert lines[1].endswith("accuracy -0.010, 95% CI [-0.010, -0.010] (every seed the same): **contradicted**")
-    assert [verdict_of(line) for line in lines[:2]] == ["reproduces", "contradicted"]
-    assert lines[2:] == ["", "Bar (decoder ≥ the paper's value to two decimals at every n): not met at n = 20."]
+    assert ten.where == (("env", "GoToDoorRandom"), ("n", "10")) and ten.verdict == "reproduces"
+    assert (ten.interval.estimate, ten.interval.low, ten.interval.high) == pytest.approx((0.17, 0.147330, 0.192670),
+                                                                                        abs=1e-6)
+    assert twenty.verdict == "contradicted"
+    lines = render_family(found[0]).splitlines()
+    assert lines[2] == ("### Claim: Insight #1, a LAM + decoder beats an IDM trained on the same labels "
+                        "(the same network, with the prior)")
+    assert lines[4] == "| env | n | decoder − VPT IDM accuracy (claimed: > 0) | 95% CI | verdict |"
+    assert lines[6] == "| GoToDoorRandom | 10 | +0.170 | [+0.147, +0.193] | **reproduces** |"
+    assert lines[7] == "| GoToDoorRandom | 20 | -0.010 | [-0.010, -0.010] (every seed the same) | **contradicted** |"
+    assert [verdict_of(line) for line in lines[6:]] == ["reproduces", "contradicted"]
+    assert table1_bar(table1_values(rows), "GoToDoorRandom") == [
+        "Bar (decoder ≥ the paper's value to two decimals at every n): not met at n = 20."]
     assert "GoToDoorNew" not in text  # no rows, no section
+
+
+def claim(setting: tuple, low: float, high: float, threshold: float = 0.0) -> Claim:
+    return Claim("a claim", "a quantity", Interval((low + high) / 2, low, high, 3), threshold, "difference", setting)
+
+
+def grid_family(verdicts: dict[tuple[str, str], str]) -> Family:
+    """A family over env x n whose claim at each (env, n) has the verdict given (r, c or u)."""
+    spans = {"r": (0.1, 0.2), "c": (-0.2, -0.1), "u": (-0.1, 0.1)}
+    return Family("key", "title", tuple(claim((("env", env), ("n", n)), *spans[v]) for (env, n), v in verdicts.items()))
+
+
+def test_verdict_summary_names_the_settings_of_each_verdict():
+    ns = ("10", "15", "20", "50", "75")
+    # The paper's likely pairing: reproduces at the three smallest n on both envs, undecided above.
+    papers = grid_family({(env, n): "r" if n in ns[:3] else "u" for env in ("A", "B") for n in ns})
+    assert claims.verdict_summary(papers) == ("reproduces at n = 10-20 (6 of 10); "
+                                              "not resolved with 3 seeds at n = 50-75 (4 of 10)")
+    # One verdict everywhere; one env only and n not consecutive; a group no box describes.
+    assert claims.verdict_summary(grid_family({("A", n): "c" for n in ns})) == "contradicted everywhere (5 of 5)"
+    split = grid_family({(env, n): "c" if (env, n) in (("A", "10"), ("A", "50")) else "u" for env in "AB" for n in ns})
+    assert claims.verdict_summary(split) == ("contradicted at A, n = 10, 50 (2 of 10); "
+                                             "not resolved with 3 seeds elsewhere (8 of 10)")
+    # Undecided at (A, 10) only: listed; the contradicted rest is no box, so "elsewhere".
+    one = grid_family({(env, n): "u" if (env, n) == ("A", "10") else "c" for env in "AB" for n in ns})
+    assert claims.verdict_summary(one) == ("contradicted elsewhere (9 of 10); "
+                                           "not resolved with 3 seeds at A, n = 10 (1 of 10)")
+    # Two verdicts scattered over more than LISTED cells each: counted only; the third is a box.
+    cells = {("A", "10"): "r", ("A", "20"): "r", ("B", "15"): "r", ("B", "50"): "r", ("A", "15"): "c",
+             ("A", "50"): "c", ("B", "10"): "c", ("B", "20"): "c", ("A", "75"): "u", ("B", "75"): "u"}
+    assert claims.verdict_summary(grid_family(cells)) == (
+        "reproduces (4 of 10); contradicted (4 of 10); not resolved with 3 seeds at n = 75 (2 of 10)")
+
+
+def test_a_claim_without_a_setting_carries_it_in_its_statement():
+    lone = Claim("A study's claim; shift = 2, env X", "q", Interval(0.1, 0.0, 0.2, 3), 0.0, "difference")
+    assert lone.wording == "A study's claim" and lone.where == (("setting", "shift = 2, env X"),)
+    found = Family("study", "A study", (lone,))
+    assert render_family(found).splitlines()[2] == "### Claim: A study's claim"
+    assert "| shift = 2, env X | +0.100 | [+0.000, +0.200] | **not resolved with 3 seeds** |" in render_family(found)
+
+
+def test_glance_table_is_the_families_and_opens_tables_md():
+    rows = table5_rows() + seeds("prompt_dtla", "GoToDoorNew", 1000, "final_return", [0.5] * 3, n_labelled=20)
+    rows += seeds("prompt_dtla", "GoToDoorNew", 1000, "final_return_wrong_prompt", [0.2, 0.3, 0.4], n_labelled=20)
+    found = fam.claim_families(rows, Params())
+    assert [f.key for f in found] == ["insight-2-ratio", "insight-2-scaling", "prompt-is-used"]
+    text = render_tables(rows, Params(), families=found)
+    lines = text.splitlines()
+    start = lines.index("## The paper's claims at a glance")
+    end = lines.index("", start + 2)  # the table ends at the first blank line after it starts
+    glance = lines[start + 4:end]
+    assert end < 40 and len(glance) == len(found)  # every family, within the first 40 lines
+    # The prompt: 0.5 - 0.3 = 0.2 ± 4.302653 * 0.057735 = 0.248414, undecided; no "none" prompt results.
+    assert glance[2] == ("| Ours: Prompt-DTLA uses its prompt | not resolved with 3 seeds everywhere (1 of 1) | "
+                         "right-prompt − control-prompt return at GoToDoorNew, N = 1000, wrong: **+0.200** "
+                         "[-0.048, +0.448] (claimed: > 0) | [1 setting](#prompt-is-used) |")
+    for f in found:  # each link leads to its detail table
+        assert f'<a id="{f.key}"></a>' in text and f"](#{f.key})" in glance[found.index(f)]
+    assert "![Each claim's number to remember with its 95% interval](figures/claims.png)" in text
+    assert "- Claim (" not in text  # no claim sentence: every claim is a table row
+    assert render_glance([]) == ""
+
+
+def test_claims_figure_is_written_and_repeatable(tmp_path):
+    found = fam.claim_families(table5_rows(), Params())
+    claims_figure(found, tmp_path / "a.png")
+    claims_figure(found, tmp_path / "b.png")
+    assert (tmp_path / "a.png").stat().st_size > 1000
+    assert (tmp_path / "a.png").read_bytes() == (tmp_path / "b.png").read_bytes()
 
 
 # --- Tables 3-5, the prompt controls, Table 2, headline.json, Figure 2 -----------------------
@@ -178,20 +264,26 @@ def test_table5_claims_and_bars_on_both_sides():
     # 0.5 vs the best baseline 0.3 (LA policy; the L=10 row's 0.9 is not Table 5's): 1.67x; as in the
     # ratio test, exp(±0.496827) = 1.643480^±1 around it: [1.014, 2.739]. Gain 0.2 -> 0.5 = 0.3,
     # ± 4.302653 * 0.057735 = 0.248414: [+0.052, +0.548].
-    ratio, gain = table5_claim(values, [50, 1000], "best_return")
-    assert ratio == ("- Claim (Insight #2, Prompt-DTLA beats every baseline on GoToDoorNew by over 40%; N = 1000, "
-                     "best checkpoint): Prompt-DTLA / the best baseline (Latent Action Policy) 1.67×, "
-                     "95% CI [1.01×, 2.74×] (the paper: over 1.4×): **not resolved with 3 seeds**")
-    assert gain == ("- Claim (Insight #2, Prompt-DTLA scales with N; GoToDoorNew, N = 50→1000, best checkpoint): "
-                    "gain in return +0.300, 95% CI [+0.052, +0.548]: **reproduces**")
+    ratio, gain = (only(fam.table5_families(table5_rows(), Params()), key).claims
+                   for key in ("insight-2-ratio", "insight-2-scaling"))
+    assert len(ratio) == len(gain) == 1  # best checkpoint only: no final returns
+    assert ratio[0].where == (("N", "1000"), ("checkpoint", "best checkpoint"), ("best baseline", "Latent Action Policy"))
+    assert (ratio[0].interval.estimate, ratio[0].interval.low, ratio[0].interval.high) == pytest.approx(
+        (5 / 3, 1.01410, 2.73917), abs=1e-4)
+    assert ratio[0].verdict == "not resolved with 3 seeds"
+    assert "| 1000 | best checkpoint | Latent Action Policy | 1.67× | [1.01×, 2.74×] | **not resolved with 3 seeds** |" \
+        in render_tables(table5_rows(), Params())
+    assert gain[0].where == (("N", "50→1000"), ("checkpoint", "best checkpoint"))
+    assert (gain[0].interval.low, gain[0].interval.high, gain[0].verdict) == (
+        pytest.approx(0.051586, abs=1e-6), pytest.approx(0.548414, abs=1e-6), "reproduces")
     bars = table5_bars(values)
     assert bars[0].endswith(": met (0.500; best baseline Latent Action Policy 0.300, 1.67×).")
     assert bars[1] == "Bar (BC's best return on GoToDoorRandom at N=1000 ≥ 0.64): met (0.650)."
     # Prompt-DTLA 0.39 < 0.40 (ratio 1.3 < 1.4 too); BC 0.63 < 0.64.
     values = table5_values(table5_rows(prompt_new=(0.39,) * 3, bc_random=(0.63,) * 3), 20)
     # Constant seeds: the ratio's interval is the point 1.30, below 1.4.
-    assert table5_claim(values, [50, 1000], "best_return")[0].endswith(
-        "1.30×, 95% CI [1.30×, 1.30×] (every seed the same) (the paper: over 1.4×): **contradicted**")
+    low = table5_rows(prompt_new=(0.39,) * 3, bc_random=(0.63,) * 3)
+    assert "| 1.30× | [1.30×, 1.30×] (every seed the same) | **contradicted** |" in render_tables(low, Params())
     bars = table5_bars(values)
     assert ": not met (0.390; best baseline Latent Action Policy 0.300, 1.30×)." in bars[0]
     assert bars[1].endswith("not met (0.630).")
@@ -223,21 +315,21 @@ def test_tables34_claims_on_constructed_numbers():
         rows += seeds("vpt_bc", "GoToDoorRandom", n, "best_return", [vpt] * 3, table=3, n_labelled=20)
         rows += seeds("la_policy", "GoToDoorRandom", n, "best_return", la if isinstance(la, tuple) else [la] * 3,
                       table=4, n_labelled=20)
-    values = aggregate(rows)
-    lines = tables34_verdict(values, 20, [50, 1000], "best_return")
-    assert len(lines) == 3  # one per N, then the gains
+    params = Params(policies={"n_unlabelled": [50, 1000], "n_labelled": [10, 20]})
+    beats, scales = (only(fam.tables34_families(rows, params), key).claims
+                     for key in ("insight-1-downstream-prior", "insight-1-scaling-prior"))
+    assert len(beats) == 2 and len(scales) == 1  # best checkpoint at L = 20 only: no results at L = 10
     # N = 50: +0.05 on every seed. N = 1000: 0.6 - 0.4 = 0.2 ± 4.302653 * 0.057735 = 0.248414.
-    assert lines[0].endswith("N = 50, GoToDoorRandom, best checkpoint): LA policy − VPT-BC return +0.050, "
-                             "95% CI [+0.050, +0.050] (every seed the same): **reproduces**")
-    assert lines[1].endswith("LA policy − VPT-BC return +0.200, 95% CI [-0.048, +0.448]: **not resolved with 3 seeds**")
+    assert beats[0].where == (("L", "20"), ("N", "50"), ("env", "GoToDoorRandom"), ("checkpoint", "best checkpoint"))
+    assert (beats[0].interval.low, beats[0].interval.high) == (pytest.approx(0.05), pytest.approx(0.05))
+    assert beats[0].verdict == "reproduces"
+    assert (beats[1].interval.low, beats[1].verdict) == (pytest.approx(-0.048414, abs=1e-6), "not resolved with 3 seeds")
     # Gains: LA 0.6 - 0.25 = 0.35, VPT-BC 0.2; 0.15 with the same half-width.
-    assert lines[2] == ("- Claim (Tables 3-4, VPT-BC scales worse than the LA policy; L = 20, N = 50→1000, "
-                        "GoToDoorRandom, best checkpoint): gain of the LA policy − gain of VPT-BC +0.150, "
-                        "95% CI [-0.098, +0.398]: **not resolved with 3 seeds**")
-    swapped = aggregate([{**r, "value": 1 - r["value"]} for r in rows])  # VPT-BC above, and LA loses more
-    assert [verdict_of(line) for line in tables34_verdict(swapped, 20, [50, 1000], "best_return")] == [
+    assert scales[0].where[1] == ("N", "50→1000")
+    assert (scales[0].interval.estimate, scales[0].interval.high) == (pytest.approx(0.15), pytest.approx(0.398414, abs=1e-6))
+    swapped = [{**r, "value": 1 - r["value"]} for r in rows]  # VPT-BC above, and LA loses more
+    assert [c.verdict for f in fam.tables34_families(swapped, params) for c in f.claims] == [
         "contradicted", "not resolved with 3 seeds", "not resolved with 3 seeds"]
-    assert tables34_verdict(values, 10, [50, 1000], "best_return") == []  # no results at L = 10: no claim
     text = render_tables(rows, Params())
     assert "| 20 | 1000 | 0.400 ± 0.000 (3) | — | 0.44 ± 0.01 | — | — |" in text  # Table 3
     assert "| 20 | 50 | 0.250 ± 0.000 (3) | — | 0.26 ± 0.03 | — | — |" in text   # Table 4
@@ -249,8 +341,9 @@ def test_table5_shows_a_point_off_the_grid_and_says_1_seed():
     text = render_tables(rows, Params())
     assert "| 10000 | Prompt-DTLA | — | — | — | 0.800 (1 seed) | — | — |" in text
     assert "| 10000 | BC |" not in text  # the baselines' grid is unchanged
-    # The claims stay on the baselines' grid (N = 50-1000), where every method has three seeds.
-    assert "N = 50→1000" in text and "10000" not in "".join(l for l in text.splitlines() if "Claim" in l)
+    # Insight #2's claims stay on the baselines' grid (N = 50-1000), where every method has three seeds.
+    gain = only(fam.table5_families(rows, Params()), "insight-2-scaling").claims
+    assert [c.where[0] for c in gain] == [("N", "50→1000")]
 
 
 def test_table2_reads_params_and_explains_only_differences():
@@ -343,7 +436,7 @@ def test_report_reads_only_the_current_grid_and_names_missing_files(tmp_path, mo
                 write_metrics(table1_metrics("idm", seed, n), [row("vpt_idm", n, seed, 0.8)])
     write_metrics(policy_metrics("bc", 1000), seeds("bc", "GoToDoorRandom", 1000, "best_return", [0.6, 0.7]))
     outputs = [Path("reports/results.csv"), Path("reports/tables.md"), Path("reports/metrics/headline.json"),
-               Path("reports/plots/figure2.csv"), Path("reports/figures/figure2.png")]
+               Path("reports/plots/figure2.csv"), Path("reports/figures/figure2.png"), Path("reports/figures/claims.png")]
 
     report_stage.main()
     first = {path: path.read_bytes() for path in outputs}

@@ -12,7 +12,8 @@ from dtla.config import Params
 from dtla.report.results import (
     COLUMNS, ResultsError, aggregate, check_row, code_purity, headline_metrics, read_csv, table5_values, to_csv,
 )
-from dtla.report.tables import prompt_dtla_diagnosis, render_lam_codes, render_tables, table1_verdict
+from dtla.report import families as fam
+from dtla.report.tables import prompt_dtla_diagnosis, render_lam_codes, render_tables, table1_bar
 from dtla.stages import outputs as out
 from dtla.stages import report as report_stage
 from test_report import row, seeds
@@ -77,25 +78,25 @@ def test_table1_no_prior_columns_and_the_claim_of_each_pairing():
             "| vanilla LAM (K = 6) + decoder, no prior (ours) |") in text
     assert ("| 10 | — | 0.81 ± 0.01 | 0.980 ± 0.006 (3) | 0.97 ± 0.01 | 0.670 ± 0.006 (3) | 0.730 ± 0.006 (3) "
             "| 0.600 ± 0.000 (3) |") in text
-    values = {(r["variant"], r["method"], r["env"], r["n_labelled"]): [] for r in table1_rows()}
-    for r in table1_rows():
-        values[(r["variant"], r["method"], r["env"], r["n_labelled"])].append(r["value"])
-    lines = table1_verdict(values, "GoToDoorRandom", [60, 6])
+    found = {f.key: f.claims for f in fam.table1_families(table1_rows(), Params())}
     # No IDM with the prior: no fair claim with it. K = 60: 0.73 - 0.67 = 0.06, SE sqrt(2 * 0.0001 / 3) =
     # 0.008165, df 4: ± 2.776445 * 0.008165 = 0.022670. K = 6: -0.07, only the IDM varies: SE 0.005774,
     # df 2: ± 4.302653 * 0.005774 = 0.024841. The paper's pairing: 0.98 - 0.67 = 0.31 ± 0.022670.
-    assert lines[:3] == [
-        "- Claim (Insight #1 without the prior on either side (the same network), a vanilla LAM (K = 60) + decoder "
-        "beats the plain VPT IDM; GoToDoorRandom, n = 10): vanilla-LAM (K = 60) decoder − plain VPT IDM accuracy "
-        "+0.060, 95% CI [+0.037, +0.083]: **reproduces**",
-        "- Claim (Insight #1 without the prior on either side (the same network), a vanilla LAM (K = 6) + decoder "
-        "beats the plain VPT IDM; GoToDoorRandom, n = 10): vanilla-LAM (K = 6) decoder − plain VPT IDM accuracy "
-        "-0.070, 95% CI [-0.095, -0.045]: **contradicted**",
-        "- Claim (Insight #1 as the paper likely paired them, a LAM + decoder with the prior beats a VPT IDM without "
-        "it; GoToDoorRandom, n = 10): decoder (prior) − plain VPT IDM accuracy +0.310, 95% CI [+0.287, +0.333]: "
-        "**reproduces**",
-    ]
-    assert lines[3:] == ["", "Bar (decoder ≥ the paper's value to two decimals at every n): met."]
+    assert list(found) == ["insight-1-fair-no-prior", "insight-1-papers-pairing"]
+    k60, k6 = found["insight-1-fair-no-prior"]
+    (papers,) = found["insight-1-papers-pairing"]
+    assert [c.where for c in (k60, k6, papers)] == [
+        (("K", "60"), ("env", "GoToDoorRandom"), ("n", "10")), (("K", "6"), ("env", "GoToDoorRandom"), ("n", "10")),
+        (("env", "GoToDoorRandom"), ("n", "10"))]
+    assert [v for c in (k60, k6, papers) for v in (c.interval.estimate, c.interval.low, c.interval.high)] == \
+        pytest.approx([0.06, 0.037330, 0.082670, -0.07, -0.094841, -0.045159, 0.31, 0.287330, 0.332670], abs=1e-6)
+    assert [c.verdict for c in (k60, k6, papers)] == ["reproduces", "contradicted", "reproduces"]
+    assert "| 60 | GoToDoorRandom | 10 | +0.060 | [+0.037, +0.083] | **reproduces** |" in text
+    assert "| 6 | GoToDoorRandom | 10 | -0.070 | [-0.095, -0.045] | **contradicted** |" in text
+    values = {}
+    for r in table1_rows():
+        values.setdefault((r["variant"], r["method"], r["env"], r["n_labelled"]), []).append(r["value"])
+    assert table1_bar(values, "GoToDoorRandom") == ["Bar (decoder ≥ the paper's value to two decimals at every n): met."]
 
 
 def test_lam_table_one_row_per_variant():
@@ -124,11 +125,12 @@ def test_tables34_no_prior_rows_and_downstream_claims():
     assert "### Without the egocentric prior: the LA policy on the vanilla LAM (K = 60), decoded by its own decoder" in table4
     assert "| 20 | 50 | 0.400 ± 0.058 (3) | — | 0.26 ± 0.03 | — | — |" in table4
     # 0.4 - 0.2 = 0.2 ± 4.302653 * 0.057735 = 0.248414; the default LA policy has no rows, so no default claim.
-    claim_lines = [line for line in table4.splitlines() if line.startswith("- Claim")]
-    assert claim_lines == [
-        "- Claim (Insight #1 downstream without the prior (vanilla LAM, K = 60; plain VPT IDM), the LA policy beats "
-        "VPT-BC; L = 20, N = 50, GoToDoorRandom, best checkpoint): LA policy − VPT-BC return +0.200, "
-        "95% CI [-0.048, +0.448]: **not resolved with 3 seeds**"]
+    (downstream,) = fam.tables34_families(rows, Params())
+    assert downstream.key == "insight-1-downstream-no-prior"
+    assert downstream.wording == "Insight #1 downstream without the prior (vanilla LAM; plain VPT IDM), the LA policy beats VPT-BC"
+    (claim,) = downstream.claims
+    assert claim.where == (("K", "60"), ("L", "20"), ("N", "50"), ("env", "GoToDoorRandom"), ("checkpoint", "best checkpoint"))
+    assert "| 60 | 20 | 50 | GoToDoorRandom | best checkpoint | +0.200 | [-0.048, +0.448] | **not resolved with 3 seeds** |" in text
 
 
 def test_prompt_dtla_2x2_with_controls_teacher_forcing_and_the_decoder():

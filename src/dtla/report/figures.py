@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import csv
 import io
+import math
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import matplotlib
 
@@ -16,6 +17,7 @@ import numpy as np  # noqa: E402
 
 from dtla.atomic import atomic_path  # noqa: E402
 from dtla.envs import ACTION_NAMES  # noqa: E402
+from dtla.report.claims import Family, setting_words  # noqa: E402
 from dtla.report.paper import PAPER_TABLE5  # noqa: E402
 from dtla.report.results import ENVS, mean_and_standard_error  # noqa: E402
 
@@ -163,4 +165,46 @@ def figure2(series: list[dict[str, Any]], path: Path, paper: list[dict[str, Any]
     if handles:
         fig.legend(handles.values(), handles.keys(), loc="lower center", ncol=len(handles), fontsize=8, frameon=False)
     fig.tight_layout(rect=(0, 0.07, 1, 1))
+    _save(fig, path)
+
+
+# The verdicts' colours in claims.png: the paper's side, the other side, undecided.
+VERDICT_COLOURS = {"reproduces": "#1a9850", "contradicted": "#d73027"}
+UNDECIDED_COLOUR = "#7f7f7f"
+
+
+def claims_figure(families: Sequence[Family], path: Path) -> None:
+    """reports/figures/claims.png: for each claim family, the number to remember
+    (:attr:`Family.headline_claim`) with its 95% interval against the line that separates the
+    claim's side (shaded) from the other, the way rliable draws interval estimates; one row per
+    family, each on its own scale, coloured and labelled by its verdict."""
+    rows = max(len(families), 1)
+    fig, axes = plt.subplots(rows, 1, figsize=(11, 0.62 * rows + 0.9), squeeze=False)
+    for ax, found in zip(axes[:, 0], families):
+        claim = found.headline_claim
+        interval, threshold = claim.interval, claim.threshold
+        finite = [v for v in (interval.low, interval.high, interval.estimate, threshold) if math.isfinite(v)]
+        span = (max(finite) - min(finite)) or (abs(threshold) or 1.0) * 0.1
+        left, right = min(finite) - 0.25 * span, max(finite) + 0.25 * span
+        colour = VERDICT_COLOURS.get(claim.verdict, UNDECIDED_COLOUR)
+        ax.axvspan(threshold, right, color="#d9f0d3", zorder=0)
+        ax.axvline(threshold, color="black", linestyle="--", linewidth=1, zorder=1)
+        low, high = (max(interval.low, left), min(interval.high, right))
+        ax.plot([low, high], [0, 0], color=colour, linewidth=6, solid_capstyle="butt", alpha=0.8, zorder=2)
+        ax.plot([interval.estimate], [0], marker="|", color="black", markersize=14, markeredgewidth=2, zorder=3)
+        ax.set_xlim(left, right)
+        ax.set_ylim(-1, 1)
+        ax.set_yticks([])
+        ax.tick_params(axis="x", labelsize=7, pad=1)
+        for side in ("left", "right", "top"):
+            ax.spines[side].set_visible(False)
+        ax.text(-0.01, 0.5, found.title, transform=ax.transAxes, ha="right", va="center", fontsize=8, wrap=True)
+        ax.text(1.01, 0.5, claim.verdict, transform=ax.transAxes, ha="left", va="center", fontsize=8,
+                color=colour, fontweight="bold")
+        same = " (every seed the same)" if interval.low == interval.high else ""
+        ax.set_title(f"{claim.quantity}, {setting_words(claim.where)}{same}", fontsize=7, loc="left", pad=2)
+    fig.suptitle("The paper's claims: the number to remember, its 95% interval over seeds, "
+                 "the claim's side shaded beyond the dashed line", fontsize=9)
+    fig.subplots_adjust(left=0.37, right=0.81, top=1 - 0.5 / (0.62 * rows + 0.9), bottom=0.35 / (0.62 * rows + 0.9),
+                        hspace=1.6)
     _save(fig, path)

@@ -162,6 +162,17 @@ def mean_or_none(values: list[float] | None) -> float | None:
     return mean_and_standard_error(values)[0] if values else None
 
 
+def table1_values(rows: Iterable[dict[str, Any]]) -> dict[tuple[str, str, str, int], list[float]]:
+    """{(variant, method, env, n_labelled): accuracies over seeds} of Table 1, every variant."""
+    rows = list(rows)
+    return {
+        (variant, method, env, n): values
+        for variant in sorted({row["variant"] for row in rows})
+        for (table, method, env, n, _, metric), values in aggregate(rows, variant).items()
+        if table == 1 and metric == "accuracy"
+    }
+
+
 def table5_values(rows: Iterable[dict[str, Any]], n_labelled: int,
                   variant: str = DEFAULT_VARIANT) -> dict[tuple, list[float]]:
     """Table 5's values over seeds of one ``variant``, keyed by (method, env, n_unlabelled, metric).

@@ -1,12 +1,15 @@
-"""``reports/tables.md``: each paper table, our mean +- standard error over seeds beside the
-paper's value (:mod:`dtla.report.paper`), and under it the paper's claims on those numbers.
+"""``reports/tables.md``: first the paper's claims at a glance and each claim's detail table, then
+each paper table, our mean +- standard error over seeds beside the paper's value
+(:mod:`dtla.report.paper`).
 
-Each table is one render function registered in :data:`TABLES` (rows of results.csv and the
-params in, Markdown out); Table 1 comes first, with the table of its LAMs (their statistics read
-from metrics files by the report stage). Every table of the default pipeline reads only its
-rows (results.csv's empty ``variant``); those without the egocentric prior are named where shown. What a claim computes (its quantity, 95% interval over seeds and
-verdict) is :mod:`dtla.report.claims`; here it is only formatted, one line per claim. The bars
-(our own thresholds on seed means) are checked here.
+What a claim computes (its quantity, 95% interval over seeds and verdict) is
+:mod:`dtla.report.claims`, which claims make a family :mod:`dtla.report.families`; here they are
+only formatted: one glance row per family, one table row per claim. Each table is one render
+function registered in :data:`TABLES` (rows of results.csv and the params in, Markdown out);
+Table 1 comes first, with the table of its LAMs (their statistics read from metrics files by the
+report stage). Every table of the default pipeline reads only its rows (results.csv's empty
+``variant``); those without the egocentric prior are named where shown. The bars (our own
+thresholds on seed means) are checked here.
 """
 
 from __future__ import annotations
@@ -17,15 +20,15 @@ from typing import Any, Callable, Sequence
 from dtla.config import Params
 from dtla.report import claims
 from dtla.report.claims import Claim
+from dtla.report.families import claim_families
 from dtla.report.paper import PAPER_TABLE1, PAPER_TABLE3, PAPER_TABLE4, PAPER_TABLE5
 from dtla.report.results import (
     DEFAULT_VARIANT, ENVS, HEADLINE_N_UNLABELLED, NO_PRIOR_IDM, PROMPT_CONTROLS, TABLE5_METHODS, TEACHER_FORCED, aggregate,
-    mean_and_standard_error, mean_or_none, no_prior_lam, table5_values,
+    mean_and_standard_error, mean_or_none, no_prior_lam, table1_values, table5_values,
 )
 
 METHOD_LABELS = {"bc": "BC", "vpt_bc": "VPT-BC", "la_policy": "Latent Action Policy", "prompt_dtla": "Prompt-DTLA",
                  "prompt_dtla_paper": "Prompt-DTLA, paper's recipe"}
-CHECKPOINT = {"best_return": "best checkpoint", "final_return": "final checkpoint"}
 # The bars this reproduction is held to, at N = HEADLINE_N_UNLABELLED (1000).
 BAR_PROMPT_DTLA_NEW = 0.40      # Prompt-DTLA's best return on GoToDoorNew (paper: 0.40)
 BAR_RATIO = claims.PAPER_RATIO  # "over 40% improvement over the next best baseline"
@@ -49,11 +52,12 @@ def paper_cell(value: tuple[float, float] | None) -> str:
 
 
 CLAIMS_NOTE = (
-    "Each claim line gives the compared quantity of our seed means with its 95% confidence interval over seeds "
-    "(a t-interval, `scipy.stats`: Welch's for a difference or a gain, with Welch–Satterthwaite degrees of "
-    "freedom for a difference of gains; for a ratio, on the log scale by the delta method), and a verdict: "
-    "**reproduces** where the whole interval lies on the paper's side, **contradicted** where it excludes the "
-    "paper's side, otherwise **not resolved** with our number of seeds (`src/dtla/report/claims.py`)."
+    "Each claim of the paper (and one of ours) is checked on our seed means in every setting of its grid: the "
+    "compared quantity with its 95% confidence interval over seeds (a t-interval, `scipy.stats`: Welch's for a "
+    "difference or a gain, with Welch–Satterthwaite degrees of freedom for a difference of gains; for a ratio, on "
+    "the log scale by the delta method), and a verdict: **reproduces** where the whole interval lies on the "
+    "paper's side, **contradicted** where it excludes the paper's side, otherwise **not resolved** with our "
+    "number of seeds (`src/dtla/report/claims.py`)."
 )
 
 
@@ -61,49 +65,74 @@ def _number(value: float, kind: str) -> str:
     return f"{value:.2f}×" if kind == "ratio" else f"{value:+.3f}"
 
 
-def claim_line(claim: Claim) -> str:
-    """``- Claim (statement): quantity estimate, 95% CI [low, high]: **verdict**``."""
+def interval_words(claim: Claim) -> str:
+    """``[low, high]``, ``[+0.000, +0.000] (every seed the same)`` or ``no interval (1 seed)``."""
     interval, kind = claim.interval, claim.kind
     if interval.low == -float("inf"):
-        spread = f"no interval ({interval.seeds} seed{'s' if interval.seeds != 1 else ''})"
-    else:
-        spread = f"95% CI [{_number(interval.low, kind)}, {_number(interval.high, kind)}]"
-        spread += " (every seed the same)" if interval.low == interval.high else ""
-    paper_side = f" (the paper: over {claim.threshold:g}×)" if kind == "ratio" else ""
-    return (f"- Claim ({claim.statement}): {claim.quantity} {_number(interval.estimate, kind)}, {spread}{paper_side}: "
-            f"**{claim.verdict}**")
+        return f"no interval ({interval.seeds} seed{'s' if interval.seeds != 1 else ''})"
+    spread = f"[{_number(interval.low, kind)}, {_number(interval.high, kind)}]"
+    return spread + (" (every seed the same)" if interval.low == interval.high else "")
 
 
-def claim_lines(found: Sequence[Claim | None]) -> list[str]:
-    """The lines of the claims that could be evaluated (a claim is None where its results are missing)."""
-    return [claim_line(claim) for claim in found if claim is not None]
+def _paper_side(claim: Claim) -> str:
+    return f"claimed: > {_number(claim.threshold, claim.kind) if claim.kind == 'ratio' else f'{claim.threshold:g}'}"
 
 
-def _table1_values(rows: list[dict[str, Any]]) -> dict[tuple[str, str, str, int], list[float]]:
-    """{(variant, method, env, n_labelled): accuracies over seeds} of Table 1, every variant."""
-    return {
-        (variant, method, env, n): values
-        for variant in sorted({row["variant"] for row in rows})
-        for (table, method, env, n, _, metric), values in aggregate(rows, variant).items()
-        if table == 1 and metric == "accuracy"
-    }
+def render_glance(families: Sequence[claims.Family]) -> str:
+    """The claims at a glance: a row per claim family, its verdicts counted over its settings, the
+    number to remember with its 95% interval, and a link to its detail table."""
+    if not families:
+        return ""
+    parts = [
+        "## The paper's claims at a glance",
+        "",
+        "| claim | verdicts over its settings | the number to remember, 95% CI | details |",
+        "|:---|:---|:---|:---|",
+    ]
+    for found in families:
+        claim = found.headline_claim
+        number = (f"{claim.quantity} at {claims.setting_words(claim.where)}: "
+                  f"**{_number(claim.interval.estimate, claim.kind)}** {interval_words(claim)} ({_paper_side(claim)})")
+        parts.append(f"| {found.title} | {claims.verdict_summary(found)} | {number} | [{len(found.claims)} "
+                     f"setting{'s' if len(found.claims) != 1 else ''}](#{found.key}) |")
+    parts += ["", "![Each claim's number to remember with its 95% interval](figures/claims.png)"]
+    return "\n".join(parts) + "\n"
 
 
-def table1_verdict(values: dict[tuple[str, str, str, int], list[float]], env: str,
-                   lam_num_codes: Sequence[int] = ()) -> list[str]:
-    """The claims of Insight #1 at each n, one per pairing (:func:`claims.table1_pairings`), and
-    the bar of issue 3 (the default decoder against the paper's), checked on one env's numbers."""
+def render_family(found: claims.Family) -> str:
+    """A claim family's detail table: its wording once, in the heading; a row per setting with the
+    quantity, its 95% interval and the verdict."""
+    names = [name for name, _ in found.claims[0].where]
+    first = found.claims[0]
+    parts = [f'<a id="{found.key}"></a>', "", f"### Claim: {found.wording}", "",
+             "| " + " | ".join(names) + f" | {first.quantity} ({_paper_side(first)}) | 95% CI | verdict |",
+             "|" + ":---|" * len(names) + "---:|:---|:---|"]
+    for claim in found.claims:
+        where = dict(claim.where)
+        parts.append("| " + " | ".join(where.get(name, "") for name in names)
+                     + f" | {_number(claim.interval.estimate, claim.kind)} | {interval_words(claim)} "
+                     f"| **{claim.verdict}** |")
+    return "\n".join(parts) + "\n"
+
+
+def render_claims(families: Sequence[claims.Family]) -> str:
+    """Every claim family's detail table, under one heading."""
+    if not families:
+        return ""
+    return "\n".join(["## Each claim, setting by setting", "", CLAIMS_NOTE + " The numbers come from the tables "
+                      "below.", ""] + [render_family(found) for found in families])
+
+
+def table1_bar(values: dict[tuple[str, str, str, int], list[float]], env: str) -> list[str]:
+    """The bar of Table 1 (the default decoder against the paper's at every n) on one env's numbers."""
     ns = sorted({n for (_, _, e, n) in values if e == env})
-    lines = claim_lines([claims.decoder_beats_idm(values, env, n, pairing)
-                         for pairing in claims.table1_pairings(lam_num_codes) for n in ns])
-    lines += [""] if lines else []  # the bar is a paragraph of its own, not part of the list
     decoder = {n: mean_or_none(values[key]) for n in ns if (key := (DEFAULT_VARIANT, "lam_decoder", env, n)) in values}
     paper = {n: PAPER_TABLE1[n]["lam_decoder"][0] for n in decoder if n in PAPER_TABLE1}
-    if paper:
-        meets = [n for n in paper if round(decoder[n], 2) >= paper[n]]
-        status = "met" if len(meets) == len(paper) else f"not met at n = {', '.join(str(n) for n in paper if n not in meets)}"
-        lines.append(f"Bar (decoder ≥ the paper's value to two decimals at every n): {status}.")
-    return lines
+    if not paper:
+        return []
+    meets = [n for n in paper if round(decoder[n], 2) >= paper[n]]
+    status = "met" if len(meets) == len(paper) else f"not met at n = {', '.join(str(n) for n in paper if n not in meets)}"
+    return [f"Bar (decoder ≥ the paper's value to two decimals at every n): {status}."]
 
 
 def _lams(params: Params, no_prior_codes: Sequence[int]) -> list[tuple[str, str]]:
@@ -120,7 +149,7 @@ def _no_prior_columns(params: Params) -> list[tuple[str, str, str]]:
 
 
 def render_table1(rows: list[dict[str, Any]], params: Params) -> str:
-    values = _table1_values(rows)
+    values = table1_values(rows)
     if not values:
         return ""
     extra = _no_prior_columns(params)
@@ -153,7 +182,7 @@ def render_table1(rows: list[dict[str, Any]], params: Params) -> str:
                 f"| {cell(values.get((DEFAULT_VARIANT, 'lam_decoder', env, n)))} | {paper_cell(paper.get('lam_decoder'))} | "
                 + " | ".join(ours) + " |"
             )
-        parts += [""] + table1_verdict(values, env, params.no_prior.lam_num_codes)
+        parts += [""] + table1_bar(values, env)
     return "\n".join(parts) + "\n"
 
 
@@ -371,32 +400,11 @@ def render_table3(rows: list[dict[str, Any]], params: Params) -> str:
     return "\n".join(parts + _ablation_table(rows, params, 3, "vpt_bc", PAPER_TABLE3)) + "\n"
 
 
-def tables34_verdict(values: dict[tuple, list[float]], n_labelled: int, ns: list[int], metric: str,
-                     env: str = "GoToDoorRandom", setting: str = claims.TABLES34) -> list[str]:
-    """The claims of Tables 3-4 (Insight #1 downstream) at one L: the LA policy above VPT-BC at
-    each N, and gaining more from the smallest N to the largest (VPT-BC "scales worse")."""
-    checkpoint = CHECKPOINT[metric]
-    found = [claims.la_policy_beats_vpt_bc(values, n_labelled, n, metric, checkpoint, env, setting) for n in sorted(ns)]
-    if ns:
-        found.append(claims.la_policy_scales_better(values, n_labelled, min(ns), max(ns), metric, checkpoint, env,
-                                                    setting))
-    return claim_lines(found)
-
-
 def render_table4(rows: list[dict[str, Any]], params: Params) -> str:
     if not _has_table(rows, 4):
         return ""
     parts = ["## Table 4: Latent Action Policy (an MLP cloned on LAM codes, decoded by the action decoder)"]
-    parts += _ablation_table(rows, params, 4, "la_policy", PAPER_TABLE4) + [""]
-    # The default pipeline's claims, then each vanilla LAM's LA policy against VPT-BC on the plain IDM.
-    settings = [(claims.TABLES34, aggregate(rows))] + [
-        (f"Insight #1 downstream without the prior (vanilla LAM, K = {k}; plain VPT IDM)",
-         {**aggregate(rows, NO_PRIOR_IDM), **aggregate(rows, no_prior_lam(k))})
-        for k in params.no_prior.policy_num_codes]
-    for setting, values in settings:
-        for n_labelled in params.policies.n_labelled:
-            for metric in CHECKPOINT:
-                parts += tables34_verdict(values, n_labelled, params.policies.n_unlabelled, metric, setting=setting)
+    parts += _ablation_table(rows, params, 4, "la_policy", PAPER_TABLE4)
     return "\n".join(parts) + "\n"
 
 
@@ -414,19 +422,6 @@ def best_baseline(values: dict[tuple, list[float]], env: str, n: int, metric: st
     """The baseline with the highest mean at (env, N), and that mean; None if none has run."""
     method = claims.best_baseline(values, env, n, metric)
     return None if method is None else (method, mean_or_none(values[(method, env, n, metric)]))
-
-
-def table5_claim(values: dict[tuple, list[float]], ns: list[int], metric: str) -> list[str]:
-    """Insight #2: on GoToDoorNew Prompt-DTLA beats the best baseline by over 40% (at the
-    largest N of ``ns`` where both ran) and its return grows from the smallest N to the largest."""
-    checkpoint = CHECKPOINT[metric]
-    both = [n for n in sorted(ns) if ("prompt_dtla", "GoToDoorNew", n, metric) in values
-            and best_baseline(values, "GoToDoorNew", n, metric) is not None]
-    found = [claims.prompt_dtla_beats_baselines(values, both[-1], metric, checkpoint, METHOD_LABELS) if both else None]
-    ran = [n for n in sorted(ns) if ("prompt_dtla", "GoToDoorNew", n, metric) in values]
-    if ran:
-        found.append(claims.prompt_dtla_scales(values, ran[0], ran[-1], metric, checkpoint))
-    return claim_lines(found)
 
 
 def table5_bars(values: dict[tuple, list[float]]) -> list[str]:
@@ -475,7 +470,6 @@ def render_table5(rows: list[dict[str, Any]], params: Params) -> str:
                           cell(values.get((method, env, n, "final_return"))),
                           paper_cell(paper[i] if paper else None)]
             parts.append(f"| {n} | {METHOD_LABELS[method]} | " + " | ".join(cells) + " |")
-    parts += [""] + [line for metric in CHECKPOINT for line in table5_claim(values, params.policies.n_unlabelled, metric)]
     parts += [""] + table5_bars(values)
     return "\n".join(parts) + "\n"
 
@@ -569,7 +563,7 @@ def render_prompt_dtla_no_prior(rows: list[dict[str, Any]], params: Params) -> s
     values = {variant: table5_values(rows, n_labelled, variant) for variant, _ in lams}
     if not any(key[0] in RECIPES and key[2] in ns for by_key in values.values() for key in by_key):
         return ""
-    table1 = _table1_values(rows)
+    table1 = table1_values(rows)
     metrics = ("best_return", *PROMPT_CONTROLS.values(), *TEACHER_FORCED)
     parts = [
         "## Table 5 without the prior: the paper's pipeline end to end beside ours",
@@ -612,13 +606,18 @@ TABLES: tuple[Callable[[list[dict[str, Any]], Params], str], ...] = (
 
 
 def render_tables(rows: list[dict[str, Any]], params: Params, missing: Sequence[Path] = (),
-                  lams: dict[str, dict[str, list[float]]] | None = None) -> str:
-    """tables.md: every table, and first the expected metrics files that were missing. ``lams``:
-    the LAMs' statistics beside Table 1 (:func:`render_lam_codes`), read by the report stage."""
-    sections = [render_table1(rows, params), render_lam_codes(lams or {}, params)]
+                  lams: dict[str, dict[str, list[float]]] | None = None,
+                  families: Sequence[claims.Family] | None = None) -> str:
+    """tables.md: the claims at a glance, each claim's detail table, then every table of results,
+    and first the expected metrics files that were missing. ``lams``: the LAMs' statistics beside
+    Table 1 (:func:`render_lam_codes`), read by the report stage; ``families``: the claim families
+    (:func:`dtla.report.families.claim_families` of ``rows`` unless given)."""
+    families = claim_families(rows, params) if families is None else families
+    sections = [render_glance(families), render_claims(families), render_table1(rows, params),
+                render_lam_codes(lams or {}, params)]
     sections += [render(rows, params) for render in TABLES]
     header = ("# Results\n\nGenerated by the `report` stage from `reports/results.csv` and `params.yaml`; "
-              "do not edit by hand.\n\n" + CLAIMS_NOTE + "\n\n")
+              "do not edit by hand.\n\n")
     if missing:
         header += (f"**Missing results**: {len(missing)} metrics file(s) of the current grid were not found, so "
                    "their cells show —:\n\n" + "".join(f"- `{path}`\n" for path in missing) + "\n")

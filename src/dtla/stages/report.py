@@ -8,9 +8,11 @@ grid never leaks in; an expected file that is missing is named in ``tables.md`` 
 Beside Table 1 it also reads each LAM's metrics (with the prior and each K of
 ``no_prior.lam_num_codes``) and its decoder's code x action counts at the smallest n. Writes
 - ``reports/results.csv`` (tidy: one row per seed, see :mod:`dtla.report.results`);
-- ``reports/tables.md`` (Tables 1-5 and the prompt controls, the paper's values beside ours,
-  each claim with its 95% interval over seeds and verdict (:mod:`dtla.report.claims`), each bar
-  met or not; Table 2 from ``params.yaml``);
+- ``reports/tables.md`` (the paper's claims at a glance, then each claim's table of settings with
+  its 95% interval over seeds and verdict (:mod:`dtla.report.claims`, :mod:`dtla.report.families`),
+  then Tables 1-5 and the prompt controls, the paper's values beside ours, each bar met or not;
+  Table 2 from ``params.yaml``) and ``reports/figures/claims.png`` (each claim's number to remember
+  with its interval);
 - ``reports/metrics/headline.json`` (the numbers ``dvc exp show`` compares);
 - ``reports/figures/figure2.png`` (ours and the paper's Table 5) and our points
   ``reports/plots/figure2.csv`` (``dvc plots``);
@@ -29,7 +31,10 @@ from typing import Any, Callable
 
 from dtla.atomic import write_json, write_text
 from dtla.config import Params, Paths, load_params
-from dtla.report.figures import figure2, figure2_series, lam_curves_figure, latent_actions_figure, series_csv
+from dtla.report.families import claim_families
+from dtla.report.figures import (
+    claims_figure, figure2, figure2_series, lam_curves_figure, latent_actions_figure, series_csv,
+)
 from dtla.report.results import code_purity, gather_results, headline_metrics, read_csv, table5_values, to_csv
 from dtla.report.tables import render_tables
 from dtla.stages import run_stage
@@ -39,6 +44,7 @@ RESULTS = Paths.reports / "results.csv"
 TABLES = Paths.reports / "tables.md"
 HEADLINE = Paths.metrics / "headline.json"
 FIGURE2 = Paths.figures / "figure2.png"
+CLAIMS_FIGURE = Paths.figures / "claims.png"
 FIGURE2_POINTS = Paths.reports / "plots" / "figure2.csv"
 FIGURE_ENV = "GoToDoorRandom"
 ACTION_MODEL_KINDS = ("decoder", "idm")
@@ -100,7 +106,9 @@ def main() -> None:
     write_text(RESULTS, to_csv(rows))
     # Everything below is rendered from results.csv as written, so the file is their one source.
     rows = read_csv(RESULTS.read_text())
-    write_text(TABLES, render_tables(rows, params, missing, lam_statistics(params)))
+    families = claim_families(rows, params)  # one list for the glance table, the details and the figure
+    write_text(TABLES, render_tables(rows, params, missing, lam_statistics(params), families))
+    claims_figure(families, CLAIMS_FIGURE)
     write_json(HEADLINE, headline_metrics(rows, params.policies.table5_n_labelled, max(params.policies.n_unlabelled),
                                           min(params.labelled.n_trajectories)))
     series = figure2_series(table5_values(rows, params.policies.table5_n_labelled))
@@ -113,7 +121,7 @@ def main() -> None:
     if curves:
         lam_curves_figure(curves, Paths.figures / "lam_curves.png")
     print(f"report: {len(rows)} result rows ({len(missing)} expected files missing) -> {RESULTS}, {TABLES}, "
-          f"{HEADLINE}, {FIGURE2}, figures for {len(curves)} LAM seeds")
+          f"{HEADLINE}, {FIGURE2}, {CLAIMS_FIGURE} ({len(families)} claims), figures for {len(curves)} LAM seeds")
 
 
 if __name__ == "__main__":

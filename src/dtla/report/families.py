@@ -1,0 +1,118 @@
+"""Which claims make each claim family: one claim of the paper (or of ours) over every setting of
+the grid it is checked in, from results.csv's rows and the params.
+
+Each builder returns its families in the order ``reports/tables.md`` shows them; the claims-at-a-glance
+table, the detail tables and ``reports/figures/claims.png`` are all rendered from the one list
+:func:`claim_families` returns, so they cannot disagree. A new study adds its builder to
+:data:`FAMILY_BUILDERS`.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable, Sequence
+
+from dtla.config import Params
+from dtla.report import claims
+from dtla.report.claims import Family
+from dtla.report.results import (
+    ENVS, NO_PRIOR_IDM, PROMPT_CONTROLS, aggregate, no_prior_lam, table1_values, table5_values,
+)
+
+# How a checkpoint is named in a claim's setting (results.csv metric -> words).
+CHECKPOINT = {"best_return": "best checkpoint", "final_return": "final checkpoint"}
+# Method names in the settings (Insight #2's best baseline).
+BASELINE_LABELS = {"bc": "BC", "vpt_bc": "VPT-BC", "la_policy": "Latent Action Policy"}
+
+
+def table1_families(rows: list[dict[str, Any]], params: Params) -> list[Family]:
+    """Insight #1 on Table 1, one family per pairing: fair with the prior, fair without it (every
+    vanilla LAM's K), the paper's likely pairing; each over env x n."""
+    values = table1_values(rows)
+    pairings = claims.table1_pairings(params.no_prior.lam_num_codes)
+    grid = [(env, n) for env in ENVS for n in sorted({n for (_, _, e, n) in values if e == env})]
+    first_n = (("env", ENVS[0]), ("n", str(min(params.labelled.n_trajectories))))
+    first_k = (("K", str(params.no_prior.lam_num_codes[0])),) if params.no_prior.lam_num_codes else ()
+    specs = [
+        ("insight-1-fair-prior", "Insight #1 (Table 1), the fair pairing with the prior", claims.FAIR_WITH_PRIOR, ()),
+        ("insight-1-fair-no-prior", "Insight #1 (Table 1), the fair pairing without the prior",
+         claims.FAIR_WITHOUT_PRIOR, first_k),
+        ("insight-1-papers-pairing", "Insight #1 (Table 1), the paper's likely pairing", claims.PAPERS_PAIRING, ()),
+    ]
+    return [found for key, title, statement, lead in specs
+            if (found := claims.family(key, title, [claims.decoder_beats_idm(values, env, n, pairing)
+                                                     for pairing in pairings if pairing.statement == statement
+                                                     for env, n in grid], lead + first_n))]
+
+
+def tables34_families(rows: list[dict[str, Any]], params: Params) -> list[Family]:
+    """Insight #1 downstream on Tables 3-4 (GoToDoorRandom, the paper's env there), with the prior
+    and without it (VPT-BC on the plain VPT IDM's labels, the LA policy on each vanilla LAM of
+    ``no_prior.policy_num_codes``): the LA policy beats VPT-BC at each (L, N, checkpoint), and
+    gains more from the smallest N to the largest."""
+    pol = params.policies
+    ns = sorted(pol.n_unlabelled)
+    settings = [("prior", "with the prior", claims.TABLES34, [((), aggregate(rows))]),
+                ("no-prior", "without the prior",
+                 "Insight #1 downstream without the prior (vanilla LAM; plain VPT IDM)",
+                 [((("K", str(k)),), {**aggregate(rows, NO_PRIOR_IDM), **aggregate(rows, no_prior_lam(k))})
+                  for k in params.no_prior.policy_num_codes])]
+    families = []
+    for key, words, statement, by_k in settings:
+        lead = by_k[0][0] if by_k else ()
+        headline = lead + (("L", str(pol.table5_n_labelled)), ("checkpoint", CHECKPOINT["best_return"]))
+        beats = [claims.la_policy_beats_vpt_bc(values, n_labelled, n, metric, checkpoint, setting=statement, extra=k)
+                 for k, values in by_k for n_labelled in pol.n_labelled for metric, checkpoint in CHECKPOINT.items()
+                 for n in ns]
+        scales = [claims.la_policy_scales_better(values, n_labelled, ns[0], ns[-1], metric, checkpoint,
+                                                 setting=statement, extra=k)
+                  for k, values in by_k for n_labelled in pol.n_labelled for metric, checkpoint in CHECKPOINT.items()]
+        families += [found for found in (
+            claims.family(f"insight-1-downstream-{key}", f"Insight #1 downstream (Tables 3-4) {words}: the LA policy "
+                          "beats VPT-BC", beats, headline + (("N", str(ns[-1])),)),
+            claims.family(f"insight-1-scaling-{key}", f"Insight #1 downstream (Tables 3-4) {words}: VPT-BC scales "
+                          "worse", scales, headline)) if found]
+    return families
+
+
+def table5_families(rows: list[dict[str, Any]], params: Params) -> list[Family]:
+    """Insight #2 on Table 5 (GoToDoorNew): Prompt-DTLA over 1.4x the best baseline at the largest
+    N of the baselines' grid where both ran, and its gain from the smallest N to the largest; on
+    both checkpoints."""
+    values = table5_values(rows, params.policies.table5_n_labelled)
+    ns = sorted(params.policies.n_unlabelled)
+    ratio, gain = [], []
+    for metric, checkpoint in CHECKPOINT.items():
+        both = [n for n in ns if ("prompt_dtla", "GoToDoorNew", n, metric) in values
+                and claims.best_baseline(values, "GoToDoorNew", n, metric) is not None]
+        if both:
+            ratio.append(claims.prompt_dtla_beats_baselines(values, both[-1], metric, checkpoint, BASELINE_LABELS))
+        ran = [n for n in ns if ("prompt_dtla", "GoToDoorNew", n, metric) in values]
+        if ran:
+            gain.append(claims.prompt_dtla_scales(values, ran[0], ran[-1], metric, checkpoint))
+    best = (("checkpoint", CHECKPOINT["best_return"]),)
+    return [found for found in (
+        claims.family("insight-2-ratio", "Insight #2 (Table 5): Prompt-DTLA over 1.4× the best baseline", ratio, best),
+        claims.family("insight-2-scaling", "Insight #2 (Table 5): Prompt-DTLA scales with N", gain, best)) if found]
+
+
+def prompt_families(rows: list[dict[str, Any]], params: Params) -> list[Family]:
+    """Ours: Prompt-DTLA (our recipe) returns more with the right prompt than with a wrong or no
+    prompt, at every N it runs, on both envs (final checkpoint)."""
+    values = table5_values(rows, params.policies.table5_n_labelled)
+    ns = sorted({key[2] for key in values if key[0] == "prompt_dtla"})
+    found = [claims.prompt_is_used(values, env, n, control)
+             for env in ENVS for n in ns for control in PROMPT_CONTROLS if control != "right"]
+    headline = (("env", "GoToDoorNew"), ("N", str(max(params.policies.n_unlabelled))), ("prompt", "wrong"))
+    family = claims.family("prompt-is-used", "Ours: Prompt-DTLA uses its prompt", found, headline)
+    return [family] if family else []
+
+
+# The builders, in the order of reports/tables.md; each returns the families its results allow.
+FAMILY_BUILDERS: Sequence[Callable[[list[dict[str, Any]], Params], list[Family]]] = (
+    table1_families, tables34_families, table5_families, prompt_families,
+)
+
+
+def claim_families(rows: list[dict[str, Any]], params: Params) -> list[Family]:
+    """Every claim family the results hold, in the order reports/tables.md shows them."""
+    return [found for build in FAMILY_BUILDERS for found in build(rows, params)]
