@@ -228,32 +228,51 @@ def test_the_no_prior_prompt_dtla_line_is_results_csv():
     assert f"as it does the LAM's own codes ({two(sum(decoder) / len(decoder))}, Table 1 at L = {n_labelled})" in text
 
 
-def claim_verdicts(topic: str) -> list[str]:
-    """The verdicts of tables.md's claim lines about ``topic``, each checked to be one of the three."""
-    verdicts = []
+VERDICT = re.compile(r"\*\*(reproduces|contradicted|not resolved with \d+ seeds?)\*\*")
+
+
+def claim_rows() -> list[tuple[str, dict[str, str], str]]:
+    """(claim wording, setting, verdict) of every row of tables.md's claim tables: each under a
+    heading ``### Claim: <wording>``, its columns the setting's, then the quantity, its 95% interval
+    and the verdict (each checked to be an interval and one of the three verdicts)."""
+    found, wording, header = [], None, None
     for line in TABLES.splitlines():
-        if line.startswith("- Claim (") and topic in line:
-            match = re.search(r", (?:95% CI \[.*\]|no interval \(.*\)).*: \*\*(reproduces|contradicted|"
-                              r"not resolved with \d+ seeds?)\*\*$", line)
-            assert match, line
-            verdicts.append(match.group(1))
-    assert verdicts, topic
+        if line.startswith("#"):
+            wording, header = (line.removeprefix("### Claim: "), None) if line.startswith("### Claim: ") else (None, None)
+        elif wording and line.startswith("| "):
+            cells = [cell.strip() for cell in line.strip().strip("|").split("|")]
+            if header is None:
+                header = cells
+                continue
+            match = VERDICT.fullmatch(cells[-1])
+            assert match and re.fullmatch(r"\[.*\].*|no interval \(.*\)", cells[-2]), line
+            found.append((wording, dict(zip(header[:-3], cells[:-3])), match.group(1)))
+    return found
+
+
+def claim_verdicts(topic: str, **setting: str) -> list[str]:
+    """The verdicts of the claim rows whose wording holds ``topic`` and whose setting has ``setting``."""
+    verdicts = [verdict for wording, where, verdict in claim_rows()
+                if topic in wording and all(where.get(name) == value for name, value in setting.items())]
+    assert verdicts, (topic, setting)
     return verdicts
 
 
-def test_every_claim_line_of_tables_md_has_an_interval_and_a_verdict():
-    assert len(claim_verdicts("")) == len([line for line in TABLES.splitlines() if "Claim (" in line])
+def test_every_claim_of_tables_md_is_a_table_row_with_an_interval_and_a_verdict():
+    assert "- Claim (" not in TABLES and "Claim (" not in TABLES  # no claim sentence left
+    # The glance table links each family's detail table and counts its rows.
+    counted = [int(n) for n in re.findall(r"\[(\d+) settings?\]\(#[a-z0-9-]+\)", TABLES)]
+    assert counted and sum(counted) == len(claim_rows())
 
 
 def test_the_verdicts_quoted_are_those_of_tables_md():
     assert set(claim_verdicts("Insight #1, a LAM + decoder")) == {"contradicted"}
     assert "Insight #1 is contradicted under a fair baseline" in words("reports/results.csv (table 1)")
-    downstream = {line.split("): ")[0]: verdict for line, verdict in zip(
-        [line for line in TABLES.splitlines() if line.startswith("- Claim (Tables 3-4")], claim_verdicts("(Tables 3-4"))}
-    contradicted = {claim for claim, verdict in downstream.items() if verdict == "contradicted"}
-    assert contradicted and all("N = 1000, GoToDoorRandom, best checkpoint" in claim or "N = 50→1000" in claim
-                                for claim in contradicted), contradicted
-    assert set(downstream.values()) == {"contradicted", "not resolved with 3 seeds"}
+    downstream = [(where, verdict) for wording, where, verdict in claim_rows() if wording.startswith("Tables 3-4,")]
+    contradicted = [where for where, verdict in downstream if verdict == "contradicted"]
+    assert contradicted and all(where["checkpoint"] == "best checkpoint" and where["N"] in ("1000", "50→1000")
+                                for where in contradicted), contradicted
+    assert {verdict for _, verdict in downstream} == {"contradicted", "not resolved with 3 seeds"}
     assert ("Insight #1 downstream is contradicted at N = 1,000 on the best checkpoint and not resolved with 3 "
             "seeds elsewhere") in words("reports/metrics/policies (idm_label_accuracy)")
     no_prior = words("reports/results.csv (table 1, no prior)")
@@ -263,9 +282,9 @@ def test_the_verdicts_quoted_are_those_of_tables_md():
     assert paired == (["reproduces"] * 3 + ["not resolved with 3 seeds"] * 2) * 2
     assert "reproduces at n = 10-20, not resolved at n = 50-75" in no_prior
     text = words("reports/tables.md (claims)")
-    assert claim_verdicts("by over 40%; N = 1000") == ["not resolved with 3 seeds"] * 2
+    assert claim_verdicts("by over 40%", N="1000") == ["not resolved with 3 seeds"] * 2
     assert "Insight #2's ratio is not resolved with 3 seeds in this run" in text
-    assert claim_verdicts("Prompt-DTLA scales with N; GoToDoorNew, N = 50→1000") == ["reproduces"] * 2
+    assert claim_verdicts("Prompt-DTLA scales with N", N="50→1000") == ["reproduces"] * 2
     assert "the gain from N = 50 to 1,000 reproduces on both checkpoints" in text
 
 
