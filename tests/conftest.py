@@ -133,7 +133,8 @@ def in_tmp_dir(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
 MODULES_FIRST = (
     "test_reliability_determinism", "test_benchmark", "test_dataset", "test_minari", "test_ppo",
     "test_pipeline", "test_sweep", "test_params_paper", "test_api", "test_params_tracking",
-    "test_reliability_params", "test_reliability_interrupt", "test_reliability_remote", "test_exp_show",
+    "test_reliability_params", "test_reliability_interrupt", "test_reliability_remote", "test_reliability_split",
+    "test_exp_show",
     "test_no_prior",
 )
 
