@@ -84,8 +84,8 @@ def test_repro_through_report_writes_table1(built):
     assert {r["n_unlabelled"] for r in rows if r["method"] == "vpt_idm"} == {""}
     assert {r["n_unlabelled"] for r in rows if r["method"] == "lam_decoder"} == {"48"}
     tables = (built / "reports" / "tables.md").read_text()
-    assert "## Table 1" in tables and "### GoToDoorNew" in tables and "Claim (Insight #1" in tables
-    for figure in ("latent_actions.png", "lam_curves.png"):
+    assert "## Table 1" in tables and "### GoToDoorNew" in tables and "### Claim: Insight #1" in tables
+    for figure in ("latent_actions.png", "lam_curves.png", "claims.png"):
         assert (built / "reports" / "figures" / figure).stat().st_size > 1000
     assert (built / "data" / "lam" / "seed_0" / "model.pt").is_file()
     assert would_run(built) == set()  # everything up to date

@@ -201,7 +201,8 @@ def claims_figure(families: Sequence[Family], path: Path) -> None:
         ax.text(-0.01, 0.5, found.title, transform=ax.transAxes, ha="right", va="center", fontsize=8, wrap=True)
         ax.text(1.01, 0.5, claim.verdict, transform=ax.transAxes, ha="left", va="center", fontsize=8,
                 color=colour, fontweight="bold")
-        same = " (every seed the same)" if interval.low == interval.high else ""
+        same = (" (every seed the same)" if interval.low == interval.high else
+                "" if math.isfinite(interval.low) else f" (no interval: {interval.seeds} seed{'s' * (interval.seeds != 1)})")
         ax.set_title(f"{claim.quantity}, {setting_words(claim.where)}{same}", fontsize=7, loc="left", pad=2)
     fig.suptitle("The paper's claims: the number to remember, its 95% interval over seeds, "
                  "the claim's side shaded beyond the dashed line", fontsize=9)
