@@ -15,6 +15,7 @@ import re
 import yaml
 
 from conftest import REPO_ROOT
+from dtla.report import claims
 from dtla.report.paper import PAPER_TABLE1, PAPER_TABLE5
 from dtla.report.results import (
     HEADLINE_METHODS, HEADLINE_N_UNLABELLED, PROMPT_CONTROLS, aggregate, mean_or_none, read_csv, table5_values,
@@ -268,7 +269,7 @@ def test_every_claim_of_tables_md_is_a_table_row_with_an_interval_and_a_verdict(
 def test_the_verdicts_quoted_are_those_of_tables_md():
     assert set(claim_verdicts("Insight #1, a LAM + decoder")) == {"contradicted"}
     assert "Insight #1 is contradicted under a fair baseline" in words("reports/results.csv (table 1)")
-    downstream = [(where, verdict) for wording, where, verdict in claim_rows() if wording.startswith("Tables 3-4,")]
+    downstream = [(where, verdict) for wording, where, verdict in claim_rows() if wording.startswith(claims.TABLES34)]
     contradicted = [where for where, verdict in downstream if verdict == "contradicted"]
     assert contradicted and all(where["checkpoint"] == "best checkpoint" and where["N"] in ("1000", "50→1000")
                                 for where in contradicted), contradicted

@@ -208,7 +208,7 @@ def _tables34(values: dict[tuple, list[float]], method: str, n_labelled: int, n:
 
 
 # Whose claim a line of Tables 3-4 is: the default pipeline's, unless a setting is named.
-TABLES34 = "Tables 3-4"
+TABLES34 = "Insight #1 downstream on Tables 3-4, with the prior"
 
 
 def _tables34_setting(n_labelled: int, n: str, env: str, checkpoint: str, extra: Setting) -> Setting:
