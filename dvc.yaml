@@ -31,6 +31,8 @@ stages:
           cache: false
 
   expert:
+    # One PPO expert per seed, side by side (expert.num_workers processes): every seed is a
+    # replicate of the whole pipeline, from its own expert and dataset on.
     cmd: python -m dtla.stages.expert
     deps:
       - data/params_valid.txt
@@ -44,18 +46,19 @@ stages:
       - src/dtla/config.py
       - src/dtla/data
       - src/dtla/training/checkpoints.py
+      - src/dtla/training/outputs.py
+      - src/dtla/training/parallel.py
     params:
+      - seeds
       - device
       - env
       - expert
     outs:
       - data/expert
-      - reports/expert/metrics.json:     # DVCLive's summary of the last PPO update: not a result
-          cache: false
       - reports/metrics/expert.json:
           cache: false
     plots:
-      - reports/expert/plots/metrics:
+      - reports/expert:                  # each seed's DVCLive curves (reports/expert/seed_<s>)
           cache: false
           x: step
 
@@ -74,7 +77,9 @@ stages:
       - src/dtla/training/checkpoints.py
       - src/dtla/training/optimisers.py
       - src/dtla/training/ppo.py
+      - src/dtla/training/outputs.py
     params:
+      - seeds
       - env
       - dataset
     outs:
@@ -90,11 +95,12 @@ stages:
       - data/dataset
       - src/dtla/envs
       - src/dtla/data
-      - src/dtla/stages/outputs.py
+      - src/dtla/training/outputs.py
       - src/dtla/stages/minari_export.py
       - src/dtla/atomic.py
       - src/dtla/config.py
     params:
+      - seeds
       - env.max_steps
     outs:
       - data/minari
@@ -115,7 +121,7 @@ stages:
       - src/dtla/training/checkpoints.py
       - src/dtla/training/parallel.py
       - src/dtla/training/optimisers.py
-      - src/dtla/stages/outputs.py
+      - src/dtla/training/outputs.py
       - src/dtla/stages/lam.py
       - src/dtla/atomic.py
       - src/dtla/config.py
@@ -155,13 +161,16 @@ stages:
       - src/dtla/training/lam.py
       - src/dtla/training/parallel.py
       - src/dtla/training/optimisers.py
-      - src/dtla/stages/outputs.py
+      - src/dtla/training/outputs.py
       - src/dtla/stages/action_stage.py
       - src/dtla/stages/decoder.py
       - src/dtla/atomic.py
       - src/dtla/config.py
       - src/dtla/data
       - src/dtla/envs
+      - src/dtla/models/policy.py
+      - src/dtla/models/transformer.py
+      - src/dtla/training/loading.py
     params: &decoder_params
       - seeds
       - device
@@ -192,7 +201,7 @@ stages:
       - src/dtla/training/checkpoints.py
       - src/dtla/training/parallel.py
       - src/dtla/training/optimisers.py
-      - src/dtla/stages/outputs.py
+      - src/dtla/training/outputs.py
       - src/dtla/stages/action_stage.py
       - src/dtla/stages/idm.py
       - src/dtla/atomic.py
@@ -228,12 +237,13 @@ stages:
       - src/dtla/training/rollout.py
       - src/dtla/training/evaluation.py
       - src/dtla/training/optimisers.py
-      - src/dtla/stages/outputs.py
+      - src/dtla/training/outputs.py
       - src/dtla/stages/control_prompts.py
       - src/dtla/atomic.py
       - src/dtla/config.py
       - src/dtla/training/checkpoints.py
     params:
+      - seeds
       - env
       - dataset.new_tasks
       - dataset.rollout_batch
@@ -251,22 +261,18 @@ stages:
       - src/dtla/envs
       - src/dtla/data
       - src/dtla/models
-      - src/dtla/training/action_models.py
       - src/dtla/training/augmentation.py
       - src/dtla/training/checkpoints.py
       - src/dtla/training/evaluation.py
-      - src/dtla/training/lam.py
       - src/dtla/training/parallel.py
       - src/dtla/training/policies.py
       - src/dtla/training/rollout.py
       - src/dtla/training/optimisers.py
-      - src/dtla/stages/outputs.py
-      - src/dtla/stages/decoder.py
+      - src/dtla/training/outputs.py
       - src/dtla/stages/policy_stage.py
       - src/dtla/stages/bc.py
       - src/dtla/atomic.py
       - src/dtla/config.py
-      - src/dtla/stages/action_stage.py
     params:
       - seeds
       - device
@@ -305,13 +311,12 @@ stages:
       - src/dtla/training/policies.py
       - src/dtla/training/rollout.py
       - src/dtla/training/optimisers.py
-      - src/dtla/stages/outputs.py
-      - src/dtla/stages/decoder.py
+      - src/dtla/training/outputs.py
       - src/dtla/stages/policy_stage.py
       - src/dtla/stages/vpt_bc.py
       - src/dtla/atomic.py
       - src/dtla/config.py
-      - src/dtla/stages/action_stage.py
+      - src/dtla/training/loading.py
     params: &mlp_eval_params
       - seeds
       - device
@@ -349,14 +354,13 @@ stages:
       - src/dtla/training/parallel.py
       - src/dtla/training/policies.py
       - src/dtla/training/optimisers.py
-      - src/dtla/stages/outputs.py
-      - src/dtla/stages/decoder.py
+      - src/dtla/training/outputs.py
       - src/dtla/stages/policy_stage.py
       - src/dtla/stages/la_policy.py
       - src/dtla/atomic.py
       - src/dtla/config.py
-      - src/dtla/stages/action_stage.py
       - src/dtla/training/rollout.py
+      - src/dtla/training/loading.py
     params: &la_policy_params
       - seeds
       - device
@@ -387,16 +391,15 @@ stages:
       - src/dtla/training/policies.py
       - src/dtla/training/rollout.py
       - src/dtla/training/optimisers.py
-      - src/dtla/stages/outputs.py
+      - src/dtla/training/outputs.py
       - src/dtla/stages/policy_stage.py
       - src/dtla/stages/la_policy_eval.py
       - src/dtla/atomic.py
       - src/dtla/config.py
-      - src/dtla/stages/action_stage.py
-      - src/dtla/stages/decoder.py
       - src/dtla/training/action_models.py
       - src/dtla/training/augmentation.py
       - src/dtla/training/lam.py
+      - src/dtla/training/loading.py
     params:
       - seeds
       - device
@@ -437,13 +440,12 @@ stages:
       - src/dtla/training/prompt_dtla.py
       - src/dtla/training/rollout.py
       - src/dtla/training/optimisers.py
-      - src/dtla/stages/outputs.py
-      - src/dtla/stages/decoder.py
+      - src/dtla/training/outputs.py
       - src/dtla/stages/policy_stage.py
       - src/dtla/stages/prompt_dtla.py
       - src/dtla/atomic.py
       - src/dtla/config.py
-      - src/dtla/stages/action_stage.py
+      - src/dtla/training/loading.py
     params: &prompt_dtla_params
       - seeds
       - device
@@ -539,7 +541,7 @@ stages:
       - src/dtla/training/checkpoints.py
       - src/dtla/training/parallel.py
       - src/dtla/training/optimisers.py
-      - src/dtla/stages/outputs.py
+      - src/dtla/training/outputs.py
       - src/dtla/stages/lam.py
       - src/dtla/atomic.py
       - src/dtla/config.py
@@ -592,13 +594,16 @@ stages:
       - src/dtla/training/lam.py
       - src/dtla/training/parallel.py
       - src/dtla/training/optimisers.py
-      - src/dtla/stages/outputs.py
+      - src/dtla/training/outputs.py
       - src/dtla/stages/action_stage.py
       - src/dtla/stages/decoder.py
       - src/dtla/atomic.py
       - src/dtla/config.py
       - src/dtla/data
       - src/dtla/envs
+      - src/dtla/models/policy.py
+      - src/dtla/models/transformer.py
+      - src/dtla/training/loading.py
     params: *decoder_params
     outs:
       - data/decoder_no_prior/k${item.k}/n${item.n}
@@ -650,13 +655,12 @@ stages:
       - src/dtla/training/policies.py
       - src/dtla/training/rollout.py
       - src/dtla/training/optimisers.py
-      - src/dtla/stages/outputs.py
-      - src/dtla/stages/decoder.py
+      - src/dtla/training/outputs.py
       - src/dtla/stages/policy_stage.py
       - src/dtla/stages/vpt_bc.py
       - src/dtla/atomic.py
       - src/dtla/config.py
-      - src/dtla/stages/action_stage.py
+      - src/dtla/training/loading.py
     params: *mlp_eval_params
     outs:
       - data/policies/vpt_bc_no_prior_l${item.l}_n${item.n}
@@ -683,14 +687,13 @@ stages:
       - src/dtla/training/parallel.py
       - src/dtla/training/policies.py
       - src/dtla/training/optimisers.py
-      - src/dtla/stages/outputs.py
-      - src/dtla/stages/decoder.py
+      - src/dtla/training/outputs.py
       - src/dtla/stages/policy_stage.py
       - src/dtla/stages/la_policy.py
       - src/dtla/atomic.py
       - src/dtla/config.py
-      - src/dtla/stages/action_stage.py
       - src/dtla/training/rollout.py
+      - src/dtla/training/loading.py
     params: *la_policy_params
     outs:
       - data/policies/la_policy_no_prior_k${item.k}_n${item.n}
@@ -715,16 +718,15 @@ stages:
       - src/dtla/training/policies.py
       - src/dtla/training/rollout.py
       - src/dtla/training/optimisers.py
-      - src/dtla/stages/outputs.py
+      - src/dtla/training/outputs.py
       - src/dtla/stages/policy_stage.py
       - src/dtla/stages/la_policy_eval.py
       - src/dtla/atomic.py
       - src/dtla/config.py
-      - src/dtla/stages/action_stage.py
-      - src/dtla/stages/decoder.py
       - src/dtla/training/action_models.py
       - src/dtla/training/augmentation.py
       - src/dtla/training/lam.py
+      - src/dtla/training/loading.py
     params: *mlp_eval_params
     outs:
       - data/policies/la_policy_no_prior_k${item.k}_l${item.l}_n${item.n}
@@ -756,13 +758,12 @@ stages:
       - src/dtla/training/prompt_dtla.py
       - src/dtla/training/rollout.py
       - src/dtla/training/optimisers.py
-      - src/dtla/stages/outputs.py
-      - src/dtla/stages/decoder.py
+      - src/dtla/training/outputs.py
       - src/dtla/stages/policy_stage.py
       - src/dtla/stages/prompt_dtla.py
       - src/dtla/atomic.py
       - src/dtla/config.py
-      - src/dtla/stages/action_stage.py
+      - src/dtla/training/loading.py
     params: *prompt_dtla_params
     outs:
       - data/policies/prompt_dtla_no_prior_k${item.k}_n${item.n}
@@ -794,15 +795,11 @@ stages:
       - src/dtla/data
       - src/dtla/models
       - src/dtla/training
-      - src/dtla/stages/outputs.py
-      - src/dtla/stages/decoder.py
       - src/dtla/stages/policy_stage.py
       - src/dtla/stages/prompt_dtla.py
-      - src/dtla/api.py
       - src/dtla/stages/rollout_figure.py
       - src/dtla/atomic.py
       - src/dtla/config.py
-      - src/dtla/stages/action_stage.py
     params:
       - env
       - dataset.new_tasks
@@ -828,7 +825,7 @@ stages:
       - reports/metrics/lam_no_prior
       - reports/metrics/policies
       - src/dtla/report
-      - src/dtla/stages/outputs.py
+      - src/dtla/training/outputs.py
       - src/dtla/stages/report.py
       - src/dtla/atomic.py
       - src/dtla/config.py

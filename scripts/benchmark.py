@@ -212,7 +212,7 @@ def _rss(process: psutil.Process) -> int:
 
 def training_steps(stage: StageRecord, params, root: Path) -> int | None:
     """Gradient updates a stage ran (env steps for the expert), from its metrics or params."""
-    from dtla.stages import outputs as out
+    from dtla.training import outputs as out
 
     group = stage.name.split("@")[0].removesuffix("_no_prior")  # a no-prior twin runs its stage's code
     n_unlabelled = re.search(r"--n-unlabelled (\d+)", stage.cmd)
@@ -220,7 +220,7 @@ def training_steps(stage: StageRecord, params, root: Path) -> int | None:
     variant = out.no_prior(int(codes.group(1))) if codes else out.no_prior() if "--no-prior" in stage.cmd else out.DEFAULT
     per_stage_seeds = 1 if "--seed" in stage.cmd else len(params.seeds)
     if group == "expert":
-        return params.expert.total_env_steps
+        return params.expert.total_env_steps * len(params.seeds)
     if group == "lam":
         return params.lam.train_steps * len(params.seeds)
     if group in ("decoder", "idm"):
@@ -340,11 +340,13 @@ def prompt_dtla_inputs(root: Path, path: Path) -> None:
 
     os.chdir(root)
     from dtla.config import load_params
-    from dtla.stages.policy_stage import load_lam, load_subset, train_store
+    from dtla.stages.policy_stage import load_subset
     from dtla.stages.prompt_dtla import label_store
+    from dtla.training.loading import load_lam
+    from dtla.training.outputs import train_store
 
     params = load_params()
-    data = load_subset(train_store(), params, BREAKDOWN_SEED, BREAKDOWN_N)
+    data = load_subset(train_store(BREAKDOWN_SEED), params, BREAKDOWN_SEED, BREAKDOWN_N)
     latents = label_store(load_lam(BREAKDOWN_SEED), data.store, params.decoder.latent)
     np.savez(path, observations=data.store.observations, lengths=data.store.lengths, latents=latents,
              task_index=data.store.task_index, latent_dim=latents.shape[1])
@@ -458,13 +460,12 @@ def evaluation_breakdown(root: Path) -> dict[str, float]:
 
     os.chdir(root)
     from dtla.api import load_policy_model  # noqa: F401  (the trained model, as the API loads it)
-    from dtla.config import Paths, load_params
-    from dtla.data.trajectories import TrajectoryStore
+    from dtla.config import load_params
     from dtla.envs import ENV_NAMES
-    from dtla.stages import outputs as out
-    from dtla.stages.policy_stage import load_decoder, load_lam
-    from dtla.stages.prompt_dtla import assign_prompts, label_store, segments
-    from dtla.training.evaluation import Evaluator, evaluation_plan
+    from dtla.stages.prompt_dtla import label_store, segments
+    from dtla.training.evaluation import Evaluator, assign_prompts, evaluation_plan
+    from dtla.training.loading import load_decoder, load_lam
+    from dtla.training.outputs import control_store, prompt_store
     from dtla.training.prompt_dtla import PromptDTLAPolicy
 
     torch.set_num_threads(1)
@@ -472,8 +473,8 @@ def evaluation_breakdown(root: Path) -> dict[str, float]:
     lam, decoder = load_lam(BREAKDOWN_SEED), load_decoder(BREAKDOWN_SEED, params.policies.table5_n_labelled)
     model = load_policy_model("prompt_dtla", BREAKDOWN_N, None, BREAKDOWN_SEED)
     pools = {kind: {env: (segments(s, label_store(lam, s, params.decoder.latent)), s.task_index)
-                    for env, s in ((env, TrajectoryStore.load(path(env))) for env in ENV_NAMES)}
-             for kind, path in (("right", Paths.prompt_trajectories), ("wrong", out.control_prompts))}
+                    for env, s in ((env, load(env, BREAKDOWN_SEED)) for env in ENV_NAMES)}
+             for kind, load in (("right", prompt_store), ("wrong", control_store))}
 
     def make_policy(model, env, specs, kind):
         prompts = [None] * len(specs) if kind == "none" else assign_prompts(env, specs, *pools[kind][env],

@@ -27,7 +27,7 @@ from dtla import api, play  # noqa: E402
 from dtla.config import Paths, load_params  # noqa: E402
 from dtla.data.trajectories import TrajectoryStore  # noqa: E402
 from dtla.envs import ENV_NAMES  # noqa: E402
-from dtla.stages import outputs as out  # noqa: E402
+from dtla.training import outputs as out  # noqa: E402
 from dtla.stages.policy_stage import load_decoder, load_lam  # noqa: E402
 from dtla.stages.prompt_dtla import assign_prompts, label_store, segments  # noqa: E402
 from dtla.training.evaluation import evaluation_plan  # noqa: E402

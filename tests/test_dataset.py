@@ -1,7 +1,9 @@
-"""The dataset: schema, the unlabelled view, no held-out task among training data, determinism.
+"""The experts and datasets: one replicate per seed, schema, the unlabelled view, no held-out task
+among training data, determinism, the expert's bar.
 
 The first test runs the real ``expert`` and ``dataset`` stages end to end under ``dvc repro``
-in a throwaway repository with tiny params; the rest read what it made.
+in a throwaway repository with tiny params and three seeds (their experts side by side); the
+rest read what it made.
 """
 
 from __future__ import annotations
@@ -15,12 +17,15 @@ import numpy as np
 import pytest
 import yaml
 
-from dtla.config import parse_params
+from dtla.config import parse_params, replicate_seed
 from dtla.data.trajectories import FORMAT_VERSION, DataError, ObservationTrajectories, TrajectoryStore
 from dtla.envs import Task, all_tasks, new_eval_tasks, split_tasks
 from dtla.envs.oracle import optimal_return
 
 from conftest import make_dvc_repo, run, tiny_params
+from stage_runner import run_module
+
+SEEDS = (0, 1, 2)  # tiny_params' seeds
 
 pytestmark = pytest.mark.slow
 
@@ -37,24 +42,70 @@ def md5(path: Path) -> str:
 
 
 def test_repro_makes_every_declared_output(built_repo):
-    for path in ("data/expert/model.pt", "data/dataset/train.npz", "data/dataset/prompts_GoToDoorRandom.npz",
-                 "data/dataset/prompts_GoToDoorNew.npz", "reports/metrics/expert.json",
-                 "reports/metrics/dataset.json", "reports/figures/tasks.png"):
+    for seed in SEEDS:
+        for path in (f"data/expert/seed_{seed}/model.pt", f"data/dataset/seed_{seed}/train.npz",
+                     f"data/dataset/seed_{seed}/prompts_GoToDoorRandom.npz",
+                     f"data/dataset/seed_{seed}/prompts_GoToDoorNew.npz",
+                     f"reports/expert/seed_{seed}/plots/metrics/charts/episode_return.tsv"):
+            assert (built_repo / path).is_file(), path
+    for path in ("reports/metrics/expert.json", "reports/metrics/dataset.json", "reports/figures/tasks.png"):
         assert (built_repo / path).is_file(), path
     lock = yaml.safe_load((built_repo / "dvc.lock").read_text())
     assert {"expert", "dataset", "tasks_figure"} <= set(lock["stages"])
     expert = json.loads((built_repo / "reports/metrics/expert.json").read_text())
-    for env_name in ("GoToDoorRandom", "GoToDoorNew"):
-        assert set(expert[env_name]) >= {"episodes", "success_rate", "return_mean", "optimal_return_mean",
-                                         "fraction_of_optimal"}
-        assert expert[env_name]["episodes"] == 8
+    assert set(expert) == {f"seed_{seed}" for seed in SEEDS}
+    for seed in SEEDS:
+        entry = expert[f"seed_{seed}"]
+        assert entry["ppo_seed"] == replicate_seed(0, seed)
+        for env_name in ("GoToDoorRandom", "GoToDoorNew"):
+            assert set(entry[env_name]) >= {"episodes", "success_rate", "return_mean", "optimal_return_mean",
+                                            "fraction_of_optimal"}
+            assert entry[env_name]["episodes"] == 8
+    assert set(json.loads((built_repo / "reports/metrics/dataset.json").read_text())) == set(expert)
     # A second repro with nothing changed runs nothing.
     assert "Running stage" not in run(["dvc", "repro", "dataset"], built_repo).stdout
 
 
+def test_every_seed_has_its_own_expert_and_data_on_the_same_heldout_tasks(built_repo):
+    experts = {md5(built_repo / f"data/expert/seed_{seed}/model.pt") for seed in SEEDS}
+    assert len(experts) == len(SEEDS)
+    stores = {seed: TrajectoryStore.load(built_repo / f"data/dataset/seed_{seed}/train.npz") for seed in SEEDS}
+    assert len({tuple(store.reset_seed.tolist()) for store in stores.values()}) == len(SEEDS)
+    for env_name in ("GoToDoorRandom", "GoToDoorNew"):
+        prompts = [TrajectoryStore.load(built_repo / f"data/dataset/seed_{seed}/prompts_{env_name}.npz")
+                   for seed in SEEDS]
+        # One fixed split (env.split_seed): every seed's prompts are of the same tasks.
+        assert all(np.array_equal(p.task_index, prompts[0].task_index) for p in prompts)
+        assert len({tuple(p.reset_seed.tolist()) for p in prompts}) == len(SEEDS)
+
+
+def test_replicate_seeds_are_distinct_and_do_not_shift_with_the_base():
+    seeds = {(base, seed): replicate_seed(base, seed) for base in range(3) for seed in range(3)}
+    assert len(set(seeds.values())) == 9  # base + seed would give (0, 1) and (1, 0) one seed
+    assert all(0 <= value < 2**31 for value in seeds.values())  # a valid expert.seed / dataset.seed
+    assert replicate_seed(0, 1) == replicate_seed(0, 1)
+    assert replicate_seed(0, 0) == int(np.random.SeedSequence([0, 0]).generate_state(1)[0] >> 1)
+
+
+def test_an_expert_below_the_bar_stops_the_stage_and_writes_nothing(tmp_path):
+    """The tiny expert (8 PPO updates) is far below success 0.99: the stage refuses it, naming
+    the seed, the env and the numbers, and writes no model and no metrics."""
+    params = tiny_params({"seeds": [0, 1], "expert": {"min_success_rate": 0.99, "min_fraction_of_optimal": 0.97}})
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
+    result = run_module(["dtla.stages.expert"], tmp_path)
+    assert result.returncode == 2, result.stderr
+    message = result.stderr.strip().splitlines()[-1]
+    assert message.startswith("error: expert below the bar on 8 held-out episodes per env: ")
+    for seed in (0, 1):
+        assert f"seed {seed}'s expert on GoToDoorRandom: success_rate 0." in message
+    assert "< expert.min_success_rate 0.99" in message
+    assert not (tmp_path / "data").exists()
+    assert not (tmp_path / "reports/metrics/expert.json").exists()
+
+
 def test_schema_and_grouping(built_repo):
     params = parse_params(tiny_params())
-    store = TrajectoryStore.load(built_repo / "data/dataset/train.npz")
+    store = TrajectoryStore.load(built_repo / "data/dataset/seed_0/train.npz")
     per_task = params.dataset.trajectories_per_task
     assert len(store) == params.dataset.n_trajectories == 48
     assert store.observations.shape == (store.lengths.sum() + len(store), 9, 9, 3)
@@ -76,11 +127,11 @@ def test_no_heldout_task_among_training_trajectories(built_repo):
     params = parse_params(tiny_params())
     split = split_tasks(params.env.heldout_tasks, params.env.split_seed)
     heldout = {all_tasks("GoToDoorRandom").index(task) for task in split.heldout}
-    store = TrajectoryStore.load(built_repo / "data/dataset/train.npz")
+    store = TrajectoryStore.load(built_repo / "data/dataset/seed_0/train.npz")
     assert not heldout & set(store.task_index.tolist())
-    prompts = TrajectoryStore.load(built_repo / "data/dataset/prompts_GoToDoorRandom.npz")
+    prompts = TrajectoryStore.load(built_repo / "data/dataset/seed_0/prompts_GoToDoorRandom.npz")
     assert set(prompts.task_index.tolist()) == heldout
-    new = TrajectoryStore.load(built_repo / "data/dataset/prompts_GoToDoorNew.npz")
+    new = TrajectoryStore.load(built_repo / "data/dataset/seed_0/prompts_GoToDoorNew.npz")
     new_tasks = {all_tasks("GoToDoorNew").index(t) for t in new_eval_tasks(params.dataset.new_tasks, 0)}
     assert set(new.task_index.tolist()) == new_tasks
     assert (new.door_colours[np.arange(len(new)), new.target_door] == 7).all()  # pink target
@@ -88,7 +139,7 @@ def test_no_heldout_task_among_training_trajectories(built_repo):
 
 
 def test_unlabelled_view_holds_no_actions(built_repo):
-    view = TrajectoryStore.load(built_repo / "data/dataset/train.npz").observations_only()
+    view = TrajectoryStore.load(built_repo / "data/dataset/seed_0/train.npz").observations_only()
     assert isinstance(view, ObservationTrajectories)
     for forbidden in ("actions", "rewards", "optimal_return"):
         assert not hasattr(view, forbidden)
@@ -98,7 +149,8 @@ def test_unlabelled_view_holds_no_actions(built_repo):
 
 
 def test_rerun_gives_identical_bytes(built_repo):
-    files = ["data/expert/model.pt", "data/dataset/train.npz", "reports/metrics/dataset.json"]
+    files = [*(f"data/expert/seed_{s}/model.pt" for s in SEEDS), *(f"data/dataset/seed_{s}/train.npz" for s in SEEDS),
+             "reports/metrics/dataset.json"]
     before = {name: md5(built_repo / name) for name in files}
     run(["dvc", "repro", "--force", "dataset"], built_repo)
     assert {name: md5(built_repo / name) for name in files} == before
@@ -108,10 +160,10 @@ def test_loader_refuses_bad_files(tmp_path, built_repo):
     with pytest.raises(DataError, match="missing"):
         TrajectoryStore.load(tmp_path / "absent.npz")
     truncated = tmp_path / "truncated.npz"
-    truncated.write_bytes((built_repo / "data/dataset/train.npz").read_bytes()[:5000])
+    truncated.write_bytes((built_repo / "data/dataset/seed_0/train.npz").read_bytes()[:5000])
     with pytest.raises(DataError, match="truncated or corrupt"):
         TrajectoryStore.load(truncated)
-    store = TrajectoryStore.load(built_repo / "data/dataset/train.npz")
+    store = TrajectoryStore.load(built_repo / "data/dataset/seed_0/train.npz")
     stale = tmp_path / "stale.npz"
     np.savez(stale, **{**store._arrays(), "format_version": np.int64(FORMAT_VERSION + 1)})
     with pytest.raises(DataError, match="format version"):

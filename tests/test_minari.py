@@ -22,7 +22,7 @@ minari = pytest.importorskip("minari")
 from dtla.data.trajectories import TrajectoryStore  # noqa: E402
 from dtla.envs import ENV_IDS, Task  # noqa: E402
 from dtla.envs.gotodoor import GoToDoorEnv  # noqa: E402
-from dtla.stages import outputs as out  # noqa: E402
+from dtla.training import outputs as out  # noqa: E402
 
 DATASETS = out.minari_datasets()
 

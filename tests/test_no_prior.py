@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 import torch
 
-from dtla.stages import outputs as out
+from dtla.training import outputs as out
 from dtla.training import prompt_dtla as training
 from dtla.training.prompt_dtla import Segment, teacher_forced_accuracy
 

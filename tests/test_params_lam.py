@@ -10,7 +10,7 @@ import pytest
 
 from conftest import deep_update, tiny_params
 from dtla.config import ParamsError, parse_params
-from dtla.stages.outputs import check_in_grid
+from dtla.training.outputs import check_in_grid
 
 CASES = [
     ({"lam": {"num_codes": -1}}, "lam.num_codes = -1"),

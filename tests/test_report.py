@@ -23,7 +23,7 @@ from dtla.report.tables import (
     prompt_bar, render_tables, table1_verdict, table5_bars, table5_claim, tables34_verdict,
 )
 from dtla.stages import report as report_stage
-from dtla.stages.outputs import policy_metrics, table1_metrics
+from dtla.training.outputs import policy_metrics, table1_metrics
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 

@@ -13,7 +13,7 @@ from dtla.report.results import (
     COLUMNS, ResultsError, aggregate, check_row, code_purity, headline_metrics, read_csv, table5_values, to_csv,
 )
 from dtla.report.tables import prompt_dtla_diagnosis, render_lam_codes, render_tables, table1_verdict
-from dtla.stages import outputs as out
+from dtla.training import outputs as out
 from dtla.stages import report as report_stage
 from test_report import row, seeds
 

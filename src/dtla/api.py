@@ -14,7 +14,9 @@ receives the task. Prompt-DTLA's prompt is a demonstration's observations only: 
 LAM labels it with latent actions, as the stage labels its prompt files, and the policy keeps
 each episode's history itself.
 
-The models are read from ``data/`` with the paths of ``dvc.yaml``, and the grid from
+Each seed is a replicate with its own expert and data: :func:`evaluation_prompts` draws a
+policy's prompts from its own seed's demonstrations, as its evaluation did. The models are read
+from ``data/`` with the paths of ``dvc.yaml`` (:mod:`dtla.training.loading`), and the grid from
 ``params.yaml``: run from the repository root after ``dvc repro``.
 """
 
@@ -28,16 +30,13 @@ import torch
 
 from dtla.config import Params, load_params
 from dtla.data.trajectories import DataError, Trajectory
-from dtla.envs import ENV_IDS, N_ACTIONS, Task, all_tasks
+from dtla.envs import ENV_IDS, Task, all_tasks
 from dtla.envs.oracle import optimal_return
-from dtla.models.policy import ObservationMLP
-from dtla.models.transformer import PromptTransformer, TransformerConfig
-from dtla.stages import outputs as out
-from dtla.stages.decoder import label
-from dtla.stages.policy_stage import load_decoder, load_lam
+from dtla.training import outputs as out
 from dtla.training.action_models import TransitionSet
 from dtla.training.augmentation import door_colours, target_door
-from dtla.training.checkpoints import load_checkpoint
+from dtla.training.evaluation import assign_prompts
+from dtla.training.loading import decoder_latent, label, load_decoder, load_lam, load_policy_network
 from dtla.training.policies import MLPPolicy
 from dtla.training.prompt_dtla import PromptDTLAPolicy, Segment
 from dtla.training.rollout import EpisodeSpec
@@ -109,17 +108,7 @@ def check_grid_point(method: str, n_unlabelled: int, n_labelled: int | None, see
 
 def load_policy_model(method: str, n_unlabelled: int, n_labelled: int | None, seed: int) -> torch.nn.Module:
     """The network of one grid point's final checkpoint (``data/policies/<name>/seed_<s>.pt``)."""
-    payload = load_checkpoint(out.policy_model(method, n_unlabelled, _stage_labelled(method, n_labelled), seed), method)
-    state = payload["state_dict"]
-    if method in PROMPTED:
-        fields = TransformerConfig.__dataclass_fields__
-        model = PromptTransformer(TransformerConfig(**{k: v for k, v in payload["config"].items() if k in fields}))
-    else:
-        latent = method == "la_policy"  # regresses the LAM's latent (its width: the standardiser's)
-        out_features = state["latents.mean"].shape[0] if latent else N_ACTIONS
-        model = ObservationMLP(payload["config"]["hidden_sizes"], out_features, payload["config"]["dropout"], latent)
-    model.load_state_dict(state)
-    return model.eval()
+    return load_policy_network(method, n_unlabelled, _stage_labelled(method, n_labelled), seed)
 
 
 def observed_env(observation: np.ndarray) -> str:
@@ -252,8 +241,22 @@ def open_policy(method: str, n_unlabelled: int, n_labelled: int | None, seed: in
     decoder = load_decoder(seed, n_labelled) if method in DECODED else None
     lam = load_lam(seed) if method in PROMPTED else None
     if method in PROMPTED and latent is None:
-        latent = load_checkpoint(out.action_model("decoder", seed, n_labelled), "decoder")["config"]["latent"]
+        latent = decoder_latent(seed, n_labelled)
     return Policy(method, n_unlabelled, n_labelled, seed, model, decoder, lam, latent or "quantised")
+
+
+def evaluation_prompts(seed: int, env: str, specs: Sequence[EpisodeSpec], params: Params | None = None) -> list[np.ndarray]:
+    """One prompt per episode as the evaluation draws it: a demonstration of the episode's task by
+    seed ``seed``'s own expert (``data/dataset/seed_<s>/prompts_<env>.npz``), the replicate the
+    policy of that seed was trained and evaluated in. A task without one (a training task: the
+    file holds the held-out tasks only) raises :class:`PromptError`."""
+    params = params or load_params()
+    store = out.prompt_store(env, seed)
+    try:
+        chosen = assign_prompts(env, specs, list(range(len(store))), store.task_index, params.policies.eval_seed)
+    except ValueError as error:
+        raise PromptError(f"{error}: the prompt file holds the held-out tasks only; give a prompt") from None
+    return [store.trajectory(k).observations for k in chosen]
 
 
 def play_episodes(policy: Policy, specs: Sequence[EpisodeSpec], prompts: Sequence[np.ndarray | None] | None = None,

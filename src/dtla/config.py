@@ -6,7 +6,8 @@ Each section is a pydantic model with ``extra="forbid"`` and strict types: an un
 a wrong type or an out-of-range value raises :class:`ParamsError`, whose one-line message
 names the key, the value and what is allowed.
 
-Paths of the DVC outputs live here too (:class:`Paths`), so stages and tests agree on them.
+The roots of the DVC outputs live here too (:class:`Paths`); each stage's files are named in
+:mod:`dtla.training.outputs`.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated, Literal
 
+import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
@@ -36,6 +38,18 @@ class Section(BaseModel):
 PositiveInt = Annotated[int, Field(ge=1)]
 Seed = Annotated[int, Field(ge=0, le=2**31 - 1)]
 LearningRate = Annotated[float, Field(gt=0.0, le=1.0)]
+Fraction = Annotated[float, Field(ge=0.0, le=1.0)]
+
+
+def replicate_seed(base: int, seed: int) -> int:
+    """The seed that replicate ``seed`` (one of ``seeds``) gives a stage whose own seed is ``base``
+    (``expert.seed``, ``dataset.seed``): a 31-bit draw of ``numpy.random.SeedSequence([base, seed])``.
+
+    Not ``base + seed``: with that, ``expert.seed: 1`` would hand seeds 0 and 1 the experts that
+    seeds 1 and 2 had under ``expert.seed: 0``, so a change of the base would redraw one expert of
+    three. SeedSequence's streams of distinct ``[base, seed]`` pairs are independent.
+    """
+    return int(np.random.SeedSequence([base, seed]).generate_state(1)[0] >> 1)
 
 
 class EnvConfig(Section):
@@ -48,7 +62,8 @@ class EnvConfig(Section):
 
 
 class ExpertConfig(Section):
-    """Goal-conditioned PPO oracle (paper section 4), CleanRL-style hyperparameters."""
+    """Goal-conditioned PPO oracle (paper section 4), CleanRL-style hyperparameters; one expert per
+    seed of ``seeds``, trained with :func:`replicate_seed` (``seed``, that seed)."""
 
     seed: Seed = 0
     total_env_steps: PositiveInt = 500_000
@@ -65,8 +80,15 @@ class ExpertConfig(Section):
     value_coef: Annotated[float, Field(ge=0.0)] = 0.5
     max_grad_norm: Annotated[float, Field(gt=0.0)] = 0.5
     hidden_sizes: Annotated[list[PositiveInt], Field(min_length=1)] = [64, 64]
-    # Issue bar: at least 200 greedy episodes per environment on held-out tasks.
+    # At least 200 greedy episodes per environment on held-out tasks, for every seed's expert.
     eval_episodes: PositiveInt = 200
+    # The bar each seed's expert must clear on both envs (success rate, and mean return over the
+    # BFS oracle's): below it the stage stops before any model or data is written, since every
+    # dataset, prompt and policy of that seed would inherit the expert's mistakes.
+    min_success_rate: Fraction = 0.99
+    min_fraction_of_optimal: Fraction = 0.97
+    # The seeds' experts train side by side in this many processes (one thread each).
+    num_workers: Annotated[int, Field(ge=1, le=64)] = 3
 
     @model_validator(mode="after")
     def _minibatch_divides_batch(self) -> ExpertConfig:
@@ -80,7 +102,8 @@ class ExpertConfig(Section):
 
 
 class DatasetConfig(Section):
-    """The 10k expert trajectories (paper section 4), grouped by task."""
+    """The 10k expert trajectories (paper section 4), grouped by task; one dataset per seed of
+    ``seeds``, rolled out by that seed's expert with :func:`replicate_seed` (``seed``, that seed)."""
 
     seed: Seed = 0
     n_trajectories: PositiveInt = 10_000
@@ -498,17 +521,11 @@ def resolve_bf16_autocast(setting: str | bool, device: str) -> bool:
 
 
 class Paths:
-    """Where each stage writes; relative to the repository root, as in ``dvc.yaml``."""
+    """The roots the stages write under, relative to the repository root as in ``dvc.yaml``;
+    each stage's own files are named in :mod:`dtla.training.outputs`."""
 
     data = Path("data")
     params_stamp = data / "params_valid.txt"
-    expert_model = data / "expert" / "model.pt"
-    dataset_dir = data / "dataset"
-    train_trajectories = dataset_dir / "train.npz"
     reports = Path("reports")
     metrics = reports / "metrics"
     figures = reports / "figures"
-
-    @staticmethod
-    def prompt_trajectories(env_name: str) -> Path:
-        return Paths.dataset_dir / f"prompts_{env_name}.npz"

@@ -6,7 +6,8 @@ their means (as the evaluation reports them: ``fraction_of_optimal`` is mean ret
 optimum). By default the episodes are the first of the final evaluation's (its held-out tasks
 and reset seeds: with ``--episodes`` = ``policies.final_eval_episodes`` the mean return is the
 ``final_return`` of ``reports/metrics/policies/<name>.json``), and Prompt-DTLA's prompt for each
-is drawn from ``data/dataset/prompts_<env>.npz`` as the evaluation draws it. ``--gif PATH``
+is drawn from its own seed's ``data/dataset/seed_<s>/prompts_<env>.npz`` (the demonstrations of
+the expert of the replicate it was trained in) as the evaluation draws it. ``--gif PATH``
 writes the episodes, one after the other, as an animated GIF.
 
 Run from the repository root after ``dvc repro`` (the models are read from ``data/``).
@@ -20,12 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
-from dtla.api import PromptError, load_policy, play_episodes
+from dtla.api import PromptError, evaluation_prompts, load_policy, play_episodes
 from dtla.atomic import atomic_path
-from dtla.config import Paths, ParamsError, load_params
-from dtla.data.trajectories import DataError, TrajectoryStore
+from dtla.config import ParamsError, load_params
+from dtla.data.trajectories import DataError
 from dtla.envs import ACTION_NAMES, ENV_NAMES, Task, all_tasks
-from dtla.stages.prompt_dtla import assign_prompts
 from dtla.training.evaluation import evaluation_plan, heldout_tasks
 from dtla.training.rollout import EpisodeSpec, cycled_specs, score_episodes
 
@@ -40,7 +40,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--n-unlabelled", type=int, required=True, help="N, the policy's training trajectories")
     parser.add_argument("--n-labelled", type=int, default=None,
                         help="L: vpt_bc's IDM, the decoder of la_policy / prompt_dtla (default policies.table5_n_labelled)")
-    parser.add_argument("--seed", type=int, default=0, help="the policy's training seed")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="the policy's training seed: also whose expert's demonstrations prompt it")
     parser.add_argument("--env", required=True, choices=ENV_NAMES)
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--tasks", type=int, nargs="+", default=None, metavar="INDEX",
@@ -86,12 +87,10 @@ def episode_prompts(args: argparse.Namespace, params, specs: list[EpisodeSpec]) 
         return [prompt] * len(specs)
     if args.method not in ("prompt_dtla", "prompt_dtla_paper"):
         return None
-    store = TrajectoryStore.load(Paths.prompt_trajectories(args.env))
     try:
-        chosen = assign_prompts(args.env, specs, list(range(len(store))), store.task_index, params.policies.eval_seed)
-    except ValueError as error:
-        raise PromptError(f"{error}: the prompt file holds the held-out tasks only; give --prompt") from None
-    return [store.trajectory(k).observations for k in chosen]
+        return evaluation_prompts(args.seed, args.env, specs, params)
+    except PromptError as error:
+        raise PromptError(f"{error} (--prompt)") from None
 
 
 def task_words(task: Task) -> str:

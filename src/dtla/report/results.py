@@ -19,7 +19,7 @@ transformer's prediction, snapped to the nearest code, is the LAM's code, and th
 the decoder turns it into the true action.
 
 ``variant`` (the last column, so that a reader of the columns before it by position sees today's
-rows unchanged): which pipeline a row belongs to (:class:`dtla.stages.outputs.Variant`). Empty
+rows unchanged): which pipeline a row belongs to (:class:`dtla.training.outputs.Variant`). Empty
 for the default one (the LAM and the VPT IDM with the egocentric prior); ``no_prior`` for the
 plain VPT IDM and VPT-BC on its labels; ``no_prior_k<K>`` for the vanilla LAM with K codes, its
 decoder, and the LA policy and Prompt-DTLA on it. The method names are the same in every variant,

@@ -1,13 +1,13 @@
 """What the ``decoder`` and ``idm`` stages share: Table 1's protocol around one model.
 
-Both stages take the seed's n labelled trajectories of ``data/dataset/train.npz`` (split
+Both stages take the seed's n labelled trajectories of ``data/dataset/seed_<s>/train.npz`` (split
 train / validation by :func:`dtla.training.action_models.labelled_split`), fit one model by
 the same rule, and score it on every transition of the held-out prompt files of both envs
-(``data/dataset/prompts_<env>.npz``: trajectories of held-out tasks, never trained on).
+(``data/dataset/seed_<s>/prompts_<env>.npz``: trajectories of held-out tasks, never trained on).
 Each stage is one n and fits every seed (``labelled.num_workers`` at a time); it writes
 ``data/<kind>/n<n>/seed_<s>.pt`` and ``reports/metrics/table1/<kind>_n<n>/seed_<s>.json``; the
 no-prior twins (``decoder_no_prior@<K>-<n>``, ``idm_no_prior@<n>``) write the paths of their
-:class:`~dtla.stages.outputs.Variant`.
+:class:`~dtla.training.outputs.Variant`.
 """
 
 from __future__ import annotations
@@ -21,10 +21,9 @@ import torch
 from torch import nn
 
 from dtla.atomic import atomic_dir, write_json
-from dtla.config import LabelledConfig, Params, Paths, load_params, resolve_device
-from dtla.data.trajectories import TrajectoryStore
+from dtla.config import LabelledConfig, Params, load_params, resolve_device
 from dtla.envs import ENV_NAMES
-from dtla.stages import outputs as out
+from dtla.training import outputs as out
 from dtla.training.action_models import FitResult, TransitionSet, accuracy, labelled_split
 from dtla.training.checkpoints import save_checkpoint
 from dtla.training.parallel import map_jobs
@@ -50,9 +49,9 @@ def load_table1_data(
     n_labelled: int, config: LabelledConfig, seed: int
 ) -> tuple[TransitionSet, TransitionSet, dict[str, TransitionSet], int]:
     """(train, validation) labelled transitions of the seed's split, each env's test set, and
-    the number of trajectories in the dataset (the LAM's unlabelled data)."""
-    store = TrajectoryStore.load(Paths.train_trajectories)
-    tests = {env: TransitionSet.from_store(TrajectoryStore.load(Paths.prompt_trajectories(env))) for env in ENV_NAMES}
+    the number of trajectories in the dataset (the LAM's unlabelled data), all of the seed's own replicate."""
+    store = out.train_store(seed)
+    tests = {env: TransitionSet.from_store(out.prompt_store(env, seed)) for env in ENV_NAMES}
     split = labelled_split(len(store), n_labelled, config.validation_fraction, seed)
     train = TransitionSet.from_store(store.select(split.train))
     validation = TransitionSet.from_store(store.select(split.validation))

@@ -19,7 +19,7 @@ def main() -> None:
     stage = MLPStage.from_command_line(__doc__.splitlines()[0], labelled=False)
 
     def job(seed: int) -> SeedResult:
-        data = load_subset(stage.store, stage.params, seed, stage.n_unlabelled)
+        data = load_subset(stage.stores[seed], stage.params, seed, stage.n_unlabelled)
         actions = torch.from_numpy(data.store.actions.astype("int64"))
         evaluator = Evaluator(stage.plan, lambda model, env, specs, prompt: MLPPolicy(model))
         model = stage.train(data, actions, seed, evaluator)

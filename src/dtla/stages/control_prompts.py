@@ -6,6 +6,10 @@ model that reads its prompt goes to the wrong door with it, one that ignores the
 not care. (A prompt from another task would be a weaker control: a model reading the ball's
 colour would still succeed.) Each trajectory's ``task_index`` names the evaluation task it is
 the wrong prompt *for*; ``door_colours`` / ``target_door`` are its own.
+
+One file per env and seed (``data/control_prompts/seed_<s>/<env>.npz``), each played by that
+seed's own expert: the wrong tasks and start states are the same for every seed (seeded by
+``policies.eval_seed``, like the evaluation's episodes), the demonstrations are the replicate's.
 """
 
 from __future__ import annotations
@@ -13,10 +17,10 @@ from __future__ import annotations
 import numpy as np
 
 from dtla.atomic import atomic_dir
-from dtla.config import Paths, load_params
+from dtla.config import load_params
 from dtla.data.trajectories import TrajectoryStore
 from dtla.envs import ENV_NAMES, Task, all_tasks
-from dtla.stages import outputs as out
+from dtla.training import outputs as out
 from dtla.stages import run_stage
 from dtla.training.evaluation import heldout_tasks
 from dtla.training.ppo import load_expert_policy
@@ -34,21 +38,25 @@ def wrong_target_tasks(tasks: tuple[Task, ...], seed: int) -> list[Task]:
 @run_stage
 def main() -> None:
     params = load_params()
-    expert = load_expert_policy(Paths.expert_model)
-    seed = params.policies.eval_seed
+    experts = {seed: load_expert_policy(out.expert_model(seed)) for seed in params.seeds}  # every one present before any work
+    eval_seed = params.policies.eval_seed
     with atomic_dir(out.CONTROL_PROMPTS) as folder:
         for env in ENV_NAMES:
             tasks = heldout_tasks(params, env)
-            wrong = wrong_target_tasks(tasks, seed)
-            resets = np.random.default_rng([CONTROL_STREAM, seed, len(env)]).choice(2**31 - 1, len(tasks), replace=False)
+            wrong = wrong_target_tasks(tasks, eval_seed)
+            resets = np.random.default_rng([CONTROL_STREAM, eval_seed, len(env)]).choice(
+                2**31 - 1, len(tasks), replace=False)
             specs = [EpisodeSpec(task, int(r)) for task, r in zip(wrong, resets)]
-            store = TrajectoryStore.from_trajectories(
-                run_episodes(expert, specs, batch_size=params.dataset.rollout_batch, max_steps=params.env.max_steps))
             index = {task: i for i, task in enumerate(all_tasks(env))}
-            store.task_index = np.array([index[task] for task in tasks], dtype=np.int32)
-            store.save(folder / out.control_prompts(env).name)
-            print(f"control_prompts: {env}: {len(store)} same-room wrong-target demonstrations, "
-                  f"mean return {store.returns().mean():.3f}")
+            for seed, expert in experts.items():
+                store = TrajectoryStore.from_trajectories(
+                    run_episodes(expert, specs, batch_size=params.dataset.rollout_batch, max_steps=params.env.max_steps))
+                store.task_index = np.array([index[task] for task in tasks], dtype=np.int32)
+                path = folder / out.control_prompts(env, seed).relative_to(out.CONTROL_PROMPTS)
+                path.parent.mkdir(exist_ok=True)
+                store.save(path)
+                print(f"control_prompts: {env}, seed {seed}: {len(store)} same-room wrong-target demonstrations, "
+                      f"mean return {store.returns().mean():.3f}")
 
 
 if __name__ == "__main__":

@@ -1,29 +1,34 @@
-"""Stage ``dataset``: roll out the expert to make the offline data (paper section 4).
+"""Stage ``dataset``: roll out each seed's expert to make that seed's offline data (paper section 4).
 
-- ``data/dataset/train.npz``: ``n_trajectories`` greedy expert trajectories on training tasks
+For every seed s of ``seeds``, by ``data/expert/seed_<s>/model.pt`` and with the rollout seed
+:func:`dtla.config.replicate_seed` (``dataset.seed``, s), in ``data/dataset/seed_<s>/``:
+
+- ``train.npz``: ``n_trajectories`` greedy expert trajectories on training tasks
   of GoToDoorRandom, ``trajectories_per_task`` per task from different start states, stored
   task by task (Prompt-DTLA stitches K trajectories of one task).
-- ``data/dataset/prompts_GoToDoorRandom.npz`` and ``prompts_GoToDoorNew.npz``:
+- ``prompts_GoToDoorRandom.npz`` and ``prompts_GoToDoorNew.npz``:
   ``prompts_per_task`` expert demonstrations of every held-out task, for one-shot prompts
   and as held-out labelled transitions.
 
-The format is documented in :mod:`dtla.data.trajectories`; a summary goes to
-``reports/metrics/dataset.json``.
+The held-out tasks are the same for every seed (``env.split_seed``). The format is documented
+in :mod:`dtla.data.trajectories`; a summary per seed goes to ``reports/metrics/dataset.json``.
 """
 
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
 
 from dtla.atomic import atomic_dir, write_json
-from dtla.config import Paths, load_params
+from dtla.config import DatasetConfig, EnvConfig, load_params, replicate_seed
 from dtla.data.trajectories import TrajectoryStore
 from dtla.envs import new_eval_tasks, split_tasks
 from dtla.stages import run_stage
-from dtla.training.ppo import load_expert_policy
+from dtla.training import outputs as out
+from dtla.training.ppo import ExpertPolicy, load_expert_policy
 from dtla.training.rollout import episode_specs, run_episodes
 
 # Distinct seed streams for the three files, so no two episodes share a reset.
@@ -44,43 +49,55 @@ def summarise(store: TrajectoryStore) -> dict[str, float | int]:
     }
 
 
+def write_replicate(seed: int, expert: ExpertPolicy, config: DatasetConfig, env: EnvConfig,
+                    folder: Path) -> dict[str, dict[str, float | int]]:
+    """Seed's three files into ``folder``; their summaries."""
+    rollout_seed = replicate_seed(config.seed, seed)
+    split = split_tasks(env.heldout_tasks, env.split_seed)
+    n_tasks = config.n_trajectories // config.trajectories_per_task
+    # The training tasks are already a seeded permutation; the dataset seed picks which ones.
+    chosen = np.random.default_rng(rollout_seed).choice(len(split.train), size=n_tasks, replace=False)
+    train_tasks = [split.train[i] for i in sorted(chosen)]
+    plans = {
+        out.train_trajectories(seed): (train_tasks, config.trajectories_per_task, TRAIN_STREAM),
+        out.prompt_trajectories("GoToDoorRandom", seed): (split.heldout, config.prompts_per_task, RANDOM_PROMPT_STREAM),
+        out.prompt_trajectories("GoToDoorNew", seed): (
+            new_eval_tasks(config.new_tasks, env.split_seed), config.prompts_per_task, NEW_PROMPT_STREAM),
+    }
+    summary: dict[str, dict[str, float | int]] = {}
+    for path, (tasks, per_task, stream) in plans.items():
+        specs = episode_specs(tasks, per_task, seed=rollout_seed * 1000 + stream)
+        store = TrajectoryStore.from_trajectories(
+            run_episodes(expert, specs, batch_size=config.rollout_batch, max_steps=env.max_steps, progress=True)
+        )
+        store.save(folder / path.relative_to(out.DATASETS))
+        summary[path.stem] = summarise(store)
+    return summary
+
+
 @run_stage
 def main() -> None:
     params = load_params()
     config, env = params.dataset, params.env
-    expert = load_expert_policy(Paths.expert_model)  # fails clearly, before any work, if absent
+    experts = {seed: load_expert_policy(out.expert_model(seed)) for seed in params.seeds}  # fails clearly, before any work, if one is absent
     torch.set_num_threads(1)
     started = time.perf_counter()
-
-    split = split_tasks(env.heldout_tasks, env.split_seed)
-    n_tasks = config.n_trajectories // config.trajectories_per_task
-    # The training tasks are already a seeded permutation; the dataset seed picks which ones.
-    chosen = np.random.default_rng(config.seed).choice(len(split.train), size=n_tasks, replace=False)
-    train_tasks = [split.train[i] for i in sorted(chosen)]
-    plans = {
-        Paths.train_trajectories: (train_tasks, config.trajectories_per_task, TRAIN_STREAM),
-        Paths.prompt_trajectories("GoToDoorRandom"): (split.heldout, config.prompts_per_task, RANDOM_PROMPT_STREAM),
-        Paths.prompt_trajectories("GoToDoorNew"): (
-            new_eval_tasks(config.new_tasks, env.split_seed), config.prompts_per_task, NEW_PROMPT_STREAM),
-    }
-    summary: dict[str, dict[str, float | int]] = {}
-    # The three files appear in data/dataset together, or not at all (issue 4: interruption).
-    with atomic_dir(Paths.dataset_dir) as folder:
-        for path, (tasks, per_task, stream) in plans.items():
-            specs = episode_specs(tasks, per_task, seed=config.seed * 1000 + stream)
-            store = TrajectoryStore.from_trajectories(
-                run_episodes(expert, specs, batch_size=config.rollout_batch, max_steps=env.max_steps, progress=True)
-            )
-            store.save(folder / path.relative_to(Paths.dataset_dir))
-            summary[path.stem] = summarise(store)
-    write_json(Paths.metrics / "dataset.json", summary)
-    train = summary["train"]
-    print(
-        f"dataset: {time.perf_counter() - started:.0f} s, {train['trajectories']} trajectories on {train['tasks']} tasks, "
-        f"mean length {train['mean_length']:.2f}, mean return {train['mean_return']:.3f} "
-        f"({train['mean_fraction_of_optimal']:.3f} of optimal); prompts for "
-        f"{len(split.heldout)} + {config.new_tasks} held-out tasks"
-    )
+    summary: dict[str, dict[str, dict[str, float | int]]] = {}
+    # Every seed's files appear in data/dataset together, or not at all (an interrupted run leaves none).
+    with atomic_dir(out.DATASETS) as folder:
+        for seed, expert in experts.items():
+            (folder / out.dataset_dir(seed).relative_to(out.DATASETS)).mkdir(parents=True)
+            summary[f"seed_{seed}"] = write_replicate(seed, expert, config, env, folder)
+    write_json(out.DATASET_METRICS, summary)
+    for seed in params.seeds:
+        train = summary[f"seed_{seed}"]["train"]
+        print(
+            f"dataset seed {seed}: {train['trajectories']} trajectories on {train['tasks']} tasks, "
+            f"mean length {train['mean_length']:.2f}, mean return {train['mean_return']:.3f} "
+            f"({train['mean_fraction_of_optimal']:.3f} of optimal); prompts for "
+            f"{env.heldout_tasks} + {config.new_tasks} held-out tasks"
+        )
+    print(f"dataset: {time.perf_counter() - started:.0f} s, {len(params.seeds)} seeds")
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """Stage ``decoder@<n>``: the action decoder p(a | z) on each seed's LAM (paper Algorithm 1, lines 9-14).
 
-Each seed's n labelled trajectories are labelled with latents by ``data/lam/seed_<seed>/model.pt``,
+Each seed's n labelled trajectories (of its own dataset) are labelled with latents by ``data/lam/seed_<seed>/model.pt``,
 and an MLP learns the true action from the latent (``decoder.latent``: the quantised code,
 as in Algorithm 1, or the latent before quantisation). Scored on the held-out transitions of
 both envs (Table 1); also records which true actions each latent code stands for there.
@@ -9,32 +9,15 @@ both envs (Table 1); also records which true actions each latent code stands for
 
 from __future__ import annotations
 
-import numpy as np
 import torch
 
-from dtla.config import LAMConfig, resolve_device
+from dtla.config import resolve_device
 from dtla.envs import N_ACTIONS
-from dtla.models.lam import LatentActionModel
 from dtla.models.mlp import ActionDecoder
 from dtla.stages import run_stage
-from dtla.stages import outputs as out
 from dtla.stages.action_stage import SeedModel, load_table1_data, parse_grid_point, run_table1_stage, score
-from dtla.training.action_models import TransitionSet, code_action_counts, fit_classifier
-from dtla.training.checkpoints import load_checkpoint
-from dtla.training.lam import encode_transitions
-
-
-def load_lam(seed: int, variant: out.Variant = out.DEFAULT) -> LatentActionModel:
-    payload = load_checkpoint(out.lam_model(seed, variant), "lam")
-    model = LatentActionModel(LAMConfig.model_validate(payload["config"]))
-    model.load_state_dict(payload["state_dict"])
-    return model.eval()
-
-
-def label(lam: LatentActionModel, transitions: TransitionSet, latent: str) -> tuple[torch.Tensor, np.ndarray]:
-    """The latent of each transition (continuous or quantised) and its code index."""
-    continuous, quantised, codes = encode_transitions(lam, transitions.obs, transitions.next_obs)
-    return (quantised if latent == "quantised" else continuous), codes.numpy()
+from dtla.training.action_models import code_action_counts, fit_classifier
+from dtla.training.loading import label, load_lam
 
 
 @run_stage

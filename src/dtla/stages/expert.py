@@ -1,66 +1,121 @@
-"""Stage ``expert``: train the goal-conditioned PPO oracle and check it against the BFS optimum.
+"""Stage ``expert``: train one goal-conditioned PPO oracle per seed and check each against the BFS optimum.
 
-Writes ``data/expert/model.pt`` and ``reports/metrics/expert.json`` (greedy episodes on the
-held-out tasks of both environments: success rate, mean return, the oracle's optimal mean
-return from the same start states, and their ratio), and logs the training curve with
-DVCLive to ``reports/expert/``.
+Every seed of ``seeds`` is a replicate of the whole pipeline, from its own expert on: seed s's
+PPO trains with :func:`dtla.config.replicate_seed` (``expert.seed``, s), so a rerun's
+seed-to-seed spread covers the draw of the expert and its data too. The experts train side by
+side (``expert.num_workers`` processes, one thread each, as the LAMs do).
+
+Each expert plays ``expert.eval_episodes`` greedy episodes on the held-out tasks of both
+environments (the same episodes for every seed): success rate, mean return, the oracle's optimal
+mean return from the same start states, and their ratio. An expert below
+``expert.min_success_rate`` or ``expert.min_fraction_of_optimal`` on either env stops the stage,
+naming the seed, the env and the numbers, before any model or metrics file is written: its
+dataset, prompts and every policy of its seed would inherit its mistakes (the training curves,
+logged with DVCLive to ``reports/expert/seed_<s>/`` as PPO runs, stay to show why). Otherwise it
+writes ``data/expert/seed_<s>/model.pt`` and ``reports/metrics/expert.json`` (one entry per seed).
 """
 
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import torch
 from dvclive import Live
 
-from dtla.config import Paths, load_params, resolve_device
+from dtla.atomic import atomic_dir, write_json
+from dtla.config import ExpertConfig, Params, load_params, replicate_seed, resolve_device
+from dtla.data.trajectories import DataError
 from dtla.envs import new_eval_tasks, split_tasks
 from dtla.stages import run_stage
+from dtla.training import outputs as out
 from dtla.training.checkpoints import save_checkpoint
+from dtla.training.parallel import map_jobs
 from dtla.training.ppo import ExpertPolicy, PPOUpdateLog, train_ppo
 from dtla.training.rollout import cycled_specs, run_episodes, score_episodes
-from dtla.atomic import write_json
 
 EVAL_SEED_OFFSET = 10_000  # evaluation resets never coincide with training resets
+
+
+class ExpertBelowBar(DataError):
+    """A trained expert misses ``expert.min_success_rate`` or ``expert.min_fraction_of_optimal``."""
+
+
+@dataclass
+class SeedExpert:
+    seed: int
+    ppo_seed: int
+    state_dict: dict[str, torch.Tensor]
+    metrics: dict[str, dict]
+    seconds: float
+
+
+def evaluate(policy: ExpertPolicy, params: Params) -> dict[str, dict]:
+    """Greedy episodes on the held-out tasks of both envs, the same episodes for every seed."""
+    config, env = params.expert, params.env
+    split = split_tasks(env.heldout_tasks, env.split_seed)
+    metrics = {}
+    for env_name, tasks in (("GoToDoorRandom", split.heldout), ("GoToDoorNew", new_eval_tasks(480, env.split_seed))):
+        specs = cycled_specs(tasks, config.eval_episodes, config.seed + EVAL_SEED_OFFSET)
+        metrics[env_name] = score_episodes(run_episodes(policy, specs, max_steps=env.max_steps)).as_dict()
+    return metrics
+
+
+def shortfalls(seed: int, metrics: dict[str, dict], config: ExpertConfig) -> list[str]:
+    """Each env on which seed's expert misses a bar, in words with the numbers."""
+    misses = []
+    for env_name, scores in metrics.items():
+        for key, bar in (("success_rate", config.min_success_rate),
+                         ("fraction_of_optimal", config.min_fraction_of_optimal)):
+            if scores[key] < bar:
+                misses.append(f"seed {seed}'s expert on {env_name}: {key} {scores[key]:.3f} < "
+                              f"expert.min_{key} {bar}")
+    return misses
 
 
 @run_stage
 def main() -> None:
     params = load_params()
-    config, env = params.expert, params.env
+    config = params.expert
     device = resolve_device(params.device)
-    torch.set_num_threads(1)  # a 64-unit MLP: one thread is fastest and deterministic
-    started = time.perf_counter()
 
-    with Live(dir="reports/expert", dvcyaml=None, save_dvc_exp=False, report=None) as live:
-        def log(update: PPOUpdateLog) -> None:
-            live.step = update.step
-            for name, value in update.values.items():
-                live.log_metric(name, value, timestamp=False)
-            live.next_step()
+    def job(seed: int) -> SeedExpert:
+        torch.set_num_threads(1)  # a 64-unit MLP: one thread is fastest, and the same on any machine
+        started = time.perf_counter()
+        ppo_seed = replicate_seed(config.seed, seed)
+        # DVCLive writes the curves as PPO runs; the folder is the stage's (DVC cleared it).
+        with Live(dir=str(out.expert_live_dir(seed)), dvcyaml=None, save_dvc_exp=False, report=None) as live:
+            def log(update: PPOUpdateLog) -> None:
+                live.step = update.step
+                for name, value in update.values.items():
+                    live.log_metric(name, value, timestamp=False)
+                live.next_step()
 
-        agent = train_ppo(config, env.max_steps, device, log=log)
-    train_seconds = time.perf_counter() - started
+            agent = train_ppo(config.model_copy(update={"seed": ppo_seed}), params.env.max_steps, device, log=log)
+        metrics = evaluate(ExpertPolicy(agent, device), params)
+        return SeedExpert(seed, ppo_seed, {k: v.detach().cpu() for k, v in agent.state_dict().items()},
+                          metrics, time.perf_counter() - started)
 
-    split = split_tasks(env.heldout_tasks, env.split_seed)
-    policy = ExpertPolicy(agent, device)
-    metrics: dict[str, object] = {}
-    for env_name, tasks in (("GoToDoorRandom", split.heldout), ("GoToDoorNew", new_eval_tasks(480, env.split_seed))):
-        specs = cycled_specs(tasks, config.eval_episodes, config.seed + EVAL_SEED_OFFSET)
-        metrics[env_name] = score_episodes(run_episodes(policy, specs, max_steps=env.max_steps)).as_dict()
+    # CUDA cannot be used in forked workers: on a GPU the seeds run one after another.
+    results: list[SeedExpert] = map_jobs(job, params.seeds, 1 if device == "cuda" else config.num_workers)
+    misses = [miss for result in results for miss in shortfalls(result.seed, result.metrics, config)]
+    if misses:
+        raise ExpertBelowBar(f"expert below the bar on {config.eval_episodes} held-out episodes per env: "
+                             + "; ".join(misses) + ". No expert is written; allowed: an expert at or above both "
+                             "bars (train longer with expert.total_env_steps, or lower the bar)")
 
-    save_checkpoint(
-        Paths.expert_model,
-        kind="expert",
-        config={"hidden_sizes": list(config.hidden_sizes)},
-        state_dict=agent.state_dict(),
-    )
-    write_json(Paths.metrics / "expert.json", metrics)
-    summary = ", ".join(
-        f"{name}: success {m['success_rate']:.3f}, {m['fraction_of_optimal']:.3f} of optimal"
-        for name, m in metrics.items() if isinstance(m, dict)
-    )
-    print(f"expert: trained {config.total_env_steps} env steps in {train_seconds:.0f} s; {summary}")
+    with atomic_dir(out.EXPERT_MODELS) as folder:
+        for result in results:
+            path = folder / out.expert_model(result.seed).relative_to(out.EXPERT_MODELS)
+            path.parent.mkdir(parents=True)
+            save_checkpoint(path, kind="expert", config={"hidden_sizes": list(config.hidden_sizes)},
+                            state_dict=result.state_dict)
+    write_json(out.EXPERT_METRICS, {f"seed_{r.seed}": {"ppo_seed": r.ppo_seed, **r.metrics} for r in results})
+    for result in results:
+        summary = ", ".join(f"{name}: success {m['success_rate']:.3f}, {m['fraction_of_optimal']:.3f} of optimal"
+                            for name, m in result.metrics.items())
+        print(f"expert seed {result.seed} (PPO seed {result.ppo_seed}): {config.total_env_steps} env steps in "
+              f"{result.seconds:.0f} s; {summary}")
 
 
 if __name__ == "__main__":

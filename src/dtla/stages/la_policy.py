@@ -19,12 +19,12 @@ import torch
 from dtla.atomic import atomic_dir
 from dtla.config import resolve_device
 from dtla.stages import run_stage
-from dtla.stages import outputs as out
-from dtla.stages.decoder import label
-from dtla.stages.policy_stage import cpu_state, load_lam, load_subset, parse_grid_point, policy_workers, train_store
+from dtla.training import outputs as out
+from dtla.stages.policy_stage import cpu_state, load_subset, parse_grid_point, policy_workers, train_stores
 from dtla.training.action_models import TransitionSet
 from dtla.training.checkpoints import save_checkpoint
 from dtla.training.evaluation import checkpoint_steps
+from dtla.training.loading import label, load_lam
 from dtla.training.parallel import map_jobs
 from dtla.training.policies import train_policy_mlp
 
@@ -35,11 +35,11 @@ def main() -> None:
     out.check_in_grid("n-unlabelled", n_unlabelled, params.policies.n_unlabelled)
     config = params.policy_mlp
     steps = checkpoint_steps(config.steps_for(n_unlabelled), params.policies.eval_checkpoints)
-    store = train_store()
+    stores = train_stores(params)
     started = time.perf_counter()
 
     def job(seed: int) -> dict[str, dict[str, torch.Tensor]]:
-        data = load_subset(store, params, seed, n_unlabelled)
+        data = load_subset(stores[seed], params, seed, n_unlabelled)
         transitions = TransitionSet(torch.from_numpy(data.observations), torch.from_numpy(data.next_observations),
                                     torch.zeros(len(data.observations), dtype=torch.long))
         latents, _ = label(load_lam(seed, variant), transitions, params.decoder.latent)

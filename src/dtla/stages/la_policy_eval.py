@@ -11,10 +11,11 @@ from __future__ import annotations
 
 from dtla.models.policy import ObservationMLP
 from dtla.stages import run_stage
-from dtla.stages import outputs as out
-from dtla.stages.policy_stage import MLPStage, SeedResult, load_decoder, load_subset
+from dtla.training import outputs as out
+from dtla.stages.policy_stage import MLPStage, SeedResult, load_subset
 from dtla.training.checkpoints import load_checkpoint
 from dtla.training.evaluation import Evaluator
+from dtla.training.loading import load_decoder
 from dtla.training.policies import MLPPolicy
 
 
@@ -24,7 +25,7 @@ def main() -> None:
     config = stage.params.policy_mlp
 
     def job(seed: int) -> SeedResult:
-        data = load_subset(stage.store, stage.params, seed, stage.n_unlabelled)
+        data = load_subset(stage.stores[seed], stage.params, seed, stage.n_unlabelled)
         kept = load_checkpoint(out.la_policy_checkpoints(stage.n_unlabelled, seed, stage.variant),
                                "la_policy_checkpoints")
         decoder = load_decoder(seed, stage.n_labelled, stage.variant)

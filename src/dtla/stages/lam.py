@@ -1,7 +1,7 @@
 """Stage ``lam``: train each seed's latent action model on the unlabelled dataset (side by side).
 
 Reads only observations (``TrajectoryStore.observations_only()``: no actions, no rewards)
-of ``data/dataset/train.npz`` and writes
+of the seed's own ``data/dataset/seed_<seed>/train.npz`` and writes
 - ``data/lam/seed_<seed>/model.pt``: the LAM (IDM, quantiser, FDM) and its config;
 - ``reports/lam/seed_<seed>/``: DVCLive curves (reconstruction loss, perplexity, codes in use);
 - ``reports/metrics/lam/seed_<seed>.json``: the final values and the curves, for the report.
@@ -21,10 +21,9 @@ import torch
 from dvclive import Live
 
 from dtla.atomic import atomic_dir, write_json
-from dtla.config import Paths, load_params, resolve_device
-from dtla.data.trajectories import TrajectoryStore
+from dtla.config import load_params, resolve_device
 from dtla.stages import run_stage
-from dtla.stages import outputs as out
+from dtla.training import outputs as out
 from dtla.training.checkpoints import save_checkpoint
 from dtla.training.lam import train_lam
 from dtla.training.parallel import map_jobs
@@ -51,11 +50,12 @@ def main() -> None:
     if not variant.prior:
         config = config.model_copy(update={"invariant_idm": False, "num_codes": variant.num_codes})
     device = resolve_device(params.device)
-    # The unlabelled view only: the LAM's data path holds no actions.
-    data = TrajectoryStore.load(Paths.train_trajectories).observations_only()
+    # The unlabelled view only: the LAM's data path holds no actions. Each seed its own replicate's.
+    stores = {seed: out.train_store(seed).observations_only() for seed in params.seeds}
 
     def job(seed: int) -> SeedLAM:
         started = time.perf_counter()
+        data = stores[seed]
         # DVCLive writes its curves as it goes; the folder is the stage's (DVC cleared it).
         with Live(dir=str(out.lam_live_dir(seed, variant)), dvcyaml=None, save_dvc_exp=False, report=None) as live:
             def log(row: dict[str, float]) -> None:

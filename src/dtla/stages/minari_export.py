@@ -1,11 +1,13 @@
 """Stage ``minari_export``: the dataset as Minari datasets, for offline-RL code outside this repository.
 
-Three datasets under ``data/minari/`` (``MINARI_DATASETS_PATH`` for ``minari.load_dataset``),
-named in :func:`dtla.stages.outputs.minari_datasets`:
+Three datasets per seed s of ``seeds`` (each seed's replicate: its own expert's data) under
+``data/minari/`` (``MINARI_DATASETS_PATH`` for ``minari.load_dataset``), named in
+:func:`dtla.training.outputs.minari_datasets`:
 
-- ``dtla/gotodoor-random-expert-v0``: the training trajectories of GoToDoorRandom (``train.npz``);
-- ``dtla/gotodoor-random-prompts-v0``, ``dtla/gotodoor-new-prompts-v0``: the prompt
-  demonstrations of every held-out task of each env (``prompts_<env>.npz``).
+- ``dtla/gotodoor-random-expert-seed<s>-v0``: the training trajectories of GoToDoorRandom
+  (``data/dataset/seed_<s>/train.npz``);
+- ``dtla/gotodoor-random-prompts-seed<s>-v0``, ``dtla/gotodoor-new-prompts-seed<s>-v0``: the
+  prompt demonstrations of every held-out task of each env (``prompts_<env>.npz``).
 
 Each episode holds its T + 1 observations (the 9x9x3 grid, stored raw: Minari's default
 JPEG encoding of image-like spaces would be lossy), T actions, rewards, terminations and
@@ -32,19 +34,23 @@ from dtla.atomic import atomic_dir
 from dtla.config import load_params
 from dtla.data.trajectories import DataError, Trajectory, TrajectoryStore
 from dtla.envs import ENV_IDS
-from dtla.stages import outputs as out
+from dtla.training import outputs as out
 from dtla.stages import run_stage
 
 # Episodes written per Minari call (one progress-bar tick each).
 CHUNK = 1000
 DESCRIPTIONS = {
-    "dtla/gotodoor-random-expert-v0": "Greedy PPO-expert trajectories on GoToDoorRandom's training tasks "
-                                      "(Prompt-DTLA reproduction, data/dataset/train.npz).",
-    "dtla/gotodoor-random-prompts-v0": "Expert demonstrations of GoToDoorRandom's held-out tasks, the "
-                                       "one-shot prompts of the evaluation (data/dataset/prompts_GoToDoorRandom.npz).",
-    "dtla/gotodoor-new-prompts-v0": "Expert demonstrations of GoToDoorNew's evaluation tasks (the unseen pink "
-                                    "door), the one-shot prompts of the evaluation (data/dataset/prompts_GoToDoorNew.npz).",
+    "random-expert": "Greedy PPO-expert trajectories on GoToDoorRandom's training tasks",
+    "random-prompts": "Expert demonstrations of GoToDoorRandom's held-out tasks, the one-shot prompts of the evaluation",
+    "new-prompts": "Expert demonstrations of GoToDoorNew's evaluation tasks (the unseen pink door), the one-shot "
+                   "prompts of the evaluation",
 }
+
+
+def description(kind: str, seed: int) -> str:
+    """What a dataset holds, and from which replicate and file."""
+    path = out.MINARI_KINDS[kind][1](seed)
+    return f"{DESCRIPTIONS[kind]}, by seed {seed}'s expert (Prompt-DTLA reproduction, {path.as_posix()})."
 
 
 def env_spec(env_name: str, max_steps: int) -> gym.envs.registration.EnvSpec:
@@ -77,7 +83,7 @@ def episode_metadata(trajectory: Trajectory) -> dict:
             "task_index": trajectory.task_index, "optimal_return": trajectory.optimal_return}
 
 
-def export(dataset_id: str, store: TrajectoryStore, env_name: str, max_steps: int) -> None:
+def export(dataset_id: str, store: TrajectoryStore, env_name: str, max_steps: int, about: str) -> None:
     """Write one Minari dataset under ``$MINARI_DATASETS_PATH``, ``CHUNK`` episodes at a time."""
     import minari
 
@@ -94,7 +100,7 @@ def export(dataset_id: str, store: TrajectoryStore, env_name: str, max_steps: in
                 dataset = minari.create_dataset_from_buffers(
                     dataset_id, buffers, env=spec, eval_env=spec, author="dtla (Prompt-DTLA reproduction)",
                     algorithm_name="greedy goal-conditioned PPO expert (stage expert)",
-                    description=DESCRIPTIONS[dataset_id], requirements=["dtla"], jpeg_encoding=False)
+                    description=about, requirements=["dtla"], jpeg_encoding=False)
         else:
             dataset.update_dataset_from_buffer(buffers)
         dataset.storage.update_episode_metadata([episode_metadata(store.trajectory(n)) for n in indices], indices)
@@ -106,14 +112,15 @@ def export(dataset_id: str, store: TrajectoryStore, env_name: str, max_steps: in
 def main() -> None:
     params = load_params()
     max_steps = params.env.max_steps
-    sources = out.minari_datasets()
-    stores = {dataset_id: TrajectoryStore.load(path) for dataset_id, (path, _) in sources.items()}  # fail before work
+    sources = {(kind, seed): (out.minari_id(kind, seed), env_name, path(seed))
+               for seed in params.seeds for kind, (env_name, path) in out.MINARI_KINDS.items()}
+    stores = {dataset_id: TrajectoryStore.load(path) for dataset_id, _, path in sources.values()}  # fail before work
     started = time.perf_counter()
-    # All three datasets appear in data/minari together, or not at all.
+    # Every seed's datasets appear in data/minari together, or not at all.
     with atomic_dir(out.MINARI_DIR) as folder:
         os.environ["MINARI_DATASETS_PATH"] = str(folder.resolve())
-        for dataset_id, (_, env_name) in sources.items():
-            export(dataset_id, stores[dataset_id], env_name, max_steps)
+        for (kind, seed), (dataset_id, env_name, _) in sources.items():
+            export(dataset_id, stores[dataset_id], env_name, max_steps, description(kind, seed))
     counts = ", ".join(f"{dataset_id} {len(store)}" for dataset_id, store in stores.items())
     print(f"minari_export: {time.perf_counter() - started:.0f} s, wrote {out.MINARI_DIR}: {counts} episodes")
 

@@ -18,15 +18,11 @@ import numpy as np
 import torch
 
 from dtla.atomic import atomic_dir, write_json
-from dtla.config import IDMConfig, Params, Paths, load_params, resolve_device
+from dtla.config import Params, load_params, resolve_device
 from dtla.data.subsets import policy_subset
 from dtla.data.trajectories import TrajectoryStore
-from dtla.envs import N_ACTIONS
-from dtla.models.inverse_dynamics import TransitionEncoder
-from dtla.models.mlp import ActionDecoder
-from dtla.stages import outputs as out
-from dtla.stages.decoder import load_lam  # noqa: F401  (re-exported for the policy stages)
-from dtla.training.checkpoints import load_checkpoint, save_checkpoint
+from dtla.training import outputs as out
+from dtla.training.checkpoints import save_checkpoint
 from dtla.training.evaluation import EvaluationPlan, evaluation_plan
 from dtla.training.parallel import map_jobs
 from dtla.training.policies import train_policy_mlp
@@ -61,7 +57,7 @@ class MLPStage:
     n_unlabelled: int
     n_labelled: int | None
     variant: out.Variant
-    store: TrajectoryStore
+    stores: dict[int, TrajectoryStore]  # each seed's own training trajectories (its replicate)
     device: str
     plan: EvaluationPlan
 
@@ -69,7 +65,7 @@ class MLPStage:
     def from_command_line(description: str, labelled: bool, on: str | None = None) -> MLPStage:
         params, n_unlabelled, n_labelled, variant, _ = parse_grid_point(description, labelled, on)
         check_grid(params, n_unlabelled, params.policies.n_unlabelled, n_labelled)
-        return MLPStage(params, n_unlabelled, n_labelled, variant, train_store(), resolve_device(params.device),
+        return MLPStage(params, n_unlabelled, n_labelled, variant, train_stores(params), resolve_device(params.device),
                         evaluation_plan(params, params.policy_mlp.steps_for(n_unlabelled)))
 
     def train(self, data: SubsetData, targets: torch.Tensor, seed: int,
@@ -95,7 +91,7 @@ def check_grid(params: Params, n_unlabelled: int, allowed_n: list[int], n_labell
 
 @dataclass
 class SubsetData:
-    """The seed's N trajectories of ``train.npz`` and their transitions."""
+    """The seed's N trajectories of its own ``train.npz`` and their transitions."""
 
     store: TrajectoryStore
     observations: np.ndarray  # (M, 9, 9, 3) o_t of each transition
@@ -111,23 +107,6 @@ def load_subset(store: TrajectoryStore, params: Params, seed: int, n_unlabelled:
     subset = store.select(policy_subset(store.task_index, n_unlabelled, seed, params.policies.min_trajectories_per_task))
     starts, nexts = subset.observations_only().transition_indices()
     return SubsetData(subset, subset.observations[starts], subset.observations[nexts])
-
-
-def load_decoder(seed: int, n_labelled: int, variant: out.Variant = out.DEFAULT) -> ActionDecoder:
-    payload = load_checkpoint(out.action_model("decoder", seed, n_labelled, variant), "decoder")
-    config = payload["config"]
-    decoder = ActionDecoder(config["latent_dim"], config["hidden_sizes"], N_ACTIONS)
-    decoder.load_state_dict(payload["state_dict"])
-    return decoder.eval()
-
-
-def load_idm(seed: int, n_labelled: int, variant: out.Variant = out.DEFAULT) -> TransitionEncoder:
-    payload = load_checkpoint(out.action_model("idm", seed, n_labelled, variant), "idm")
-    config = IDMConfig.model_validate(payload["config"])
-    model = TransitionEncoder(config.encoder.channels, config.encoder.kernel_sizes, config.embedding_dim,
-                              config.hidden_sizes, N_ACTIONS, config.idm_input, config.invariant_idm)
-    model.load_state_dict(payload["state_dict"])
-    return model.eval()
 
 
 @dataclass
@@ -202,5 +181,6 @@ def cpu_state(model: torch.nn.Module) -> dict[str, torch.Tensor]:
     return {name: tensor.detach().cpu() for name, tensor in model.state_dict().items()}
 
 
-def train_store() -> TrajectoryStore:
-    return TrajectoryStore.load(Paths.train_trajectories)
+def train_stores(params: Params) -> dict[int, TrajectoryStore]:
+    """Every seed's training trajectories, read before any seed trains (a missing file stops the stage first)."""
+    return {seed: out.train_store(seed) for seed in params.seeds}

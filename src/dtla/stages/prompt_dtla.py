@@ -3,7 +3,7 @@
 The seed's LAM labels the N unlabelled trajectories with latents; the causal transformer
 learns to predict them over K stitched trajectories of one task (Algorithm 1, 15-22). At run
 time (Algorithm 2) each episode's prompt is one expert demonstration of the same task from
-another start (``data/dataset/prompts_<env>.npz``), labelled by the LAM, never with actions;
+another start (``data/dataset/seed_<s>/prompts_<env>.npz``, by the seed's own expert), labelled by the LAM, never with actions;
 the decoder of ``decoder@<seed>-<L>`` (L = ``policies.table5_n_labelled``) maps each
 predicted latent to an action. The final checkpoint is also scored with a same-room
 wrong-target prompt (stage ``control_prompts``) and with no prompt.
@@ -21,18 +21,16 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from dtla.config import AugmentationConfig, Paths, resolve_device
+from dtla.config import AugmentationConfig, resolve_device
 from dtla.data.trajectories import TrajectoryStore
 from dtla.envs import ENV_NAMES, all_tasks
 from dtla.models.transformer import PromptTransformer, TransformerConfig
-from dtla.stages import outputs as out
 from dtla.stages import run_stage
-from dtla.stages.decoder import label
-from dtla.stages.policy_stage import (
-    SeedResult, check_grid, cpu_state, load_decoder, load_lam, load_subset, parse_grid_point, run_policy_stage, train_store,
-)
+from dtla.stages.policy_stage import SeedResult, check_grid, cpu_state, load_subset, parse_grid_point, run_policy_stage
 from dtla.training.action_models import TransitionSet
-from dtla.training.evaluation import PROMPT_STREAM, Evaluator, evaluation_plan
+from dtla.training.evaluation import Evaluator, assign_prompts, evaluation_plan
+from dtla.training.loading import label, load_decoder, load_lam
+from dtla.training.outputs import control_store, prompt_store, train_store
 from dtla.training.prompt_dtla import (
     LabelledTrajectories, PromptDTLAPolicy, Segment, teacher_forced_accuracy, train_prompt_dtla,
 )
@@ -51,21 +49,6 @@ def label_store(lam, store: TrajectoryStore, latent: str) -> np.ndarray:
     transitions = TransitionSet(obs[torch.from_numpy(starts)], obs[torch.from_numpy(nexts)],
                                 torch.zeros(len(starts), dtype=torch.long))
     return label(lam, transitions, latent)[0].numpy()
-
-
-def assign_prompts(
-    env: str, specs: list[EpisodeSpec], pool: list[Segment], pool_tasks: np.ndarray, seed: int
-) -> list[Segment]:
-    """For each episode, one of the pool's demonstrations made for its task, chosen at random."""
-    index = {task: i for i, task in enumerate(all_tasks(env))}
-    rng = np.random.default_rng([PROMPT_STREAM, seed, len(specs)])
-    chosen = []
-    for spec in specs:
-        candidates = np.flatnonzero(pool_tasks == index[spec.task])
-        if len(candidates) == 0:
-            raise ValueError(f"no prompt for task {spec.task} of {env}")
-        chosen.append(pool[int(rng.choice(candidates))])
-    return chosen
 
 
 def actions_of(store: TrajectoryStore) -> list[np.ndarray]:
@@ -92,22 +75,23 @@ def main() -> None:
                                            "augmentation": AugmentationConfig(colour_permutation=False, rotation=False),
                                            "stitch_across_tasks": False})
     n_labelled, latent_kind = params.policies.table5_n_labelled, params.decoder.latent
-    store = train_store()
     device = resolve_device(params.device)
-    prompt_stores = {env: TrajectoryStore.load(Paths.prompt_trajectories(env)) for env in ENV_NAMES}
-    control_stores = {env: TrajectoryStore.load(out.control_prompts(env)) for env in ENV_NAMES}
+    # Each replicate's data, prompts and controls (by its own expert); read before any seed trains.
+    stores = {seed: train_store(seed) for seed in params.seeds}
+    prompt_stores = {seed: {env: prompt_store(env, seed) for env in ENV_NAMES} for seed in params.seeds}
+    control_stores = {seed: {env: control_store(env, seed) for env in ENV_NAMES} for seed in params.seeds}
     steps = config.steps_for(n_unlabelled)
     plan = evaluation_plan(params, steps)
     eval_seed = params.policies.eval_seed
 
     def job(seed: int) -> SeedResult:
-        data = load_subset(store, params, seed, n_unlabelled)
+        data = load_subset(stores[seed], params, seed, n_unlabelled)
         lam = load_lam(seed, variant)
         train_segments = segments(data.store, label_store(lam, data.store, latent_kind))
         _, inverse = np.unique(data.store.task_index, return_inverse=True)
         labelled = LabelledTrajectories(train_segments, [np.flatnonzero(inverse == k) for k in range(inverse.max() + 1)])
-        pools = {kind: {env: (segments(s, label_store(lam, s, latent_kind)), s.task_index) for env, s in stores.items()}
-                 for kind, stores in (("right", prompt_stores), ("wrong", control_stores))}
+        pools = {kind: {env: (segments(s, label_store(lam, s, latent_kind)), s.task_index) for env, s in by_env[seed].items()}
+                 for kind, by_env in (("right", prompt_stores), ("wrong", control_stores))}
         decoder = load_decoder(seed, n_labelled, variant)
 
         def make_policy(model, env: str, specs: list[EpisodeSpec], kind: str) -> PromptDTLAPolicy:
@@ -125,7 +109,7 @@ def main() -> None:
         summary = evaluator.summary(("right", "wrong", "none"))
         for env, (pool, pool_tasks) in pools["right"].items():
             summary["envs"][env].update(teacher_forced_accuracy(
-                model, decoder, pool, pool_tasks, actions_of(prompt_stores[env])))
+                model, decoder, pool, pool_tasks, actions_of(prompt_stores[seed][env])))
         return SeedResult(seed, stage, {**model_config.__dict__, "train_steps": steps}, cpu_state(model),
                           data.summary(), {n_labelled: summary})
 

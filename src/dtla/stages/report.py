@@ -3,7 +3,7 @@
 Reads only metrics files, never a model, and of those exactly the ones the current grid
 (``params.yaml``) makes: every decoder and IDM of Table 1 (seeds x labelled sizes), with and
 without the egocentric prior (:func:`action_models`), and every policy stage
-(:func:`dtla.stages.outputs.policy_metrics_files`), so a stale file left in a folder by another
+(:func:`dtla.training.outputs.policy_metrics_files`), so a stale file left in a folder by another
 grid never leaks in; an expected file that is missing is named in ``tables.md`` and warned about.
 Beside Table 1 it also reads each LAM's metrics (with the prior and each K of
 ``no_prior.lam_num_codes``) and its decoder's code x action counts at the smallest n. Writes
@@ -33,7 +33,7 @@ from dtla.report.figures import figure2, figure2_series, lam_curves_figure, late
 from dtla.report.results import code_purity, gather_results, headline_metrics, read_csv, table5_values, to_csv
 from dtla.report.tables import render_tables
 from dtla.stages import run_stage
-from dtla.stages import outputs as out
+from dtla.training import outputs as out
 
 RESULTS = Paths.reports / "results.csv"
 TABLES = Paths.reports / "tables.md"

@@ -4,7 +4,9 @@ Seed 0's Prompt-DTLA (at N = ``policies.figure_n_unlabelled``) on the first of G
 final-evaluation episodes that it solves in at least ``MIN_STEPS`` steps (a start next to the
 door shows little; the caption says how many of the first ``CANDIDATES`` it solves): the top row replays its prompt (an expert demonstration of the same
 task from another start, which the policy sees as observations and LAM latents only), the
-bottom row the policy's own episode, frame by frame.
+bottom row the policy's own episode, frame by frame. The prompt is a demonstration by seed 0's
+own expert (``data/dataset/seed_0/prompts_GoToDoorNew.npz``), chosen as the evaluation chooses
+it, and the episode is run by the evaluation's own batched rollout.
 """
 
 from __future__ import annotations
@@ -17,14 +19,16 @@ import torch
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from dtla.api import open_policy, play_episodes  # noqa: E402
 from dtla.atomic import atomic_path  # noqa: E402
 from dtla.config import Paths, load_params  # noqa: E402
-from dtla.data.trajectories import TrajectoryStore  # noqa: E402
 from dtla.envs import ACTION_NAMES, ENV_IDS, Task  # noqa: E402
 from dtla.stages import run_stage  # noqa: E402
-from dtla.stages.prompt_dtla import assign_prompts  # noqa: E402
-from dtla.training.evaluation import evaluation_plan  # noqa: E402
+from dtla.stages.prompt_dtla import label_store, segments  # noqa: E402
+from dtla.training.evaluation import assign_prompts, evaluation_plan  # noqa: E402
+from dtla.training.loading import load_decoder, load_lam, load_policy_network  # noqa: E402
+from dtla.training.outputs import prompt_store  # noqa: E402
+from dtla.training.prompt_dtla import PromptDTLAPolicy  # noqa: E402
+from dtla.training.rollout import run_episodes  # noqa: E402
 
 ENV, SEED, CANDIDATES, MIN_STEPS = "GoToDoorNew", 0, 50, 4
 FIGURE = Paths.figures / "rollout_new.png"
@@ -46,14 +50,16 @@ def replay(door_colours: np.ndarray, target_door: int, reset_seed: int, actions:
 def main() -> None:
     params = load_params()
     n = params.policies.figure_n_unlabelled
-    policy = open_policy("prompt_dtla", n, params.policies.table5_n_labelled, SEED, latent=params.decoder.latent)
-    prompts = TrajectoryStore.load(Paths.prompt_trajectories(ENV))
+    model = load_policy_network("prompt_dtla", n, None, SEED)
+    decoder = load_decoder(SEED, params.policies.table5_n_labelled)
+    prompts = prompt_store(ENV, SEED)
+    pool = segments(prompts, label_store(load_lam(SEED), prompts, params.decoder.latent))
     specs = evaluation_plan(params, 1).final_specs[ENV][:CANDIDATES]
     # The evaluation's choice of prompt per episode (its pool indexed by trajectory).
     assigned = assign_prompts(ENV, specs, list(range(len(prompts))), prompts.task_index, params.policies.eval_seed)
     torch.set_num_threads(1)
-    episodes, _ = play_episodes(policy, specs, [prompts.trajectory(k).observations for k in assigned],
-                                params.env.max_steps)
+    episodes = run_episodes(PromptDTLAPolicy(model, decoder, [pool[k] for k in assigned]), specs,
+                            max_steps=params.env.max_steps)
     solved = [i for i, e in enumerate(episodes) if e.episode_return > 0]
     shown = next((i for i in solved if episodes[i].length >= MIN_STEPS), solved[0] if solved else 0)
     episode, demo = episodes[shown], prompts.trajectory(assigned[shown])

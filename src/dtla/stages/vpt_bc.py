@@ -12,9 +12,10 @@ from __future__ import annotations
 import torch
 
 from dtla.stages import run_stage
-from dtla.stages.policy_stage import MLPStage, SeedResult, load_idm, load_subset
+from dtla.stages.policy_stage import MLPStage, SeedResult, load_subset
 from dtla.training.action_models import predict
 from dtla.training.evaluation import Evaluator
+from dtla.training.loading import load_idm
 from dtla.training.policies import MLPPolicy
 
 
@@ -23,7 +24,7 @@ def main() -> None:
     stage = MLPStage.from_command_line(__doc__.splitlines()[0], labelled=True, on="idm")
 
     def job(seed: int) -> SeedResult:
-        data = load_subset(stage.store, stage.params, seed, stage.n_unlabelled)
+        data = load_subset(stage.stores[seed], stage.params, seed, stage.n_unlabelled)
         idm = load_idm(seed, stage.n_labelled, stage.variant)
         labels = predict(idm, [torch.from_numpy(data.observations), torch.from_numpy(data.next_observations)])
         label_accuracy = float((labels.numpy() == data.store.actions).mean())

@@ -13,18 +13,19 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, Sequence, TypeVar
 
 import numpy as np
 
 from dtla.config import Params
-from dtla.envs import ENV_NAMES, Task, new_eval_tasks, split_tasks
+from dtla.envs import ENV_NAMES, Task, all_tasks, new_eval_tasks, split_tasks
 from dtla.training.rollout import BatchPolicy, EpisodeSpec, cycled_specs, run_episodes, score_episodes
 
 # The final checkpoint's returns with the controls' prompts (Prompt-DTLA), as results.csv names them.
 CONTROL_METRICS = {"wrong": "final_return_wrong_prompt", "none": "final_return_no_prompt"}
 # Seed streams: checkpoint episodes, final episodes, prompt choice.
 CHECKPOINT_STREAM, FINAL_STREAM, PROMPT_STREAM = 0, 1, 2
+T = TypeVar("T")
 
 
 def heldout_tasks(params: Params, env_name: str) -> tuple[Task, ...]:
@@ -42,6 +43,20 @@ class EvaluationPlan:
     final_specs: dict[str, list[EpisodeSpec]]
     max_steps: int
     checkpoint_steps: list[int]
+
+
+def assign_prompts(env: str, specs: Sequence[EpisodeSpec], pool: Sequence[T], pool_tasks: np.ndarray, seed: int) -> list[T]:
+    """For each episode, one of the pool's demonstrations made for its task, chosen at random
+    (seeded by ``seed`` and the number of episodes: the same choice in the stage, the figure and ``play``)."""
+    index = {task: i for i, task in enumerate(all_tasks(env))}
+    rng = np.random.default_rng([PROMPT_STREAM, seed, len(specs)])
+    chosen = []
+    for spec in specs:
+        candidates = np.flatnonzero(pool_tasks == index[spec.task])
+        if len(candidates) == 0:
+            raise ValueError(f"no prompt for task {spec.task} of {env}")
+        chosen.append(pool[int(rng.choice(candidates))])
+    return chosen
 
 
 def checkpoint_steps(train_steps: int, n_checkpoints: int) -> list[int]:

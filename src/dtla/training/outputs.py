@@ -1,7 +1,9 @@
 """Every stage's output paths, in one place: ``dvc.yaml``, the stages and the report agree on them.
 
 Model files go under ``data/`` (DVC-cached); small metrics under ``reports/metrics/``
-(committed). The report derives the exact files of the current grid from ``params.yaml``
+(committed). Every seed of ``seeds`` is a replicate of the whole pipeline: its own expert
+(``data/expert/seed_<s>``), its own dataset (``data/dataset/seed_<s>``) and control prompts,
+and every model of that seed reads that seed's data. The report derives the exact files of the current grid from ``params.yaml``
 (:func:`policy_metrics_files`), never from what a folder happens to hold. No stage writes
 wall-clock: a rerun leaves the committed files byte-identical (``scripts/benchmark.py``
 measures time).
@@ -15,6 +17,56 @@ from pathlib import Path
 from typing import Callable
 
 from dtla.config import Params, ParamsError, Paths
+from dtla.data.trajectories import TrajectoryStore
+
+# --- The expert and its data: one replicate per seed -----------------------------------------
+EXPERT_MODELS = Paths.data / "expert"
+EXPERT_LIVE = Paths.reports / "expert"
+EXPERT_METRICS = Paths.metrics / "expert.json"
+DATASETS = Paths.data / "dataset"
+DATASET_METRICS = Paths.metrics / "dataset.json"
+
+
+def expert_model(seed: int) -> Path:
+    """Stage ``expert``'s PPO oracle of replicate ``seed``."""
+    return EXPERT_MODELS / f"seed_{seed}" / "model.pt"
+
+
+def expert_live_dir(seed: int) -> Path:
+    """DVCLive's folder of one expert's PPO curves (``reports/expert/seed_<s>``)."""
+    return EXPERT_LIVE / f"seed_{seed}"
+
+
+def dataset_dir(seed: int) -> Path:
+    """Stage ``dataset``'s files of replicate ``seed``, rolled out by ``expert_model(seed)``."""
+    return DATASETS / f"seed_{seed}"
+
+
+def train_trajectories(seed: int) -> Path:
+    """The 10k training trajectories of replicate ``seed``: every model of that seed trains on them."""
+    return dataset_dir(seed) / "train.npz"
+
+
+def prompt_trajectories(env_name: str, seed: int) -> Path:
+    """Replicate ``seed``'s expert demonstrations of every held-out task of ``env_name``: its
+    prompts and its held-out labelled transitions."""
+    return dataset_dir(seed) / f"prompts_{env_name}.npz"
+
+
+def train_store(seed: int) -> TrajectoryStore:
+    """Replicate ``seed``'s training trajectories, read."""
+    return TrajectoryStore.load(train_trajectories(seed))
+
+
+def prompt_store(env_name: str, seed: int) -> TrajectoryStore:
+    """Replicate ``seed``'s demonstrations of ``env_name``'s held-out tasks, read."""
+    return TrajectoryStore.load(prompt_trajectories(env_name, seed))
+
+
+def control_store(env_name: str, seed: int) -> TrajectoryStore:
+    """Replicate ``seed``'s same-room wrong-target demonstrations (stage ``control_prompts``), read."""
+    return TrajectoryStore.load(control_prompts(env_name, seed))
+
 
 # --- Variants: the default pipeline, and the one without the egocentric prior ----------------
 @dataclass(frozen=True)
@@ -180,9 +232,9 @@ def la_policy_checkpoints(n_unlabelled: int, seed: int, variant: Variant = DEFAU
     return POLICY_MODELS / policy_stage_name("la_policy", n_unlabelled, None, variant) / f"seed_{seed}_checkpoints.pt"
 
 
-def control_prompts(env_name: str) -> Path:
-    """Same-room, wrong-target demonstrations for the Prompt-DTLA controls."""
-    return CONTROL_PROMPTS / f"{env_name}.npz"
+def control_prompts(env_name: str, seed: int) -> Path:
+    """Same-room, wrong-target demonstrations by replicate ``seed``'s expert, for the Prompt-DTLA controls."""
+    return CONTROL_PROMPTS / f"seed_{seed}" / f"{env_name}.npz"
 
 
 def policy_grid(params: Params) -> list[tuple[str, int, int | None, Variant]]:
@@ -210,10 +262,21 @@ def policy_metrics_files(params: Params) -> list[Path]:
 MINARI_DIR = Paths.data / "minari"  # MINARI_DATASETS_PATH for minari.load_dataset
 
 
-def minari_datasets() -> dict[str, tuple[Path, str]]:
-    """Minari dataset id (``namespace/name-vN``) -> (the trajectory file it holds, its env)."""
-    return {
-        "dtla/gotodoor-random-expert-v0": (Paths.train_trajectories, "GoToDoorRandom"),
-        "dtla/gotodoor-random-prompts-v0": (Paths.prompt_trajectories("GoToDoorRandom"), "GoToDoorRandom"),
-        "dtla/gotodoor-new-prompts-v0": (Paths.prompt_trajectories("GoToDoorNew"), "GoToDoorNew"),
-    }
+# Minari dataset kind -> (the env it is of, the dataset file of a seed that it holds).
+MINARI_KINDS: dict[str, tuple[str, Callable[[int], Path]]] = {
+    "random-expert": ("GoToDoorRandom", train_trajectories),
+    "random-prompts": ("GoToDoorRandom", lambda seed: prompt_trajectories("GoToDoorRandom", seed)),
+    "new-prompts": ("GoToDoorNew", lambda seed: prompt_trajectories("GoToDoorNew", seed)),
+}
+
+
+def minari_id(kind: str, seed: int) -> str:
+    """``dtla/gotodoor-random-expert-seed0-v0``: Minari's ``namespace/name-vN``, the replicate in the name."""
+    if kind not in MINARI_KINDS:
+        raise ValueError(f"unknown Minari dataset kind {kind!r}; allowed: {', '.join(MINARI_KINDS)}")
+    return f"dtla/gotodoor-{kind}-seed{seed}-v0"
+
+
+def minari_datasets(seeds: list[int]) -> dict[str, tuple[Path, str]]:
+    """Minari dataset id -> (the trajectory file it holds, its env), for every seed's replicate."""
+    return {minari_id(kind, seed): (path(seed), env) for seed in seeds for kind, (env, path) in MINARI_KINDS.items()}
