@@ -14,8 +14,8 @@ env:                      # paper A.3
   heldout_tasks: 190      # GoToDoorRandom tasks held out for evaluation (of 1440)
   split_seed: 0
 
-expert:                   # goal-conditioned PPO oracle (paper section 4)
-  seed: 0
+expert:                   # goal-conditioned PPO oracle (paper section 4), one per seed of seeds
+  seed: 0                 # base of every seed's PPO seed (config.replicate_seed)
   total_env_steps: 20000000   # authors: 20M frames
   num_envs: 32
   rollout_steps: 64
@@ -33,9 +33,12 @@ expert:                   # goal-conditioned PPO oracle (paper section 4)
   - 64
   - 64
   eval_episodes: 200
+  min_success_rate: 0.99          # every seed's expert, on both envs, or the stage stops
+  min_fraction_of_optimal: 0.97
+  num_workers: 3          # seeds side by side, one process each
 
-dataset:                  # 10k expert trajectories, grouped by task (paper section 4)
-  seed: 0
+dataset:                  # 10k expert trajectories, grouped by task (paper section 4), one per seed
+  seed: 0                 # base of every seed's rollout seed (config.replicate_seed)
   n_trajectories: 10000
   trajectories_per_task: 8
   prompts_per_task: 4

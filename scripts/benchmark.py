@@ -503,8 +503,10 @@ def micro_benchmarks(root: Path) -> dict[str, float]:
         "vector_env_steps_per_s_x32": vector_env_steps_per_second(),
         "oracle_episodes_per_s_batch256": oracle_rollouts_per_second(),
     }
-    train = root / "data/dataset/train.npz"
-    if train.is_file():
+    # Seed 0's replicate (data/dataset/seed_0); a clone of code from before the replicates has one dataset.
+    train = next((path for path in (root / "data/dataset/seed_0/train.npz", root / "data/dataset/train.npz")
+                  if path.is_file()), None)
+    if train is not None:
         started = time.perf_counter()
         store = TrajectoryStore.load(train)
         results["dataset_load_s"] = time.perf_counter() - started

@@ -10,6 +10,7 @@ one line on each kind of bad input.
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -24,21 +25,22 @@ from conftest import deep_update, run
 pytestmark = pytest.mark.slow
 
 from dtla import api, play  # noqa: E402
-from dtla.config import Paths, load_params  # noqa: E402
+from dtla.config import load_params  # noqa: E402
 from dtla.data.trajectories import TrajectoryStore  # noqa: E402
 from dtla.envs import ENV_NAMES  # noqa: E402
 from dtla.training import outputs as out  # noqa: E402
-from dtla.stages.policy_stage import load_decoder, load_lam  # noqa: E402
-from dtla.stages.prompt_dtla import assign_prompts, label_store, segments  # noqa: E402
-from dtla.training.evaluation import evaluation_plan  # noqa: E402
+from dtla.stages.prompt_dtla import label_store, segments  # noqa: E402
+from dtla.training.evaluation import assign_prompts, evaluation_plan  # noqa: E402
+from dtla.training.loading import load_decoder, load_lam  # noqa: E402
+from dtla.training.policies import MLPPolicy  # noqa: E402
 from dtla.training.prompt_dtla import PromptDTLAPolicy  # noqa: E402
 from dtla.training.rollout import run_episodes, score_episodes  # noqa: E402
 from reliability_pipeline import PIPELINE_PARAMS, built_pipeline, copy_repo  # noqa: E402
 
 torch.set_num_threads(1)  # as the stages: the machine's cores are shared
 N = 16
-# BC trains long enough to solve some of the 32 final episodes (a reproduced return of 0 would
-# prove little); the rest is the shared tiny pipeline's (one seed, Table 5's L = 4).
+# BC trains longer and every policy is scored on 32 final episodes; the rest is the shared tiny
+# pipeline's (one seed, Table 5's L = 4).
 API_PARAMS = deep_update(PIPELINE_PARAMS, {"policies": {"final_eval_episodes": 32},
                                            "policy_mlp": {"train_steps": 300, "min_train_steps": 300}})
 # (method, L of its decoder) of the policies built.
@@ -63,7 +65,7 @@ def in_repo(built, monkeypatch) -> Path:
 
 def prompts_for(env: str, specs) -> list[np.ndarray]:
     """The evaluation's prompt for each episode (its choice, by trajectory index), observations only."""
-    store = TrajectoryStore.load(Paths.prompt_trajectories(env))
+    store = TrajectoryStore.load(out.prompt_trajectories(env, 0))
     chosen = assign_prompts(env, specs, list(range(len(store))), store.task_index, load_params().policies.eval_seed)
     return [store.trajectory(k).observations for k in chosen]
 
@@ -86,10 +88,18 @@ def test_load_policy_reproduces_the_stage_evaluation(in_repo, method, n_labelled
             (final["final_return"], final["final_return_stderr"], final["final_success_rate"]), abs=1e-9)
 
 
-def test_some_reproduced_return_is_not_zero(in_repo):
-    # Else the test above would hold for any policy that never succeeds.
-    bc = json.loads(out.policy_metrics("bc", N).read_text())["seeds"]["0"]["evaluations"]["None"]["envs"]
-    assert max(scores["final_return"] for scores in bc.values()) > 0
+def test_bc_acts_as_the_evaluation_step_for_step(in_repo):
+    """Not only the same mean return (the tiny experts' data rarely succeeds, so the returns may
+    all be 0): the same actions, episode by episode, as the stage's batched rollouts, and not
+    one action repeated."""
+    params = load_params()
+    specs = evaluation_plan(params, 1).final_specs["GoToDoorRandom"]
+    policy = api.load_policy("bc", N)
+    expected = run_episodes(MLPPolicy(policy.model), specs, batch_size=len(specs), max_steps=params.env.max_steps)
+    played, _ = api.play_episodes(policy, specs, None, params.env.max_steps)
+    for ours, theirs in zip(played, expected, strict=True):
+        np.testing.assert_array_equal(ours.actions, theirs.actions)
+    assert len({int(a) for episode in played for a in episode.actions}) > 1
 
 
 def test_prompt_dtla_acts_as_the_evaluation_step_for_step(in_repo):
@@ -97,7 +107,7 @@ def test_prompt_dtla_acts_as_the_evaluation_step_for_step(in_repo):
     params = load_params()
     env = "GoToDoorRandom"
     specs = evaluation_plan(params, 1).final_specs[env]
-    store = TrajectoryStore.load(Paths.prompt_trajectories(env))
+    store = TrajectoryStore.load(out.prompt_trajectories(env, 0))
     lam = load_lam(0)
     pool = segments(store, label_store(lam, store, params.decoder.latent))
     policy = api.load_policy("prompt_dtla", N)
@@ -111,9 +121,34 @@ def test_prompt_dtla_acts_as_the_evaluation_step_for_step(in_repo):
         assert ours.optimal_return == theirs.optimal_return
 
 
+def test_a_policy_is_prompted_with_its_own_seeds_demonstrations(in_repo):
+    """Each seed is a replicate with its own expert: the default prompts of seed s's policy are
+    drawn from seed s's prompt file, by the API and by ``python -m dtla.play --seed s``."""
+    params = load_params()
+    env = "GoToDoorRandom"
+    specs = evaluation_plan(params, 1).final_specs[env]
+    # Seed 1's replicate, made here from seed 0's demonstrations in reverse order: another draw.
+    store = TrajectoryStore.load(out.prompt_trajectories(env, 0))
+    other = store.select(np.arange(len(store))[::-1])
+    out.dataset_dir(1).mkdir(parents=True)
+    try:
+        other.save(out.prompt_trajectories(env, 1))
+        chosen = assign_prompts(env, specs, list(range(len(other))), other.task_index, params.policies.eval_seed)
+        expected = [other.trajectory(k).observations for k in chosen]
+        own = api.evaluation_prompts(1, env, specs, params)
+        assert all(np.array_equal(a, b) for a, b in zip(own, expected, strict=True))
+        assert not all(np.array_equal(a, b) for a, b in zip(own, api.evaluation_prompts(0, env, specs, params)))
+        args = play.parse_args(["--method", "prompt_dtla", "--n-unlabelled", str(N), "--env", env, "--seed", "1",
+                                "--episodes", str(len(specs))])
+        played = play.episode_prompts(args, params, play.episode_specs(args, params))
+        assert all(np.array_equal(a, b) for a, b in zip(played, expected, strict=True))
+    finally:
+        shutil.rmtree(out.dataset_dir(1))  # the shared repository copy keeps DVC's outputs
+
+
 def test_policy_acts_on_one_observation_or_a_batch(in_repo):
     policy = api.load_policy("bc", N)
-    observation = TrajectoryStore.load(Paths.prompt_trajectories("GoToDoorNew")).observations[0]
+    observation = TrajectoryStore.load(out.prompt_trajectories("GoToDoorNew", 0)).observations[0]
     policy.reset(n_episodes=1)
     action = policy.act(observation)
     assert isinstance(action, int) and 0 <= action < 6
@@ -154,7 +189,7 @@ def test_play_reproduces_the_final_evaluation(built):
 
 
 def bad_prompt(path: Path, kind: str) -> Path:
-    store = TrajectoryStore.load(Paths.prompt_trajectories("GoToDoorRandom"))
+    store = TrajectoryStore.load(out.prompt_trajectories("GoToDoorRandom", 0))
     prompt = store.trajectory(0).observations
     np.save(path, prompt[:, :5] if kind == "shape" else prompt)
     return path

@@ -1,8 +1,8 @@
 """Stage ``minari_export``: the dataset as Minari datasets, read back with Minari itself.
 
-One tiny `dvc repro minari_export` (the expert, the dataset, the export); every exported
-dataset loads with ``minari.load_dataset`` and holds exactly the arrays and tasks of
-``data/dataset/*.npz``; ``recover_environment()`` makes our registered env, in which an
+One tiny `dvc repro minari_export` with two seeds (each seed's expert and dataset, the export);
+every exported dataset of every seed loads with ``minari.load_dataset`` and holds exactly the
+arrays and tasks of its seed's ``data/dataset/seed_<s>/*.npz``; ``recover_environment()`` makes our registered env, in which an
 episode's reset seed and task replay its observations and rewards.
 """
 
@@ -24,12 +24,13 @@ from dtla.envs import ENV_IDS, Task  # noqa: E402
 from dtla.envs.gotodoor import GoToDoorEnv  # noqa: E402
 from dtla.training import outputs as out  # noqa: E402
 
-DATASETS = out.minari_datasets()
+SEEDS = [0, 1]
+DATASETS = out.minari_datasets(SEEDS)
 
 
 @pytest.fixture(scope="module")
 def built(tmp_path_factory) -> Path:
-    repo = make_dvc_repo(tmp_path_factory.mktemp("minari") / "repo", tiny_params({"seeds": [0]}))
+    repo = make_dvc_repo(tmp_path_factory.mktemp("minari") / "repo", tiny_params({"seeds": SEEDS}))
     run(["dvc", "repro", "minari_export"], repo)
     return repo
 
@@ -46,8 +47,13 @@ def load(built: Path, dataset_id: str):
     return minari.load_dataset(dataset_id), TrajectoryStore.load(built / path), env_name
 
 
-def test_the_stage_writes_the_three_datasets(built, datasets_path):
-    assert set(minari.list_local_datasets()) == set(DATASETS)
+def test_the_stage_writes_three_datasets_per_seed(built, datasets_path):
+    assert set(minari.list_local_datasets()) == set(DATASETS) == {
+        f"dtla/gotodoor-{kind}-seed{seed}-v0" for kind in ("random-expert", "random-prompts", "new-prompts")
+        for seed in SEEDS}
+    assert DATASETS["dtla/gotodoor-new-prompts-seed1-v0"] == (Path("data/dataset/seed_1/prompts_GoToDoorNew.npz"),
+                                                               "GoToDoorNew")
+    assert "seed 1's expert" in minari.load_dataset("dtla/gotodoor-random-expert-seed1-v0").storage.metadata["description"]
     assert not list((built / "data").glob(".minari*"))  # the temporary folder was renamed away
 
 

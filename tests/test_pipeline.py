@@ -146,6 +146,16 @@ def test_lam_param_change_reruns_the_lam_and_downstream_only(built):
                                     "report"}
 
 
+def test_an_expert_or_dataset_param_reruns_every_seeds_replicate(built):
+    """Every model of every seed reads its seed's expert's data: a change of either reruns all."""
+    report_dag = {stage for edge in _EDGES.setdefault(built, dag_edges(built, "report")) for stage in edge} - {GATE}
+    assert {"expert", "dataset", "lam", "control_prompts"} <= report_dag
+    with changed_param(built, "expert", "entropy_coef", 0.02):
+        assert would_run(built) == report_dag
+    with changed_param(built, "dataset", "seed", 1):
+        assert would_run(built) == report_dag - {"expert"}
+
+
 def test_prompt_dtla_param_reruns_only_prompt_dtla_and_the_report(built):
     with changed_param(built, "prompt_dtla", "dropout", 0.2):
         assert would_run(built) == PROMPT_DTLA | {"report"}

@@ -25,7 +25,7 @@ def test_no_stage_writes_wall_clock():
 
 
 @pytest.mark.parametrize("path", [".venv/bin/python", "src/dtla/__pycache__/config.cpython-311.pyc",
-                                  "src/dtla.egg-info/PKG-INFO", ".pytest_cache/README.md", "data/expert/model.pt"])
+                                  "src/dtla.egg-info/PKG-INFO", ".pytest_cache/README.md", "data/expert/seed_0/model.pt"])
 def test_git_ignores(path):
     assert run(["git", "check-ignore", "--no-index", "-q", path], REPO_ROOT, check=False).returncode == 0
 

@@ -148,7 +148,7 @@ def wait_for_updates(log: Path, updates: int, process: subprocess.Popen, timeout
 def test_dvc_repro_killed_mid_stage_then_rerun_gives_the_uninterrupted_outputs(tmp_path_factory):
     reference = built_pipeline(tmp_path_factory)
     repo = make_dvc_repo(tmp_path_factory.mktemp("interrupted") / "repo", PIPELINE_PARAMS)
-    log = repo / "reports/expert/plots/metrics/charts/episode_return.tsv"
+    log = repo / "reports/expert/seed_0/plots/metrics/charts/episode_return.tsv"
 
     repro = subprocess.Popen(["dvc", "repro", "expert"], cwd=repo, start_new_session=True,
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -159,7 +159,7 @@ def test_dvc_repro_killed_mid_stage_then_rerun_gives_the_uninterrupted_outputs(t
         repro.wait()
 
     # Nothing under a final name that the dataset stage, DVC or a user could take for the output.
-    assert not (repo / "data/expert/model.pt").exists()
+    assert not (repo / "data/expert").exists()
     assert not (repo / "reports/metrics/expert.json").exists()
     # dvc.lock records the validate_params gate, which ran first, and nothing of the expert.
     lock = repo / "dvc.lock"

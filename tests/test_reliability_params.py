@@ -38,6 +38,12 @@ BAD_PARAMS: list[tuple[str, dict[str, Any], list[str]]] = [
     ("expert-learning-rate-negative", {"expert": {"learning_rate": -1e-3}},
      ["expert.learning_rate = -0.001", "greater than 0"]),
     ("empty-seed-list", {"seeds": []}, ["seeds = []", "at least 1 item"]),
+    ("expert-bar-above-one", {"expert": {"min_success_rate": 1.5}},
+     ["expert.min_success_rate = 1.5", "less than or equal to 1"]),
+    ("expert-bar-negative", {"expert": {"min_fraction_of_optimal": -0.1}},
+     ["expert.min_fraction_of_optimal = -0.1", "greater than or equal to 0"]),
+    ("expert-workers-zero", {"expert": {"num_workers": 0}},
+     ["expert.num_workers = 0", "greater than or equal to 1"]),
     ("zero-evaluation-rollouts", {"expert": {"eval_episodes": 0}},
      ["expert.eval_episodes = 0", "greater than or equal to 1"]),
     ("one-trajectory-per-task", {"dataset": {"trajectories_per_task": 1, "n_trajectories": 12}},
@@ -441,4 +447,4 @@ def test_dvc_repro_keeps_the_outputs_of_the_stage_whose_param_is_bad(dvc_repo):
     run(["dvc", "repro"], dvc_repo, check=False)
     after = outputs(dvc_repo)
     assert {path: after.get(path) for path in before} == before
-    assert "data/expert/model.pt" in before and "reports/metrics/expert.json" in before
+    assert "data/expert/seed_0/model.pt" in before and "reports/metrics/expert.json" in before

@@ -79,7 +79,8 @@ def write_replicate(seed: int, expert: ExpertPolicy, config: DatasetConfig, env:
 def main() -> None:
     params = load_params()
     config, env = params.dataset, params.env
-    experts = {seed: load_expert_policy(out.expert_model(seed)) for seed in params.seeds}  # fails clearly, before any work, if one is absent
+    # Fails clearly, before any work, if one seed's expert is absent.
+    experts = {seed: load_expert_policy(out.expert_model(seed)) for seed in params.seeds}
     torch.set_num_threads(1)
     started = time.perf_counter()
     summary: dict[str, dict[str, dict[str, float | int]]] = {}

@@ -23,7 +23,7 @@ import torch
 
 from dtla.config import AugmentationConfig, resolve_device
 from dtla.data.trajectories import TrajectoryStore
-from dtla.envs import ENV_NAMES, all_tasks
+from dtla.envs import ENV_NAMES
 from dtla.models.transformer import PromptTransformer, TransformerConfig
 from dtla.stages import run_stage
 from dtla.stages.policy_stage import SeedResult, check_grid, cpu_state, load_subset, parse_grid_point, run_policy_stage
