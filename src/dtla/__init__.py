@@ -9,7 +9,7 @@ from dtla.envs import register_envs
 
 register_envs()
 
-_API = ("load_policy", "Policy", "PromptError", "trained_policies")
+_API = ("load_policy", "Policy", "PromptError", "trained_policies", "evaluation_prompts")
 
 
 def __getattr__(name: str):

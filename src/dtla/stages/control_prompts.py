@@ -38,7 +38,8 @@ def wrong_target_tasks(tasks: tuple[Task, ...], seed: int) -> list[Task]:
 @run_stage
 def main() -> None:
     params = load_params()
-    experts = {seed: load_expert_policy(out.expert_model(seed)) for seed in params.seeds}  # every one present before any work
+    # Every seed's expert, read before any work (a missing one stops the stage first).
+    experts = {seed: load_expert_policy(out.expert_model(seed)) for seed in params.seeds}
     eval_seed = params.policies.eval_seed
     with atomic_dir(out.CONTROL_PROMPTS) as folder:
         for env in ENV_NAMES:

@@ -1,12 +1,14 @@
-"""Every stage's output paths, in one place: ``dvc.yaml``, the stages and the report agree on them.
+"""Every stage's output paths, in one place: ``dvc.yaml``, the stages, the report, the API and
+``play`` agree on them (and read a replicate's trajectory files through them).
 
 Model files go under ``data/`` (DVC-cached); small metrics under ``reports/metrics/``
 (committed). Every seed of ``seeds`` is a replicate of the whole pipeline: its own expert
-(``data/expert/seed_<s>``), its own dataset (``data/dataset/seed_<s>``) and control prompts,
-and every model of that seed reads that seed's data. The report derives the exact files of the current grid from ``params.yaml``
+(``data/expert/seed_<s>``), its own dataset (``data/dataset/seed_<s>``) and control prompts
+(``data/control_prompts/seed_<s>``), and every model of that seed reads that seed's data. The
+report derives the exact files of the current grid from ``params.yaml``
 (:func:`policy_metrics_files`), never from what a folder happens to hold. No stage writes
 wall-clock: a rerun leaves the committed files byte-identical (``scripts/benchmark.py``
-measures time).
+measures time). How a trained model is loaded from these paths: :mod:`dtla.training.loading`.
 """
 
 from __future__ import annotations
