@@ -152,8 +152,10 @@ def test_an_expert_or_dataset_param_reruns_every_seeds_replicate(built):
     assert {"expert", "dataset", "lam", "control_prompts"} <= report_dag
     with changed_param(built, "expert", "entropy_coef", 0.02):
         assert would_run(built) == report_dag
+    # The wrong-prompt controls are played by the expert on the evaluation's own episodes
+    # (policies.eval_seed), so the dataset's seed leaves them; every model of every seed reruns.
     with changed_param(built, "dataset", "seed", 1):
-        assert would_run(built) == report_dag - {"expert"}
+        assert would_run(built) == report_dag - {"expert", "control_prompts"}
 
 
 def test_prompt_dtla_param_reruns_only_prompt_dtla_and_the_report(built):
