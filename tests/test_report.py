@@ -24,7 +24,7 @@ from dtla.report.results import (
 )
 from dtla.report.tables import prompt_bar, render_family, render_glance, render_tables, table1_bar, table5_bars
 from dtla.stages import report as report_stage
-from dtla.stages.outputs import policy_metrics, table1_metrics
+from dtla.training.outputs import policy_metrics, table1_metrics
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 

@@ -14,7 +14,7 @@ from dtla.report.results import (
 )
 from dtla.report import families as fam
 from dtla.report.tables import prompt_dtla_diagnosis, render_lam_codes, render_tables, table1_bar
-from dtla.stages import outputs as out
+from dtla.training import outputs as out
 from dtla.stages import report as report_stage
 from test_report import row, seeds
 

@@ -160,7 +160,7 @@ def render_table1(rows: list[dict[str, Any]], params: Params) -> str:
         "mean ± standard error over seeds (number of seeds in brackets). "
         "The paper reports one set of numbers (its GoToDoorRandom data); we show them beside both envs. "
         "With the egocentric prior (the default run): our VPT IDM is the LAM's own IDM network (the same encoder "
-        "and input) trained on the labels, so that the baseline is not handicapped (README, deviations). "
+        "and input) trained on the labels, so that the baseline is not handicapped (docs/deviations.md). "
         "Without it (`no_prior` in params.yaml): the vanilla LAM's IDM sees the whole difference map through a "
         "flatten head (LAPO's network), at K = " + " and ".join(str(k) for k in params.no_prior.lam_num_codes)
         + " codes, and the plain VPT IDM is that same network trained on the labels. Each pairing of one network "
@@ -269,7 +269,7 @@ def table2_rows(params: Params) -> list[tuple[str, str, Any, Any, str, str]]:
     tr_steps = steps[0] if len(steps) == 1 else (
         f"{steps[0]} to {steps[-1]}: clip({tr.steps_per_trajectory:g} N, {tr.min_train_steps}, {tr.train_steps})")
     code = "code (`models/encoder.py`)"
-    augmentation = "GoToDoor's symmetries, a deviation (README)"
+    augmentation = "GoToDoor's symmetries, a deviation (docs/deviations.md)"
     return [
         ("Image encoder / decoder", "channels", [16, 32, 32, 64], lam.encoder.channels, "`lam.encoder.channels`", ""),
         ("Image encoder / decoder", "use batch norm", True, True, code, ""),
@@ -285,7 +285,7 @@ def table2_rows(params: Params) -> list[tuple[str, str, Any, Any, str, str]]:
         ("Latent action model", "context len", 1, 1, "code (the IDM sees o_t and o_t+1)", ""),
         ("Latent action model", "mlp sizes", [128, 128], lam.hidden_sizes, "`lam.hidden_sizes`", ""),
         ("Latent action model", "num gradient updates", 50_000, lam.train_steps, "`lam.train_steps`",
-         "CPU budget; the codes are pure after ~300 updates (README)"),
+         "CPU budget; the codes are pure after ~300 updates (docs/deviations.md)"),
         ("Latent action model", "lr", 3e-4, lam.learning_rate, "`lam.learning_rate`", ""),
         ("Latent action model", "lr schedule", "linear-constant", "linear-constant", "code (`training/lam.py`)", ""),
         ("Latent action model", "lr warmup steps", 10_000, lam.warmup_steps, "`lam.warmup_steps`",
@@ -300,7 +300,7 @@ def table2_rows(params: Params) -> list[tuple[str, str, Any, Any, str, str]]:
         ("Transformer", "batch size", 128, tr.batch_size, "`prompt_dtla.batch_size`", ""),
         ("Transformer", "num eval rollouts", 50, pol.eval_episodes, "`policies.eval_episodes`", ""),
         ("Transformer", "learning rate", 3e-4, tr.learning_rate, "`prompt_dtla.learning_rate`",
-         "learns faster within our update budget (README); `prompt_dtla_paper` keeps "
+         "learns faster within our update budget (docs/deviations.md); `prompt_dtla_paper` keeps "
          f"{tr.paper_recipe_learning_rate:g}"),
         ("Transformer", "layer sizes", [128, 128], tr.feedforward_dim, "`prompt_dtla.feedforward_dim`",
          "read as the feedforward width (the paper does not say which layers)"),
@@ -316,7 +316,7 @@ def table2_rows(params: Params) -> list[tuple[str, str, Any, Any, str, str]]:
          augmentation + "; `prompt_dtla_paper` is the paper's recipe without them"),
         ("Transformer", "stitched trajectories from", "one task", "tasks with the same target door, recoloured into one room"
          if tr.stitch_across_tasks else "one task", "`prompt_dtla.stitch_across_tasks`",
-         "GoToDoor's colour symmetry makes them trajectories of one task, a deviation (README); "
+         "GoToDoor's colour symmetry makes them trajectories of one task, a deviation (docs/deviations.md); "
          "`prompt_dtla_paper` stitches within tasks"),
         ("Policy MLP (A.2)", "num gradient updates", 25_000,
          f"{mlp.min_train_steps} to {mlp.train_steps}: clip({mlp.steps_per_trajectory:g} N, {mlp.min_train_steps}, "
