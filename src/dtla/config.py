@@ -275,6 +275,13 @@ class PromptDTLAConfig(TrainingBudget):
     # The paper's recipe, the row beside ours: Table 2's learning rate, no augmentation, at these N.
     paper_recipe_n_unlabelled: list[Annotated[int, Field(ge=2)]] = [1000]
     paper_recipe_learning_rate: LearningRate = 3.0e-4
+    # The turned recipe, at these N: ours, with each stitched trajectory turned by its own random
+    # quarter turn with this probability (the trajectories share the target's colour, not its
+    # position: a model must read the task from the prompt), reached linearly over this fraction
+    # of the updates (a curriculum from same-room pairs; 0: none). README, distribution shift.
+    turned_recipe_n_unlabelled: list[Annotated[int, Field(ge=2)]] = [1000]
+    turned_recipe_turn_probability: Annotated[float, Field(gt=0.0, le=1.0)] = 1.0
+    turned_recipe_curriculum_fraction: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0
 
     @model_validator(mode="after")
     def _heads_divide_width(self) -> PromptDTLAConfig:
@@ -300,6 +307,19 @@ class NoPriorConfig(Section):
     prompt_dtla_n_unlabelled: list[Annotated[int, Field(ge=2)]] = [1000]
 
 
+class PromptShiftConfig(Section):
+    """Prompt-DTLA's prompts under distribution shift (stage ``prompt_shift``; README, distribution
+    shift): conditions (a) same room, (b) another room with the target's colour on the same wall,
+    (c) on another wall, (d) the episode's own task turned, scored on the trained models."""
+
+    # Episodes per env and condition, the same start states for every model, seed and condition.
+    episodes: Annotated[int, Field(ge=1, le=100_000)] = 500
+    seed: Seed = 0
+    # N of the default recipe's models scored (each one of prompt_dtla.n_unlabelled); the paper's
+    # and the turned recipe are scored at each of their own N.
+    prompt_dtla_n_unlabelled: list[Annotated[int, Field(ge=2)]] = [1000, 10000]
+
+
 class Params(Section):
     """The whole of ``params.yaml``."""
 
@@ -316,6 +336,15 @@ class Params(Section):
     policy_mlp: PolicyMLPConfig = PolicyMLPConfig()
     prompt_dtla: PromptDTLAConfig = PromptDTLAConfig()
     no_prior: NoPriorConfig = NoPriorConfig()
+    prompt_shift: PromptShiftConfig = PromptShiftConfig()
+
+    @model_validator(mode="after")
+    def _shift_models_trained(self) -> Params:
+        missing = sorted(set(self.prompt_shift.prompt_dtla_n_unlabelled) - set(self.prompt_dtla.n_unlabelled))
+        if missing:
+            raise ValueError(f"prompt_shift.prompt_dtla_n_unlabelled has {missing}, which prompt_dtla does not train; "
+                             f"allowed: values of prompt_dtla.n_unlabelled {self.prompt_dtla.n_unlabelled}")
+        return self
 
     @model_validator(mode="after")
     def _dataset_fits_training_tasks(self) -> Params:

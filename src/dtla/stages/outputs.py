@@ -217,3 +217,23 @@ def minari_datasets() -> dict[str, tuple[Path, str]]:
         "dtla/gotodoor-random-prompts-v0": (Paths.prompt_trajectories("GoToDoorRandom"), "GoToDoorRandom"),
         "dtla/gotodoor-new-prompts-v0": (Paths.prompt_trajectories("GoToDoorNew"), "GoToDoorNew"),
     }
+
+
+# --- Distribution shift: the turned recipe and the prompts of conditions (a)-(d) ---------------
+POLICY_STAGES["prompt_dtla_turned"] = ("prompt_dtla_turned", 5)
+SHIFT_METRICS = Paths.metrics / "prompt_shift"
+# The Prompt-DTLA stages the shift conditions score: (stage, N) of each, from params.yaml.
+SHIFT_STAGES = ("prompt_dtla", "prompt_dtla_paper", "prompt_dtla_turned")
+
+
+def shift_grid(params: Params) -> list[tuple[str, int]]:
+    """(stage, N) of every Prompt-DTLA model the shift conditions score (stage ``prompt_shift``)."""
+    wanted = {"prompt_dtla": params.prompt_shift.prompt_dtla_n_unlabelled,
+              "prompt_dtla_paper": params.prompt_dtla.paper_recipe_n_unlabelled,
+              "prompt_dtla_turned": params.prompt_dtla.turned_recipe_n_unlabelled}
+    return [(stage, n) for stage in SHIFT_STAGES for n in wanted[stage]]
+
+
+def shift_metrics(stage: str, n_unlabelled: int) -> Path:
+    """``reports/metrics/prompt_shift/<stage>_n<N>.json``: one model's returns under (a)-(d)."""
+    return SHIFT_METRICS / f"{policy_stage_name(stage, n_unlabelled)}.json"

@@ -10,6 +10,10 @@ wrong-target prompt (stage ``control_prompts``) and with no prompt.
 
 ``--recipe paper`` is the paper's recipe, the row beside ours: Table 2's learning rate, no
 augmentation, trajectories stitched within tasks only; everything else as ours.
+``--recipe turned`` (stage ``prompt_dtla_turned@<N>``) is ours with each stitched trajectory
+turned by its own random quarter turn (``prompt_dtla.turned_recipe_*``): the trajectories of a
+sequence share the target door's colour but not its position, so copying where the prompt
+ended no longer predicts the latents (README, distribution shift).
 ``--no-prior-codes K`` (stages ``prompt_dtla[_paper]_no_prior@<K>-<N>``): on the vanilla LAM of K
 codes and its decoder. Each run also scores the final model teacher-forced on the held-out
 demonstrations (:func:`dtla.training.prompt_dtla.teacher_forced_accuracy`): how often it predicts
@@ -21,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from dtla.config import AugmentationConfig, Paths, resolve_device
+from dtla.config import AugmentationConfig, ParamsError, Paths, resolve_device
 from dtla.data.trajectories import TrajectoryStore
 from dtla.envs import ENV_NAMES, all_tasks
 from dtla.models.transformer import PromptTransformer, TransformerConfig
@@ -34,9 +38,13 @@ from dtla.stages.policy_stage import (
 from dtla.training.action_models import TransitionSet
 from dtla.training.evaluation import PROMPT_STREAM, Evaluator, evaluation_plan
 from dtla.training.prompt_dtla import (
-    LabelledTrajectories, PromptDTLAPolicy, Segment, teacher_forced_accuracy, train_prompt_dtla,
+    LabelledTrajectories, PromptDTLAPolicy, Segment, SegmentTurns, teacher_forced_accuracy, train_prompt_dtla,
 )
 from dtla.training.rollout import EpisodeSpec
+
+
+# --recipe -> the stage (and results.csv method) it names.
+RECIPES = {"ours": "prompt_dtla", "paper": "prompt_dtla_paper", "turned": "prompt_dtla_turned"}
 
 
 def segments(store: TrajectoryStore, latents: np.ndarray) -> list[Segment]:
@@ -77,16 +85,19 @@ def actions_of(store: TrajectoryStore) -> list[np.ndarray]:
 def main() -> None:
     params, n_unlabelled, _, variant, args = parse_grid_point(
         __doc__.splitlines()[0], labelled=False, on="lam",
-        extra=lambda parser: parser.add_argument("--recipe", choices=("ours", "paper"), default="ours"))
-    stage = "prompt_dtla" if args.recipe == "ours" else "prompt_dtla_paper"
+        extra=lambda parser: parser.add_argument("--recipe", choices=RECIPES, default="ours"))
+    stage = RECIPES[args.recipe]
     if not variant.prior:
+        if args.recipe == "turned":
+            raise ParamsError("--recipe turned runs on the default LAM only; allowed: no --no-prior-codes")
         allowed = params.no_prior.prompt_dtla_n_unlabelled
-    elif args.recipe == "ours":
-        allowed = params.prompt_dtla.n_unlabelled
     else:
-        allowed = params.prompt_dtla.paper_recipe_n_unlabelled
+        allowed = {"ours": params.prompt_dtla.n_unlabelled, "paper": params.prompt_dtla.paper_recipe_n_unlabelled,
+                   "turned": params.prompt_dtla.turned_recipe_n_unlabelled}[args.recipe]
     check_grid(params, n_unlabelled, allowed)
     config = params.prompt_dtla
+    turns = (SegmentTurns(config.turned_recipe_turn_probability, config.turned_recipe_curriculum_fraction)
+             if args.recipe == "turned" else None)
     if args.recipe == "paper":
         config = config.model_copy(update={"learning_rate": config.paper_recipe_learning_rate,
                                            "augmentation": AugmentationConfig(colour_permutation=False, rotation=False),
@@ -121,7 +132,7 @@ def main() -> None:
         torch.manual_seed(seed)
         model = PromptTransformer(model_config)
         evaluator = Evaluator(plan, make_policy)
-        train_prompt_dtla(model, labelled, config, seed, plan.checkpoint_steps, evaluator, device)
+        train_prompt_dtla(model, labelled, config, seed, plan.checkpoint_steps, evaluator, device, turns)
         summary = evaluator.summary(("right", "wrong", "none"))
         for env, (pool, pool_tasks) in pools["right"].items():
             summary["envs"][env].update(teacher_forced_accuracy(

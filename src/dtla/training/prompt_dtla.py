@@ -244,7 +244,8 @@ class BatchAssembler:
 
     def tokens(self, trajectories: np.ndarray, tables: np.ndarray, quarter_turns: np.ndarray | None = None) -> Tokens:
         """The packed tokens of (B, K) trajectories, each segment recoloured by its (8,) table
-        of ``tables`` (B, K, 8) and each sequence turned ``quarter_turns`` (B,) clockwise."""
+        of ``tables`` (B, K, 8) and each sequence turned ``quarter_turns`` (B,) clockwise, or each
+        segment by its own of ``quarter_turns`` (B, K)."""
         b, k = trajectories.shape
         segment_lengths = self.lengths[trajectories]  # (B, K)
         placements = np.array(_placements(segment_lengths.sum(axis=1), self.row_length))  # (B, 2) row, offset
@@ -265,7 +266,9 @@ class BatchAssembler:
                                        self.coloured_cells)
         entries = self.varying_entries
         if quarter_turns is not None:
-            observations = rotate(observations, quarter_turns[sequence_of])
+            # One turn per sequence (B,), or one per stitched trajectory (B, K): the turned recipe.
+            turns_of = quarter_turns[sequence_of] if quarter_turns.ndim == 1 else quarter_turns.reshape(-1)[segment_of]
+            observations = rotate(observations, turns_of)
             entries = None  # a turned room changes other cells
         grid = np.broadcast_to(_PAD_OBSERVATION, (rows * width, 9, 9, 3)).copy()
         grid[destination] = observations
@@ -286,12 +289,33 @@ class BatchAssembler:
                       torch.from_numpy(laid_out(~last, False)), torch.from_numpy(laid_out(sequence_of, -1)),
                       ends.astype(np.int64), SparseObservations.from_numpy(grid, entries))
 
-    def batch(self, batch_size: int, augmentation: AugmentationConfig, rng: np.random.Generator) -> Tokens:
-        """A training batch: sampled, recoloured, augmented and packed."""
+    def batch(self, batch_size: int, augmentation: AugmentationConfig, rng: np.random.Generator,
+              segment_turn_probability: float = 0.0) -> Tokens:
+        """A training batch: sampled, recoloured, augmented and packed. With
+        ``segment_turn_probability`` p, each stitched trajectory is, with probability p, turned by
+        its own random quarter turn (0-3) after the recolouring: trajectories of rooms turned
+        against each other, which share the target's colour but not its position (the turned recipe)."""
         trajectories = self.sample(batch_size, rng)
         tables = self.colour_tables(trajectories, augmentation, rng)
         turns = rng.integers(4, size=batch_size) if augmentation.rotation else None
+        if segment_turn_probability > 0:
+            own = rng.integers(4, size=trajectories.shape) * (rng.random(trajectories.shape) < segment_turn_probability)
+            turns = own if turns is None else (own + turns[:, None]) % 4
         return self.tokens(trajectories, tables, turns)
+
+
+@dataclass(frozen=True)
+class SegmentTurns:
+    """The turned recipe: each stitched trajectory turned by its own random quarter turn with
+    ``probability``, reached linearly over the first ``curriculum_fraction`` of the updates (a
+    curriculum from same-room to turned pairs; 0: from the first update)."""
+
+    probability: float
+    curriculum_fraction: float = 0.0
+
+    def probability_at(self, step: int, total: int) -> float:
+        ramp = self.curriculum_fraction * total
+        return self.probability if ramp <= 0 else self.probability * min(1.0, step / ramp)
 
 
 def training_loss(model: PromptTransformer, tokens: Tokens, bf16_autocast: bool) -> torch.Tensor:
@@ -315,10 +339,12 @@ def train_prompt_dtla(
     checkpoint_steps: list[int],
     on_checkpoint: Callable[[int, nn.Module], None],
     device: str = "cpu",
+    turns: SegmentTurns | None = None,
 ) -> PromptTransformer:
     """MSE between predicted and LAM latents (standardised) at every token that has one
     (Algorithm 1, line 21); sequences stitched within tasks, or across tasks with the same
-    target door (``config.stitch_across_tasks``)."""
+    target door (``config.stitch_across_tasks``); with ``turns``, the turned recipe's stitched
+    trajectories turned against each other."""
     torch.manual_seed(seed)
     rng = np.random.default_rng([seed, 2])
     model.latents.fit(torch.from_numpy(np.concatenate([s.latents for s in data.segments])))
@@ -327,8 +353,11 @@ def train_prompt_dtla(
     assembler = BatchAssembler(data, config.stitched_trajectories, config.stitch_across_tasks)
     bf16 = resolve_bf16_autocast(config.bf16_autocast, torch.device(device).type)
 
+    total, step = checkpoint_steps[-1], iter(range(1, checkpoint_steps[-1] + 1))
+
     def batch_loss() -> torch.Tensor:
-        return training_loss(model, assembler.batch(config.batch_size, config.augmentation, rng), bf16)
+        p = turns.probability_at(next(step), total) if turns is not None else 0.0
+        return training_loss(model, assembler.batch(config.batch_size, config.augmentation, rng, p), bf16)
 
     return train_with_checkpoints(model, optimiser, batch_loss, checkpoint_steps, on_checkpoint)
 

@@ -1,0 +1,128 @@
+"""Stage ``prompt_shift@<N>`` (``prompt_shift_paper@<N>``, ``prompt_shift_turned@<N>``): does a
+trained Prompt-DTLA read its task from the prompt, or go where the prompt went?
+
+The paper's future work (question 3) asks how Prompt-DTLA generalises under distribution shift.
+Every seed's final model of the stage (``--recipe``: ours, the paper's, the turned recipe) plays
+``prompt_shift.episodes`` episodes per env under each condition of :mod:`dtla.training.shift`
+((a) same room, (b) other room same wall, (c) other room other wall, (d) its own task turned),
+the same start states for every model, seed and condition. Prompts are drawn from the held-out
+tasks' demonstrations (:func:`prompt_store`), labelled by the seed's LAM; the decoder is that of
+Prompt-DTLA's own stage. Writes ``reports/metrics/prompt_shift/<stage>_n<N>.json``: per seed,
+env and condition the return and the shares of where the episodes went (first door reached).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from dtla.atomic import write_json
+from dtla.config import Params, Paths, load_params
+from dtla.data.trajectories import TrajectoryStore
+from dtla.envs import ENV_NAMES, Task, split_tasks
+from dtla.envs.batched import start_state
+from dtla.models.transformer import PromptTransformer, TransformerConfig
+from dtla.stages import outputs as out
+from dtla.stages import run_stage
+from dtla.stages.policy_stage import load_decoder, load_lam, policy_workers
+from dtla.stages.prompt_dtla import RECIPES, label_store, segments
+from dtla.training.checkpoints import load_checkpoint
+from dtla.training.evaluation import heldout_tasks
+from dtla.training.parallel import map_jobs
+from dtla.training.prompt_dtla import PromptDTLAPolicy
+from dtla.training.rollout import EpisodeSpec, cycled_specs, run_episodes, score_episodes
+from dtla.training.shift import (
+    CONDITIONS, PromptPool, choose_prompts, destination_shares, first_door_reached, turn_store,
+)
+
+# Seed streams of the shift episodes and of each condition's prompt choice.
+EPISODE_STREAM, PROMPT_STREAM = 5, 6
+
+
+def prompt_store(env: str, seed: int) -> TrajectoryStore:
+    """The held-out demonstrations seed ``seed``'s prompts are drawn from (the same for every seed)."""
+    del seed
+    return TrajectoryStore.load(Paths.prompt_trajectories(env))
+
+
+def load_prompt_dtla(stage: str, n_unlabelled: int, seed: int) -> PromptTransformer:
+    """The final checkpoint of one seed of a Prompt-DTLA stage."""
+    payload = load_checkpoint(out.policy_model(stage, n_unlabelled, None, seed), stage)
+    fields = TransformerConfig.__dataclass_fields__
+    model = PromptTransformer(TransformerConfig(**{k: v for k, v in payload["config"].items() if k in fields}))
+    model.load_state_dict(payload["state_dict"])
+    return model.eval()
+
+
+def condition_scores(policy_for, env: str, tasks: list[Task], reset_seeds: list[int], store: TrajectoryStore,
+                     condition: str, rng: np.random.Generator, training_tasks: frozenset[Task],
+                     max_steps: int) -> dict[str, float]:
+    """One condition on one env: each episode's prompt chosen, shown (turned for ``turned``) to the
+    policy ``policy_for(prompt store)`` builds; the return and where the episodes went."""
+    variant = "random" if env == "GoToDoorRandom" else "new"
+    starts = [start_state(variant, t, s) for t, s in zip(tasks, reset_seeds)]
+    poses = np.array([[*cell, heading] for _, cell, heading in starts])  # (E, 3) x, y, heading
+    choice = choose_prompts(condition, tasks, poses, PromptPool.of(store), rng, training_tasks)
+    shown = store.select(choice.index)
+    if condition == "turned":
+        shown = turn_store(shown, choice.quarter_turns)
+    specs = [EpisodeSpec(t, s) for t, s in zip(tasks, reset_seeds)]
+    episodes = run_episodes(policy_for(shown), specs, batch_size=len(specs), max_steps=max_steps)
+    scores = score_episodes(episodes)
+    shares = destination_shares(np.array([first_door_reached(e.observations) for e in episodes]),
+                                np.array([t.target_door for t in tasks]), choice.prompt_target_door)
+    return {"return": scores.return_mean, "return_stderr": scores.return_stderr,
+            "success_rate": scores.success_rate, **shares}
+
+
+def seed_scores(params: Params, stage: str, n_unlabelled: int, seed: int) -> dict[str, dict[str, dict[str, float]]]:
+    """Every env and condition for one seed's model."""
+    lam = load_lam(seed)
+    decoder = load_decoder(seed, params.policies.table5_n_labelled)
+    model = load_prompt_dtla(stage, n_unlabelled, seed)
+    latent_kind = params.decoder.latent
+    training = frozenset(split_tasks(params.env.heldout_tasks, params.env.split_seed).train)
+
+    def policy_for(shown: TrajectoryStore) -> PromptDTLAPolicy:
+        return PromptDTLAPolicy(model, decoder, segments(shown, label_store(lam, shown, latent_kind)))
+
+    result = {}
+    config = params.prompt_shift
+    for e, env in enumerate(ENV_NAMES):
+        specs = cycled_specs(heldout_tasks(params, env), config.episodes, seed=config.seed * 100 + EPISODE_STREAM + e)
+        tasks, resets = [s.task for s in specs], [s.reset_seed for s in specs]
+        store = prompt_store(env, seed)
+        result[env] = {
+            condition: condition_scores(policy_for, env, tasks, resets, store, condition,
+                                        np.random.default_rng([PROMPT_STREAM, config.seed, e, c]), training,
+                                        params.env.max_steps)
+            for c, condition in enumerate(CONDITIONS)}
+    return result
+
+
+@run_stage
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--n-unlabelled", type=int, required=True)
+    parser.add_argument("--recipe", choices=tuple(RECIPES), default="ours")
+    args = parser.parse_args()
+    params = load_params()
+    stage = RECIPES[args.recipe]
+    out.check_in_grid("n-unlabelled", args.n_unlabelled, [n for s, n in out.shift_grid(params) if s == stage])
+    started = time.perf_counter()
+    results = map_jobs(lambda seed: seed_scores(params, stage, args.n_unlabelled, seed), params.seeds,
+                       policy_workers(params))
+    seeds = {str(seed): result for seed, result in zip(params.seeds, results)}
+    write_json(out.shift_metrics(stage, args.n_unlabelled),
+               {"stage": stage, "n_unlabelled": args.n_unlabelled, "episodes": params.prompt_shift.episodes,
+                "conditions": list(CONDITIONS), "seeds": seeds})
+    means = ", ".join(f"{env} " + " ".join(f"{c} {np.mean([s[env][c]['return'] for s in results]):.3f}"
+                                           for c in CONDITIONS) for env in ENV_NAMES)
+    print(f"prompt_shift {out.policy_stage_name(stage, args.n_unlabelled)}: {time.perf_counter() - started:.0f} s, "
+          f"{len(results)} seeds; return (mean over seeds) {means}")
+
+
+if __name__ == "__main__":
+    main()

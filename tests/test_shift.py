@@ -1,0 +1,101 @@
+"""The distribution-shift conditions: prompt choice on hand-built tasks, the turned room, and
+where an episode went."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dtla.envs import GoToDoorEnv, Task
+from dtla.envs.gotodoor import AGENT_TILE
+from dtla.envs.oracle import optimal_return
+from dtla.training.rollout import EpisodeSpec, OraclePolicy, run_episodes
+from dtla.data.trajectories import TrajectoryStore
+from dtla.training.shift import (
+    NO_DOOR, PromptPool, choose_prompts, destination_shares, first_door_reached, start_pose, turn_store, turn_task,
+)
+
+EPISODE = Task(("red", "green", "blue", "yellow"), 0)  # the red door, on the top wall
+POSE = (2, 3, 1)
+# The pool: (task, start pose); comments say which condition each one fits.
+POOL = [
+    (EPISODE, POSE),                                        # 0 own task, but the episode's start: never
+    (EPISODE, (5, 5, 0)),                                   # 1 own task: same_room, turned
+    (Task(("red", "blue", "green", "purple"), 0), (1, 1, 2)),   # 2 red on top, another room: same_wall
+    (Task(("green", "red", "blue", "yellow"), 1), (3, 3, 3)),   # 3 red on the right: other_wall
+    (Task(("red", "yellow", "green", "blue"), 0), (6, 6, 0)),   # 4 same_wall, but a training task: never
+    (Task(("blue", "green", "red", "yellow"), 2), POSE),        # 5 other_wall, but the episode's start: never
+    (Task(("green", "blue", "yellow", "red"), 3), (7, 7, 1)),   # 6 red on the left: other_wall
+    (Task(("green", "red", "blue", "yellow"), 0), (2, 2, 2)),   # 7 green target: never
+]
+TRAINING = frozenset({POOL[4][0]})
+
+
+def pool() -> PromptPool:
+    return PromptPool(np.array([t.colour_indices() for t, _ in POOL], dtype=np.int64),
+                      np.array([t.target_door for t, _ in POOL]), np.array([p for _, p in POOL]))
+
+
+@pytest.mark.parametrize("condition, expected", [
+    ("same_room", {1}), ("turned", {1}), ("same_wall", {2}), ("other_wall", {3, 6})])
+def test_each_condition_chooses_only_its_prompts(condition, expected):
+    episodes = 60
+    choice = choose_prompts(condition, [EPISODE] * episodes, np.array([POSE] * episodes), pool(),
+                            np.random.default_rng(0), TRAINING)
+    assert set(choice.index.tolist()) == expected  # every fitting prompt drawn, no other
+    walls = {1: 0, 2: 0, 3: 1, 6: 3}
+    if condition == "turned":
+        assert set(choice.quarter_turns.tolist()) == {1, 2, 3}
+        assert (choice.prompt_target_door == choice.quarter_turns).all()  # the red door turned off the top
+    else:
+        assert (choice.quarter_turns == 0).all()
+        assert choice.prompt_target_door.tolist() == [walls[i] for i in choice.index]
+
+
+def test_no_fitting_prompt_is_an_error():
+    with pytest.raises(ValueError, match="no same_wall prompt"):
+        choose_prompts("same_wall", [EPISODE], np.array([POSE]), pool(), np.random.default_rng(0),
+                       TRAINING | {POOL[2][0]})
+
+
+def test_turning_a_task_moves_doors_clockwise():
+    assert turn_task(EPISODE, 1) == Task(("yellow", "red", "green", "blue"), 1)
+    assert turn_task(EPISODE, 2) == Task(("blue", "yellow", "red", "green"), 2)
+    assert turn_task(turn_task(EPISODE, 3), 1) == EPISODE
+
+
+@pytest.mark.parametrize("task", [Task(("red", "green", "blue", "yellow"), 2),
+                                  Task(("orange", "pink", "purple", "green"), 1)])
+@pytest.mark.parametrize("k", [1, 2, 3])
+def test_a_turned_demonstration_is_an_expert_trajectory_of_the_turned_room(task, k):
+    demonstration = TrajectoryStore.from_trajectories(run_episodes(OraclePolicy(), [EpisodeSpec(task, 11)]))
+    turned = turn_store(demonstration, np.array([k]))
+    room = turn_task(task, k)
+    assert (turned.door_colours[0] == room.colour_indices()).all() and turned.target_door[0] == room.target_door
+    observations = turned.observations
+    env = GoToDoorEnv(variant="new" if room.env_name == "GoToDoorNew" else "random")
+    env.reset(seed=0, options={"task": room})
+    x, y, heading = start_pose(observations[0])
+    env.agent_pos, env.agent_dir = (x, y), heading  # the turned start state
+    assert (env.gen_obs() == observations[0]).all()
+    total = 0.0
+    for t, action in enumerate(demonstration.actions):
+        obs, reward, terminated, _, _ = env.step(int(action))
+        assert (obs == observations[t + 1]).all()
+        total += reward
+    assert terminated and total == pytest.approx(optimal_return(observations[0], room.target_door, 30))
+
+
+def test_first_door_reached_and_where_the_episodes_went():
+    def frames(cells):
+        obs = np.zeros((len(cells), 9, 9, 3), dtype=np.uint8)
+        for i, (x, y) in enumerate(cells):
+            obs[i, x, y] = (AGENT_TILE, 0, 0)
+        return obs
+
+    # Starting on the top door's approach cell (4, 1) does not count; walking into the right one's (7, 4) does.
+    assert first_door_reached(frames([(4, 1), (5, 1), (6, 2), (7, 3), (7, 4)])) == 1
+    assert first_door_reached(frames([(4, 1), (4, 1)])) == NO_DOOR
+    assert first_door_reached(frames([(2, 4), (1, 4)])) == 3
+    shares = destination_shares(np.array([0, 1, 2, NO_DOOR]), np.array([0, 0, 0, 0]), np.array([1, 1, 1, 1]))
+    assert shares == {"target": 0.25, "prompt_position": 0.25, "other_door": 0.25, "no_door": 0.25}
