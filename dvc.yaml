@@ -518,6 +518,187 @@ stages:
       - reports/metrics/policies/prompt_dtla_paper_n${item.n}.json:
           cache: false
 
+  prompt_dtla_turned:
+    # The turned recipe: ours, each stitched trajectory turned by its own random quarter turn, so
+    # the prompt shares the target's colour but not its position (distribution shift, README).
+    matrix:
+      n: ${prompt_dtla.turned_recipe_n_unlabelled}
+    cmd: python -m dtla.stages.prompt_dtla --recipe turned --n-unlabelled ${item.n}
+    deps: *prompt_dtla_deps
+    params:
+      - seeds
+      - device
+      - env
+      - dataset.new_tasks
+      - decoder.latent
+      - policies.table5_n_labelled
+      - policies.min_trajectories_per_task
+      - policies.eval_checkpoints
+      - policies.eval_episodes
+      - policies.final_eval_episodes
+      - policies.eval_seed
+      - policies.num_workers
+      - prompt_dtla.stitched_trajectories
+      - prompt_dtla.n_layers
+      - prompt_dtla.n_heads
+      - prompt_dtla.embedding_dim
+      - prompt_dtla.feedforward_dim
+      - prompt_dtla.dropout
+      - prompt_dtla.weight_decay
+      - prompt_dtla.batch_size
+      - prompt_dtla.train_steps
+      - prompt_dtla.min_train_steps
+      - prompt_dtla.steps_per_trajectory
+      - prompt_dtla.bf16_autocast
+      - prompt_dtla.learning_rate
+      - prompt_dtla.augmentation
+      - prompt_dtla.stitch_across_tasks
+      - prompt_dtla.turned_recipe_turn_probability
+      - prompt_dtla.turned_recipe_curriculum_fraction
+    outs:
+      - data/policies/prompt_dtla_turned_n${item.n}
+      - reports/metrics/policies/prompt_dtla_turned_n${item.n}.json:
+          cache: false
+
+  # --- distribution shift: the trained Prompt-DTLA models prompted from other rooms and turned rooms ---
+  prompt_shift:
+    matrix:
+      n: ${prompt_shift.prompt_dtla_n_unlabelled}
+    cmd: python -m dtla.stages.prompt_shift --n-unlabelled ${item.n}
+    deps:
+      - data/params_valid.txt
+      - data/dataset
+      - data/lam
+      - data/decoder/n${policies.table5_n_labelled}
+      - data/policies/prompt_dtla_n${item.n}
+      - src/dtla/envs
+      - src/dtla/data
+      - src/dtla/models
+      - src/dtla/training/action_models.py
+      - src/dtla/training/augmentation.py
+      - src/dtla/training/evaluation.py
+      - src/dtla/training/checkpoints.py
+      - src/dtla/training/lam.py
+      - src/dtla/training/parallel.py
+      - src/dtla/training/policies.py
+      - src/dtla/training/prompt_dtla.py
+      - src/dtla/training/rollout.py
+      - src/dtla/training/optimisers.py
+      - src/dtla/training/shift.py
+      - src/dtla/stages/outputs.py
+      - src/dtla/stages/decoder.py
+      - src/dtla/stages/policy_stage.py
+      - src/dtla/stages/prompt_dtla.py
+      - src/dtla/stages/prompt_shift.py
+      - src/dtla/atomic.py
+      - src/dtla/config.py
+      - src/dtla/stages/action_stage.py
+    params:
+      - seeds
+      - device
+      - env
+      - dataset.new_tasks
+      - decoder.latent
+      - policies.table5_n_labelled
+      - policies.num_workers
+      - prompt_shift.episodes
+      - prompt_shift.seed
+    outs:
+      - reports/metrics/prompt_shift/prompt_dtla_n${item.n}.json:
+          cache: false
+
+  prompt_shift_paper:
+    matrix:
+      n: ${prompt_dtla.paper_recipe_n_unlabelled}
+    cmd: python -m dtla.stages.prompt_shift --recipe paper --n-unlabelled ${item.n}
+    deps:
+      - data/params_valid.txt
+      - data/dataset
+      - data/lam
+      - data/decoder/n${policies.table5_n_labelled}
+      - data/policies/prompt_dtla_paper_n${item.n}
+      - src/dtla/envs
+      - src/dtla/data
+      - src/dtla/models
+      - src/dtla/training/action_models.py
+      - src/dtla/training/augmentation.py
+      - src/dtla/training/evaluation.py
+      - src/dtla/training/checkpoints.py
+      - src/dtla/training/lam.py
+      - src/dtla/training/parallel.py
+      - src/dtla/training/policies.py
+      - src/dtla/training/prompt_dtla.py
+      - src/dtla/training/rollout.py
+      - src/dtla/training/optimisers.py
+      - src/dtla/training/shift.py
+      - src/dtla/stages/outputs.py
+      - src/dtla/stages/decoder.py
+      - src/dtla/stages/policy_stage.py
+      - src/dtla/stages/prompt_dtla.py
+      - src/dtla/stages/prompt_shift.py
+      - src/dtla/atomic.py
+      - src/dtla/config.py
+      - src/dtla/stages/action_stage.py
+    params:
+      - seeds
+      - device
+      - env
+      - dataset.new_tasks
+      - decoder.latent
+      - policies.table5_n_labelled
+      - policies.num_workers
+      - prompt_shift.episodes
+      - prompt_shift.seed
+    outs:
+      - reports/metrics/prompt_shift/prompt_dtla_paper_n${item.n}.json:
+          cache: false
+
+  prompt_shift_turned:
+    matrix:
+      n: ${prompt_dtla.turned_recipe_n_unlabelled}
+    cmd: python -m dtla.stages.prompt_shift --recipe turned --n-unlabelled ${item.n}
+    deps:
+      - data/params_valid.txt
+      - data/dataset
+      - data/lam
+      - data/decoder/n${policies.table5_n_labelled}
+      - data/policies/prompt_dtla_turned_n${item.n}
+      - src/dtla/envs
+      - src/dtla/data
+      - src/dtla/models
+      - src/dtla/training/action_models.py
+      - src/dtla/training/augmentation.py
+      - src/dtla/training/evaluation.py
+      - src/dtla/training/checkpoints.py
+      - src/dtla/training/lam.py
+      - src/dtla/training/parallel.py
+      - src/dtla/training/policies.py
+      - src/dtla/training/prompt_dtla.py
+      - src/dtla/training/rollout.py
+      - src/dtla/training/optimisers.py
+      - src/dtla/training/shift.py
+      - src/dtla/stages/outputs.py
+      - src/dtla/stages/decoder.py
+      - src/dtla/stages/policy_stage.py
+      - src/dtla/stages/prompt_dtla.py
+      - src/dtla/stages/prompt_shift.py
+      - src/dtla/atomic.py
+      - src/dtla/config.py
+      - src/dtla/stages/action_stage.py
+    params:
+      - seeds
+      - device
+      - env
+      - dataset.new_tasks
+      - decoder.latent
+      - policies.table5_n_labelled
+      - policies.num_workers
+      - prompt_shift.episodes
+      - prompt_shift.seed
+    outs:
+      - reports/metrics/prompt_shift/prompt_dtla_turned_n${item.n}.json:
+          cache: false
+
   # --- without the egocentric prior: Table 1's latent-action-space study and its rows of Tables 3-5 ---
   # The vanilla LAM is `lam` with invariant_idm false (LAPO's network) at each K of no_prior; the plain
   # VPT IDM is `idm` with invariant_idm false (the same network). Same data, seeds and rules as above;
@@ -827,6 +1008,7 @@ stages:
       - reports/metrics/lam
       - reports/metrics/lam_no_prior
       - reports/metrics/policies
+      - reports/metrics/prompt_shift
       - src/dtla/report
       - src/dtla/stages/outputs.py
       - src/dtla/stages/report.py
@@ -843,6 +1025,7 @@ stages:
       - prompt_dtla
       - policy_mlp
       - no_prior
+      - prompt_shift
     outs:
       - reports/results.csv:
           cache: false

@@ -32,7 +32,8 @@ TINY_OVERRIDES: dict[str, Any] = {
                  "figure_n_unlabelled": 16},
     "policy_mlp": {"train_steps": 20, "min_train_steps": 10, "batch_size": 16},
     "prompt_dtla": {"train_steps": 20, "min_train_steps": 10, "batch_size": 8, "n_unlabelled": [16],
-                    "paper_recipe_n_unlabelled": [16]},
+                    "paper_recipe_n_unlabelled": [16], "turned_recipe_n_unlabelled": [16]},
+    "prompt_shift": {"episodes": 8, "prompt_dtla_n_unlabelled": [16]},
     # One vanilla LAM: ten no-prior stages, each variant's code path once.
     "no_prior": {"lam_num_codes": [6], "policy_num_codes": [6], "prompt_dtla_n_unlabelled": [16]},
 }

@@ -52,10 +52,10 @@ def test_each_condition_chooses_only_its_prompts(condition, expected):
         assert choice.prompt_target_door.tolist() == [walls[i] for i in choice.index]
 
 
-def test_no_fitting_prompt_is_an_error():
-    with pytest.raises(ValueError, match="no same_wall prompt"):
-        choose_prompts("same_wall", [EPISODE], np.array([POSE]), pool(), np.random.default_rng(0),
-                       TRAINING | {POOL[2][0]})
+def test_an_episode_without_a_fitting_prompt_gets_none():
+    choice = choose_prompts("same_wall", [EPISODE], np.array([POSE]), pool(), np.random.default_rng(0),
+                            TRAINING | {POOL[2][0]})
+    assert choice.index.tolist() == [-1] and choice.prompt_target_door.tolist() == [-1]
 
 
 def test_turning_a_task_moves_doors_clockwise():

@@ -226,12 +226,20 @@ SHIFT_METRICS = Paths.metrics / "prompt_shift"
 SHIFT_STAGES = ("prompt_dtla", "prompt_dtla_paper", "prompt_dtla_turned")
 
 
+def shift_n_unlabelled(params: Params, stage: str) -> list[int]:
+    """The N at which the shift conditions score ``stage``'s models (``dvc.yaml``'s matrices)."""
+    if stage == "prompt_dtla":
+        return params.prompt_shift.prompt_dtla_n_unlabelled
+    if stage == "prompt_dtla_paper":
+        return params.prompt_dtla.paper_recipe_n_unlabelled
+    if stage == "prompt_dtla_turned":
+        return params.prompt_dtla.turned_recipe_n_unlabelled
+    raise ValueError(f"unknown Prompt-DTLA stage {stage!r}; allowed: {', '.join(SHIFT_STAGES)}")
+
+
 def shift_grid(params: Params) -> list[tuple[str, int]]:
-    """(stage, N) of every Prompt-DTLA model the shift conditions score (stage ``prompt_shift``)."""
-    wanted = {"prompt_dtla": params.prompt_shift.prompt_dtla_n_unlabelled,
-              "prompt_dtla_paper": params.prompt_dtla.paper_recipe_n_unlabelled,
-              "prompt_dtla_turned": params.prompt_dtla.turned_recipe_n_unlabelled}
-    return [(stage, n) for stage in SHIFT_STAGES for n in wanted[stage]]
+    """(stage, N) of every Prompt-DTLA model the shift conditions score (stages ``prompt_shift*``)."""
+    return [(stage, n) for stage in SHIFT_STAGES for n in shift_n_unlabelled(params, stage)]
 
 
 def shift_metrics(stage: str, n_unlabelled: int) -> Path:

@@ -65,15 +65,18 @@ def condition_scores(policy_for, env: str, tasks: list[Task], reset_seeds: list[
     starts = [start_state(variant, t, s) for t, s in zip(tasks, reset_seeds)]
     poses = np.array([[*cell, heading] for _, cell, heading in starts])  # (E, 3) x, y, heading
     choice = choose_prompts(condition, tasks, poses, PromptPool.of(store), rng, training_tasks)
-    shown = store.select(choice.index)
+    kept = np.flatnonzero(choice.index >= 0)  # all but in a pool too small to hold every condition
+    if len(kept) == 0:
+        return {"episodes": 0}
+    shown = store.select(choice.index[kept])
     if condition == "turned":
-        shown = turn_store(shown, choice.quarter_turns)
-    specs = [EpisodeSpec(t, s) for t, s in zip(tasks, reset_seeds)]
+        shown = turn_store(shown, choice.quarter_turns[kept])
+    specs = [EpisodeSpec(tasks[i], reset_seeds[i]) for i in kept]
     episodes = run_episodes(policy_for(shown), specs, batch_size=len(specs), max_steps=max_steps)
     scores = score_episodes(episodes)
     shares = destination_shares(np.array([first_door_reached(e.observations) for e in episodes]),
-                                np.array([t.target_door for t in tasks]), choice.prompt_target_door)
-    return {"return": scores.return_mean, "return_stderr": scores.return_stderr,
+                                np.array([s.task.target_door for s in specs]), choice.prompt_target_door[kept])
+    return {"episodes": len(kept), "return": scores.return_mean, "return_stderr": scores.return_stderr,
             "success_rate": scores.success_rate, **shares}
 
 
@@ -110,7 +113,7 @@ def main() -> None:
     args = parser.parse_args()
     params = load_params()
     stage = RECIPES[args.recipe]
-    out.check_in_grid("n-unlabelled", args.n_unlabelled, [n for s, n in out.shift_grid(params) if s == stage])
+    out.check_in_grid("n-unlabelled", args.n_unlabelled, out.shift_n_unlabelled(params, stage))
     started = time.perf_counter()
     results = map_jobs(lambda seed: seed_scores(params, stage, args.n_unlabelled, seed), params.seeds,
                        policy_workers(params))
@@ -118,7 +121,7 @@ def main() -> None:
     write_json(out.shift_metrics(stage, args.n_unlabelled),
                {"stage": stage, "n_unlabelled": args.n_unlabelled, "episodes": params.prompt_shift.episodes,
                 "conditions": list(CONDITIONS), "seeds": seeds})
-    means = ", ".join(f"{env} " + " ".join(f"{c} {np.mean([s[env][c]['return'] for s in results]):.3f}"
+    means = ", ".join(f"{env} " + " ".join(f"{c} {np.mean([s[env][c].get('return', np.nan) for s in results]):.3f}"
                                            for c in CONDITIONS) for env in ENV_NAMES)
     print(f"prompt_shift {out.policy_stage_name(stage, args.n_unlabelled)}: {time.perf_counter() - started:.0f} s, "
           f"{len(results)} seeds; return (mean over seeds) {means}")

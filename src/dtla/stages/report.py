@@ -30,6 +30,7 @@ from typing import Any, Callable
 from dtla.atomic import write_json, write_text
 from dtla.config import Params, Paths, load_params
 from dtla.report.figures import figure2, figure2_series, lam_curves_figure, latent_actions_figure, series_csv
+from dtla.report.shift import render_shift
 from dtla.report.results import code_purity, gather_results, headline_metrics, read_csv, table5_values, to_csv
 from dtla.report.tables import render_tables
 from dtla.stages import run_stage
@@ -91,6 +92,21 @@ def lam_statistics(params: Params) -> dict[str, dict[str, list[float]]]:
     return statistics
 
 
+def shift_section(params: Params) -> str:
+    """The distribution-shift section (:mod:`dtla.report.shift`) from the ``prompt_shift*`` metrics,
+    the Prompt-DTLA stages' own and the baselines' at the turned recipe's first N."""
+    def read(path: Path) -> dict[str, Any] | None:
+        return json.loads(path.read_text()) if path.is_file() else None
+
+    grid = out.shift_grid(params)
+    n = params.prompt_dtla.turned_recipe_n_unlabelled[0]
+    baselines = {"bc": read(out.policy_metrics("bc", n)), "vpt_bc": read(out.policy_metrics("vpt_bc", n, params.policies.table5_n_labelled)),
+                 "la_policy": read(out.policy_metrics("la_policy", n, params.policies.table5_n_labelled))}
+    return render_shift({key: read(out.shift_metrics(*key)) for key in grid},
+                        {key: read(out.policy_metrics(key[0], key[1])) for key in grid}, baselines, n,
+                        params.prompt_shift.episodes)
+
+
 @run_stage
 def main() -> None:
     params = load_params()
@@ -100,7 +116,7 @@ def main() -> None:
     write_text(RESULTS, to_csv(rows))
     # Everything below is rendered from results.csv as written, so the file is their one source.
     rows = read_csv(RESULTS.read_text())
-    write_text(TABLES, render_tables(rows, params, missing, lam_statistics(params)))
+    write_text(TABLES, render_tables(rows, params, missing, lam_statistics(params)) + "\n" + shift_section(params))
     write_json(HEADLINE, headline_metrics(rows, params.policies.table5_n_labelled, max(params.policies.n_unlabelled),
                                           min(params.labelled.n_trajectories)))
     series = figure2_series(table5_values(rows, params.policies.table5_n_labelled))

@@ -97,7 +97,7 @@ class PromptChoice:
     """For each episode: the pool demonstration that prompts it, the quarter turns it is shown
     turned by (0 but in ``turned``) and the door where the shown prompt's target stands."""
 
-    index: np.ndarray  # (E,)
+    index: np.ndarray  # (E,) -1 where no demonstration fits (a small pool: the tiny pipeline)
     quarter_turns: np.ndarray  # (E,)
     prompt_target_door: np.ndarray  # (E,)
 
@@ -106,7 +106,7 @@ def choose_prompts(condition: str, tasks: list[Task], poses: np.ndarray, pool: P
                    rng: np.random.Generator, training_tasks: frozenset[Task] = frozenset()) -> PromptChoice:
     """One prompt per episode (its task and start pose (E, 3)) under ``condition``, uniformly among
     the pool's demonstrations that fit it, are of no task in ``training_tasks`` and do not start
-    where the episode starts."""
+    where the episode starts; -1 where none does."""
     if condition not in CONDITIONS:
         raise ValueError(f"condition {condition!r}; allowed: {', '.join(CONDITIONS)}")
     colour = pool.target_colour()
@@ -122,12 +122,10 @@ def choose_prompts(condition: str, tasks: list[Task], poses: np.ndarray, pool: P
                 "same_wall": ~same_room & same_colour & same_wall,
                 "other_wall": ~same_room & same_colour & ~same_wall}[condition]
         candidates = np.flatnonzero(fits & heldout & ~(pool.start_poses == poses[e]).all(axis=1))
-        if len(candidates) == 0:
-            raise ValueError(f"no {condition} prompt for task {task} among {len(pool.target_door)} demonstrations")
-        chosen[e] = rng.choice(candidates)
+        chosen[e] = rng.choice(candidates) if len(candidates) else -1
         if condition == "turned":
             turns[e] = rng.integers(1, 4)
-    return PromptChoice(chosen, turns, (pool.target_door[chosen] + turns) % 4)
+    return PromptChoice(chosen, turns, np.where(chosen >= 0, (pool.target_door[chosen] + turns) % 4, -1))
 
 
 def first_door_reached(observations: np.ndarray) -> int:

@@ -1,0 +1,130 @@
+"""The "Distribution shift" section of tables.md: Prompt-DTLA prompted from its own room, other
+rooms and turned rooms (stages ``prompt_shift*``), and the claims it decides.
+
+- "Prompt-DTLA reads its task under shift": the return under (c) other room, other wall and (d)
+  turned prompt is not below (a) same room by more than 0.10 (a model that goes where its prompt
+  went drops; one that reads the target's colour does not).
+- "The turned recipe keeps today's result": its right-prompt return on GoToDoorNew is within
+  0.05 of today's recipe's, not below it by more.
+
+Claims are computed here with the interval and verdict rules of :mod:`dtla.report.claims`; the
+render function only formats. Reads only metrics files (the report stage passes them in).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from dtla.report.claims import Claim, difference_interval
+
+CONDITION_NAMES = {"same_room": "(a) same room", "same_wall": "(b) other room, same wall",
+                   "other_wall": "(c) other room, other wall", "turned": "(d) turned prompt"}
+SHIFTED = ("other_wall", "turned")  # where colour and position disagree: the shares are reported
+READS_TASK_MARGIN = -0.10
+KEEPS_RESULT_MARGIN = -0.05
+RECIPE_NAMES = {"prompt_dtla": "Prompt-DTLA", "prompt_dtla_paper": "Prompt-DTLA, paper's recipe",
+                "prompt_dtla_turned": "Prompt-DTLA, turned recipe"}
+BASELINE_NAMES = {"bc": "BC", "vpt_bc": "VPT-BC", "la_policy": "LA policy"}
+ENVS = ("GoToDoorRandom", "GoToDoorNew")
+
+
+def condition_values(metrics: dict[str, Any], env: str, condition: str, key: str = "return") -> list[float]:
+    """One model's ``key`` (return or a share) under ``condition`` on ``env``, one value per seed."""
+    return [by_env[env][condition][key] for by_env in metrics["seeds"].values()
+            if key in by_env.get(env, {}).get(condition, {})]
+
+
+def reads_task_under_shift(metrics: dict[str, Any], label: str, env: str, condition: str) -> Claim | None:
+    """(c) or (d) minus (a): the paper's future-work question, our direction "> -0.10"."""
+    shifted, same = condition_values(metrics, env, condition), condition_values(metrics, env, "same_room")
+    if not shifted or not same:
+        return None
+    return Claim(f"Prompt-DTLA reads its task under shift; {label}, {env}, {CONDITION_NAMES[condition]}",
+                 f"return {CONDITION_NAMES[condition][:3]} − (a)", difference_interval(shifted, same),
+                 READS_TASK_MARGIN, "difference")
+
+
+def turned_keeps_result(turned: list[float], today: list[float], n: int) -> Claim | None:
+    """The turned recipe's right-prompt final return on GoToDoorNew minus today's recipe's, "> -0.05"."""
+    if not turned or not today:
+        return None
+    return Claim(f"The turned recipe keeps today's result; GoToDoorNew, right prompt, N = {n}",
+                 "turned − today's recipe, final return", difference_interval(turned, today),
+                 KEEPS_RESULT_MARGIN, "difference")
+
+
+def final_returns(policy_metrics: dict[str, Any] | None, env: str, metric: str = "final_return") -> list[float]:
+    """A policy stage's final-checkpoint ``metric`` on ``env``, one per seed (its results rows)."""
+    if not policy_metrics:
+        return []
+    return [row["value"] for row in policy_metrics["results"] if row["env"] == env and row["metric"] == metric]
+
+
+def _cell(values: list[float], digits: int = 2) -> str:
+    if not values:
+        return "—"
+    mean = float(np.mean(values))
+    if len(values) < 2:
+        return f"{mean:.{digits}f} ({len(values)})"
+    return f"{mean:.{digits}f} ± {np.std(values, ddof=1) / math.sqrt(len(values)):.{digits}f} ({len(values)})"
+
+
+def _shares(metrics: dict[str, Any], env: str, condition: str) -> str:
+    parts = [condition_values(metrics, env, condition, key) for key in ("target", "prompt_position", "other_door")]
+    return " / ".join(f"{np.mean(p):.2f}" if p else "—" for p in parts)
+
+
+def _claim_line(claim: Claim) -> str:
+    i = claim.interval
+    interval = "no interval" if math.isinf(i.low) else f"95% CI [{i.low:+.3f}, {i.high:+.3f}]"
+    return (f"- {claim.statement}: {claim.quantity} = {i.estimate:+.3f}, {interval}, threshold {claim.threshold:+.2f}: "
+            f"**{claim.verdict}**")
+
+
+def render_shift(shift: dict[tuple[str, int], dict[str, Any] | None], policies: dict[tuple[str, int], dict | None],
+                 baselines: dict[str, dict | None], baseline_n: int, episodes: int) -> str:
+    """The section: per env, a row per Prompt-DTLA model (``shift``: (stage, N) -> its prompt_shift
+    metrics, None if missing; ``policies``: the same keys -> its policy-stage metrics, for the
+    standard controls) and the baselines' reference row (``baselines``: method -> its metrics at
+    ``baseline_n``); then the claims."""
+    lines = ["## Distribution shift: does Prompt-DTLA read its task or go where its prompt went?", "",
+             f"Final models, {episodes} episodes per env and condition (the same start states for every model), "
+             "return mean ± standard error over seeds (seeds in brackets). Prompts are held-out demonstrations "
+             "(GoToDoorNew's for GoToDoorNew), never one that starts where its episode starts: (a) the episode's "
+             "own task; (b) another room whose door of the target's colour is on the same wall; (c) on another "
+             "wall; (d) the episode's own task turned by 1-3 quarter turns. *went*: the share of episodes whose "
+             "first door reached is the target / the door at the prompt's target position / another door. "
+             "*controls*: the policy stage's own right / same-room wrong / no prompt returns. The baselines take "
+             "no prompt: one reference row.", ""]
+    claims: list[Claim] = []
+    for env in ENVS:
+        lines += [f"### {env}", "",
+                  "| method | (a) same room | (b) same wall | (c) other wall | (c) went | (d) turned | (d) went "
+                  "| controls: right / wrong / none |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for (stage, n), metrics in shift.items():
+            label = f"{RECIPE_NAMES[stage]}, N = {n}"
+            controls = " / ".join(f"{np.mean(v):.2f}" if (v := final_returns(policies.get((stage, n)), env, m)) else "—"
+                                  for m in ("final_return", "final_return_wrong_prompt", "final_return_no_prompt"))
+            if metrics is None:
+                lines.append(f"| {label} | — | — | — | — | — | — | {controls} |")
+                continue
+            cells = [_cell(condition_values(metrics, env, c)) for c in ("same_room", "same_wall", "other_wall")]
+            lines.append(f"| {label} | {' | '.join(cells)} | {_shares(metrics, env, 'other_wall')} | "
+                         f"{_cell(condition_values(metrics, env, 'turned'))} | {_shares(metrics, env, 'turned')} | "
+                         f"{controls} |")
+            claims += [c for cond in SHIFTED if (c := reads_task_under_shift(metrics, label, env, cond))]
+        for method, metrics in baselines.items():
+            lines.append(f"| {BASELINE_NAMES[method]}, N = {baseline_n} (no prompt) | "
+                         f"{_cell(final_returns(metrics, env))} | — | — | — | — | — | — |")
+        lines.append("")
+    for (stage, n), metrics in policies.items():
+        if stage == "prompt_dtla_turned":
+            claim = turned_keeps_result(final_returns(metrics, "GoToDoorNew"),
+                                        final_returns(policies.get(("prompt_dtla", n)), "GoToDoorNew"), n)
+            claims += [claim] if claim else []
+    lines += ["### Claims", ""] + [_claim_line(c) for c in claims] + [""]
+    return "\n".join(lines)
