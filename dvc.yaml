@@ -555,6 +555,7 @@ stages:
       - prompt_dtla.stitch_across_tasks
       - prompt_dtla.turned_recipe_turn_probability
       - prompt_dtla.turned_recipe_curriculum_fraction
+      - prompt_dtla.turned_recipe_door_weight
     outs:
       - data/policies/prompt_dtla_turned_n${item.n}
       - reports/metrics/policies/prompt_dtla_turned_n${item.n}.json:

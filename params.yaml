@@ -177,6 +177,7 @@ prompt_dtla:              # the causal transformer (paper section 3, Table 2)
   - 1000                              # turned by its own random quarter turn (README, distribution shift)
   turned_recipe_turn_probability: 1.0     # the probability a stitched trajectory is turned
   turned_recipe_curriculum_fraction: 0.0  # the share of updates over which it ramps up from 0
+  turned_recipe_door_weight: 0.0      # auxiliary target: which door is the target (0: none)
 
 no_prior:                 # the pipeline without the egocentric prior, beside the default (README, Table 1 study)
   lam_num_codes:          # K of the vanilla LAMs: lam with invariant_idm false (LAPO's network)

@@ -282,6 +282,9 @@ class PromptDTLAConfig(TrainingBudget):
     turned_recipe_n_unlabelled: list[Annotated[int, Field(ge=2)]] = [1000]
     turned_recipe_turn_probability: Annotated[float, Field(gt=0.0, le=1.0)] = 1.0
     turned_recipe_curriculum_fraction: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0
+    # The weight of an auxiliary target of the turned recipe: at every token, which door of its
+    # room is the target (read from the ball's colour), by a 4-way head; 0: no head.
+    turned_recipe_door_weight: Annotated[float, Field(ge=0.0, le=100.0)] = 0.0
 
     @model_validator(mode="after")
     def _heads_divide_width(self) -> PromptDTLAConfig:

@@ -33,6 +33,9 @@ class TransformerConfig:
     dropout: float = 0.1
     max_timestep: int = 31  # episode length + 1 observations
     max_trajectories: int = 2  # K
+    # A 4-way head on each token: which door of its room is the target (an auxiliary training
+    # target of the turned recipe, read from the observation's ball; unused when acting).
+    door_head: bool = False
 
 
 class CausalSelfAttention(nn.Module):
@@ -130,6 +133,7 @@ class PromptTransformer(nn.Module):
         self.blocks = nn.ModuleList(Block(config) for _ in range(config.n_layers))
         self.ln_f = nn.LayerNorm(d)
         self.head = nn.Linear(d, config.latent_dim)
+        self.door = nn.Linear(d, 4) if config.door_head else None
         # Latents enter and leave standardised (fit on the training latents before training).
         self.latents = LatentStandardiser(config.latent_dim)
 
@@ -142,10 +146,17 @@ class PromptTransformer(nn.Module):
         trajectory: torch.Tensor,  # (B, T) int64, index of the token's trajectory
         sequence_ids: torch.Tensor | None = None,  # (B, T): packed rows; tokens attend within their sequence
         standardised: bool = False,  # predict the latents standardised (the training loss's space)
-    ) -> torch.Tensor:
+        doors: bool = False,  # also the door head's (B, T, 4) logits (``config.door_head``)
+    ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
         x = self._run(observations, previous_latents, is_start, timesteps, trajectory, sequence_ids)
         with record_function("head and loss"):
-            return self.head(self.ln_f(x)) if standardised else self._predict(x)
+            h = self.ln_f(x)
+            latents = self.head(h) if standardised else self.latents.restore(self.head(h))
+            if not doors:
+                return latents
+            if self.door is None:
+                raise ValueError("doors=True needs a model built with door_head")
+            return latents, self.door(h)
 
     @record_function("embedding")
     def _embed(self, observations, previous_latents, is_start, timesteps, trajectory) -> torch.Tensor:

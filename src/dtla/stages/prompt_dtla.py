@@ -96,8 +96,8 @@ def main() -> None:
                    "turned": params.prompt_dtla.turned_recipe_n_unlabelled}[args.recipe]
     check_grid(params, n_unlabelled, allowed)
     config = params.prompt_dtla
-    turns = (SegmentTurns(config.turned_recipe_turn_probability, config.turned_recipe_curriculum_fraction)
-             if args.recipe == "turned" else None)
+    turns = (SegmentTurns(config.turned_recipe_turn_probability, config.turned_recipe_curriculum_fraction,
+                          config.turned_recipe_door_weight) if args.recipe == "turned" else None)
     if args.recipe == "paper":
         config = config.model_copy(update={"learning_rate": config.paper_recipe_learning_rate,
                                            "augmentation": AugmentationConfig(colour_permutation=False, rotation=False),
@@ -128,7 +128,8 @@ def main() -> None:
         model_config = TransformerConfig(
             latent_dim=lam.config.code_dim, embedding_dim=config.embedding_dim, n_layers=config.n_layers,
             n_heads=config.n_heads, feedforward_dim=config.feedforward_dim, dropout=config.dropout,
-            max_timestep=params.env.max_steps + 1, max_trajectories=config.stitched_trajectories)
+            max_timestep=params.env.max_steps + 1, max_trajectories=config.stitched_trajectories,
+            door_head=turns is not None and turns.door_weight > 0)
         torch.manual_seed(seed)
         model = PromptTransformer(model_config)
         evaluator = Evaluator(plan, make_policy)

@@ -16,6 +16,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from torch import nn
 from torch.profiler import record_function
 
@@ -55,6 +56,7 @@ class Tokens:
     sequence_ids: torch.Tensor | None  # (R, T) which sequence a token belongs to (packed rows); -1 padding
     ends: np.ndarray  # (number of sequences, 2): (row, index) of each sequence's last token
     sparse: SparseObservations | None = None  # ``observations`` as the embedding reads them, if made already
+    doors: torch.Tensor | None = None  # (R, T) int64: the target door of each token's room (BatchAssembler)
 
 
 def _placements(lengths: np.ndarray, row_length: int | None) -> list[tuple[int, int]]:
@@ -204,6 +206,7 @@ class BatchAssembler:
         self.latents[np.concatenate([f + np.arange(len(s.latents)) for f, s in zip(self.first, segments)])] = (
             np.concatenate([s.latents for s in segments]))
         self.doors = np.stack([door_colours(s.observations[0]) for s in segments]).astype(np.int64)  # (N, 4)
+        self.target_doors = np.array([target_door(s.observations[0]) for s in segments], dtype=np.int64)  # (N,)
         # Only these cells can change colour, and only these entries can differ from the
         # reference room, whatever the colour tables (without rotation): the rest is not looked at.
         self.coloured_cells = coloured_cells(self.observations)
@@ -283,11 +286,16 @@ class BatchAssembler:
         targets = self.latents[source]
         previous = self.latents[source - 1]
         ends = np.stack([placements[:, 0], placements[:, 1] + segment_lengths.sum(axis=1) - 1], axis=1)
+        # The target door of each token's room: recolouring keeps it, a turn of k moves it k doors on.
+        doors = self.target_doors[trajectories.reshape(-1)][segment_of]
+        if quarter_turns is not None:
+            doors = (doors + turns_of) % 4
         return Tokens(grid.reshape(rows, width, 9, 9, 3), torch.from_numpy(laid_out(previous)),
                       torch.from_numpy(laid_out(position == 0, False)), torch.from_numpy(laid_out(position)),
                       torch.from_numpy(laid_out(segment_of % k)), torch.from_numpy(laid_out(targets)),
                       torch.from_numpy(laid_out(~last, False)), torch.from_numpy(laid_out(sequence_of, -1)),
-                      ends.astype(np.int64), SparseObservations.from_numpy(grid, entries))
+                      ends.astype(np.int64), SparseObservations.from_numpy(grid, entries),
+                      torch.from_numpy(laid_out(doors, 0)))
 
     def batch(self, batch_size: int, augmentation: AugmentationConfig, rng: np.random.Generator,
               segment_turn_probability: float = 0.0) -> Tokens:
@@ -312,23 +320,33 @@ class SegmentTurns:
 
     probability: float
     curriculum_fraction: float = 0.0
+    door_weight: float = 0.0  # the door head's loss weight (needs a model with door_head)
 
     def probability_at(self, step: int, total: int) -> float:
         ramp = self.curriculum_fraction * total
         return self.probability if ramp <= 0 else self.probability * min(1.0, step / ramp)
 
 
-def training_loss(model: PromptTransformer, tokens: Tokens, bf16_autocast: bool) -> torch.Tensor:
+def training_loss(model: PromptTransformer, tokens: Tokens, bf16_autocast: bool, door_weight: float = 0.0) -> torch.Tensor:
     """Algorithm 1, line 21: the MSE between predicted and LAM latents, both standardised, at
     every token that has a target. With ``bf16_autocast`` the matrix products run in bf16
-    (fp32 weights, attention and loss: README, Prompt-DTLA speed)."""
+    (fp32 weights, attention and loss: README, Prompt-DTLA speed). With ``door_weight``, plus that
+    times the cross-entropy of the door head (which door of its room is the target) at every token."""
     device = model.start.device
+    ids = tokens.sequence_ids.to(device) if tokens.sequence_ids is not None else None
     with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16_autocast):
-        predicted = predict(model, tokens, standardised=True)  # (B, T, D)
+        if door_weight > 0:
+            predicted, door_logits = model(*model_inputs(tokens, device), ids, standardised=True, doors=True)
+        else:
+            predicted = predict(model, tokens, standardised=True)  # (B, T, D)
     with record_function("head and loss"):
         target = model.latents.standardise(tokens.targets.to(device))
         error = ((predicted.float() - target) ** 2).mean(dim=-1)  # (B, T)
-        return error[tokens.has_target.to(device)].mean()
+        loss = error[tokens.has_target.to(device)].mean()
+        if door_weight > 0:
+            real = tokens.sequence_ids.to(device) >= 0
+            loss = loss + door_weight * F.cross_entropy(door_logits.float()[real], tokens.doors.to(device)[real])
+        return loss
 
 
 def train_prompt_dtla(
@@ -357,7 +375,8 @@ def train_prompt_dtla(
 
     def batch_loss() -> torch.Tensor:
         p = turns.probability_at(next(step), total) if turns is not None else 0.0
-        return training_loss(model, assembler.batch(config.batch_size, config.augmentation, rng, p), bf16)
+        door_weight = turns.door_weight if turns is not None else 0.0
+        return training_loss(model, assembler.batch(config.batch_size, config.augmentation, rng, p), bf16, door_weight)
 
     return train_with_checkpoints(model, optimiser, batch_loss, checkpoint_steps, on_checkpoint)
 
