@@ -99,3 +99,32 @@ def test_first_door_reached_and_where_the_episodes_went():
     assert first_door_reached(frames([(2, 4), (1, 4)])) == 3
     shares = destination_shares(np.array([0, 1, 2, NO_DOOR]), np.array([0, 0, 0, 0]), np.array([1, 1, 1, 1]))
     assert shares == {"target": 0.25, "prompt_position": 0.25, "other_door": 0.25, "no_door": 0.25}
+
+
+def shift_metrics(values: dict[str, list[float]], env: str = "GoToDoorNew") -> dict:
+    """A prompt_shift metrics file whose seeds have the given returns per condition."""
+    seeds = len(next(iter(values.values())))
+    return {"seeds": {str(s): {env: {c: {"return": v[s], "target": 0.5, "prompt_position": 0.25, "other_door": 0.25}
+                                      for c, v in values.items()}} for s in range(seeds)}}
+
+
+def test_reads_task_claim_and_the_shift_table():
+    from dtla.report.shift import reads_task_under_shift, render_shift, turned_keeps_result
+
+    metrics = shift_metrics({"same_room": [0.70, 0.72, 0.74], "same_wall": [0.7, 0.7, 0.7],
+                             "other_wall": [0.26, 0.28, 0.30], "turned": [0.66, 0.68, 0.70]})
+    dropped = reads_task_under_shift(metrics, "x", "GoToDoorNew", "other_wall")
+    # (c) − (a) = 0.28 − 0.72 = −0.44; each mean's standard error 0.02 / sqrt(3), Welch's 4 dof:
+    # half-width t(0.975, 4) * sqrt(2 * 0.0004 / 3) = 2.776 * 0.01633 = 0.0453.
+    assert dropped.interval.estimate == pytest.approx(-0.44)
+    assert dropped.interval.high == pytest.approx(-0.44 + 0.04533, abs=1e-4)
+    assert dropped.verdict == "contradicted"  # the whole interval below −0.10
+    kept = reads_task_under_shift(metrics, "x", "GoToDoorNew", "turned")  # −0.04 ± 0.045: above −0.10
+    assert kept.interval.estimate == pytest.approx(-0.04) and kept.verdict == "reproduces"
+    assert turned_keeps_result([0.70, 0.71, 0.72], [0.70, 0.71, 0.72], 1000).verdict == "reproduces"
+    policy = {"results": [{"env": "GoToDoorNew", "metric": "final_return", "value": 0.7}]}
+    text = render_shift({("prompt_dtla", 1000): metrics}, {("prompt_dtla", 1000): policy},
+                        {"bc": policy}, 1000, 500)
+    assert "| Prompt-DTLA, N = 1000 | 0.72 ± 0.01 (3) | 0.70 ± 0.00 (3) | 0.28 ± 0.01 (3) | 0.50 / 0.25 / 0.25 |" in text
+    assert "| BC, N = 1000 (no prompt) | 0.70 (1) |" in text
+    assert text.count("**contradicted**") == 1 and text.count("**reproduces**") == 1

@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -56,53 +58,87 @@ def load_prompt_dtla(stage: str, n_unlabelled: int, seed: int) -> PromptTransfor
     return model.eval()
 
 
-def condition_scores(policy_for, env: str, tasks: list[Task], reset_seeds: list[int], store: TrajectoryStore,
-                     condition: str, rng: np.random.Generator, training_tasks: frozenset[Task],
-                     max_steps: int) -> dict[str, float]:
-    """One condition on one env: each episode's prompt chosen, shown (turned for ``turned``) to the
-    policy ``policy_for(prompt store)`` builds; the return and where the episodes went."""
-    variant = "random" if env == "GoToDoorRandom" else "new"
-    starts = [start_state(variant, t, s) for t, s in zip(tasks, reset_seeds)]
+@dataclass
+class ConditionEpisodes:
+    """One condition's episodes on one env, and the prompts they were shown."""
+
+    specs: list[EpisodeSpec]
+    prompts: TrajectoryStore | None  # as shown (turned for ``turned``); None: no episode had one
+    pool_index: np.ndarray  # each episode's prompt in the pool
+    prompt_target_door: np.ndarray
+    episodes: list
+
+
+def play_condition(policy_for: Callable[[TrajectoryStore], PromptDTLAPolicy], specs: list[EpisodeSpec],
+                   store: TrajectoryStore, condition: str, rng: np.random.Generator,
+                   training_tasks: frozenset[Task], max_steps: int) -> ConditionEpisodes:
+    """Each episode's prompt chosen under ``condition`` and shown (turned for ``turned``) to the
+    policy ``policy_for(prompts)`` builds; the episodes played."""
+    variant = "random" if specs[0].task.env_name == "GoToDoorRandom" else "new"
+    starts = [start_state(variant, s.task, s.reset_seed) for s in specs]
     poses = np.array([[*cell, heading] for _, cell, heading in starts])  # (E, 3) x, y, heading
-    choice = choose_prompts(condition, tasks, poses, PromptPool.of(store), rng, training_tasks)
+    choice = choose_prompts(condition, [s.task for s in specs], poses, PromptPool.of(store), rng, training_tasks)
     kept = np.flatnonzero(choice.index >= 0)  # all but in a pool too small to hold every condition
     if len(kept) == 0:
-        return {"episodes": 0}
+        return ConditionEpisodes([], None, kept, kept, [])
     shown = store.select(choice.index[kept])
     if condition == "turned":
         shown = turn_store(shown, choice.quarter_turns[kept])
-    specs = [EpisodeSpec(tasks[i], reset_seeds[i]) for i in kept]
-    episodes = run_episodes(policy_for(shown), specs, batch_size=len(specs), max_steps=max_steps)
-    scores = score_episodes(episodes)
-    shares = destination_shares(np.array([first_door_reached(e.observations) for e in episodes]),
-                                np.array([s.task.target_door for s in specs]), choice.prompt_target_door[kept])
-    return {"episodes": len(kept), "return": scores.return_mean, "return_stderr": scores.return_stderr,
+    played = [specs[i] for i in kept]
+    episodes = run_episodes(policy_for(shown), played, batch_size=len(played), max_steps=max_steps)
+    return ConditionEpisodes(played, shown, choice.index[kept], choice.prompt_target_door[kept], episodes)
+
+
+def condition_scores(played: ConditionEpisodes) -> dict[str, float]:
+    """The return and where the episodes went (the first door each reached)."""
+    if not played.episodes:
+        return {"episodes": 0}
+    scores = score_episodes(played.episodes)
+    shares = destination_shares(np.array([first_door_reached(e.observations) for e in played.episodes]),
+                                np.array([s.task.target_door for s in played.specs]), played.prompt_target_door)
+    return {"episodes": len(played.episodes), "return": scores.return_mean, "return_stderr": scores.return_stderr,
             "success_rate": scores.success_rate, **shares}
 
 
-def seed_scores(params: Params, stage: str, n_unlabelled: int, seed: int) -> dict[str, dict[str, dict[str, float]]]:
-    """Every env and condition for one seed's model."""
+def policy_maker(params: Params, stage: str, n_unlabelled: int, seed: int
+                 ) -> Callable[[TrajectoryStore], PromptDTLAPolicy]:
+    """Seed ``seed``'s model of the stage, its LAM (which labels the prompts) and its decoder: a
+    function from the prompts shown to the policy."""
     lam = load_lam(seed)
     decoder = load_decoder(seed, params.policies.table5_n_labelled)
     model = load_prompt_dtla(stage, n_unlabelled, seed)
     latent_kind = params.decoder.latent
-    training = frozenset(split_tasks(params.env.heldout_tasks, params.env.split_seed).train)
 
     def policy_for(shown: TrajectoryStore) -> PromptDTLAPolicy:
         return PromptDTLAPolicy(model, decoder, segments(shown, label_store(lam, shown, latent_kind)))
 
-    result = {}
+    return policy_for
+
+
+def shift_specs(params: Params, env: str) -> list[EpisodeSpec]:
+    """The shift episodes of an env: the same for every model, seed and condition."""
     config = params.prompt_shift
-    for e, env in enumerate(ENV_NAMES):
-        specs = cycled_specs(heldout_tasks(params, env), config.episodes, seed=config.seed * 100 + EPISODE_STREAM + e)
-        tasks, resets = [s.task for s in specs], [s.reset_seed for s in specs]
-        store = prompt_store(env, seed)
-        result[env] = {
-            condition: condition_scores(policy_for, env, tasks, resets, store, condition,
-                                        np.random.default_rng([PROMPT_STREAM, config.seed, e, c]), training,
-                                        params.env.max_steps)
-            for c, condition in enumerate(CONDITIONS)}
-    return result
+    return cycled_specs(heldout_tasks(params, env), config.episodes,
+                        seed=config.seed * 100 + EPISODE_STREAM + ENV_NAMES.index(env))
+
+
+def prompt_rng(params: Params, env: str, condition: str) -> np.random.Generator:
+    return np.random.default_rng([PROMPT_STREAM, params.prompt_shift.seed, ENV_NAMES.index(env),
+                                  CONDITIONS.index(condition)])
+
+
+def training_tasks(params: Params) -> frozenset[Task]:
+    return frozenset(split_tasks(params.env.heldout_tasks, params.env.split_seed).train)
+
+
+def seed_scores(params: Params, stage: str, n_unlabelled: int, seed: int) -> dict[str, dict[str, dict[str, float]]]:
+    """Every env and condition for one seed's model."""
+    policy_for, training = policy_maker(params, stage, n_unlabelled, seed), training_tasks(params)
+    return {env: {condition: condition_scores(play_condition(
+                policy_for, shift_specs(params, env), prompt_store(env, seed), condition,
+                prompt_rng(params, env, condition), training, params.env.max_steps))
+                  for condition in CONDITIONS}
+            for env in ENV_NAMES}
 
 
 @run_stage
