@@ -174,6 +174,11 @@ prompt_dtla:              # the causal transformer (paper section 3, Table 2)
   paper_recipe_n_unlabelled:          # here the same recipe as prompt_dtla (augmentation off in both)
   - 1000
   paper_recipe_learning_rate: 3.0e-4  # Table 2's learning rate
+  turned_recipe_n_unlabelled:         # the turned recipe beside ours: each stitched trajectory
+  - 1000                              # turned by its own random quarter turn (README, distribution shift)
+  turned_recipe_turn_probability: 1.0     # the probability a stitched trajectory is turned
+  turned_recipe_curriculum_fraction: 0.0  # the share of updates over which it ramps up from 0
+  turned_recipe_door_weight: 0.0      # auxiliary target: which door is the target (0: none)
 
 no_prior:                 # the pipeline without the egocentric prior, beside the default (README, Table 1 study)
   lam_num_codes:          # K of the vanilla LAMs: lam with invariant_idm false (LAPO's network)
@@ -183,3 +188,10 @@ no_prior:                 # the pipeline without the egocentric prior, beside th
   - 60
   prompt_dtla_n_unlabelled:   # N of the no-prior Prompt-DTLA, both recipes (Table 5's 2 x 2)
   - 1000
+
+prompt_shift:             # Prompt-DTLA's prompts under distribution shift, on the trained models (README)
+  episodes: 500           # per env and condition: (a) same room, (b) other room same wall,
+  seed: 0                 # (c) other room other wall, (d) its own task turned
+  prompt_dtla_n_unlabelled:   # N of the default recipe scored; the paper's and the turned recipe: their own N
+  - 1000
+  - 10000

@@ -115,7 +115,8 @@ def test_tiny_twin_keeps_the_recipe_and_shrinks_the_budgets():
 
 # The stages whose params the paper's file changes beyond its budgets: the policies' recipes
 # (no augmentation, stitching within tasks, Table 2's learning rate, a fixed number of updates).
-POLICY_GROUPS = {"bc", "vpt_bc", "la_policy", "la_policy_eval", "prompt_dtla", "prompt_dtla_paper", "vpt_bc_no_prior",
+POLICY_GROUPS = {"bc", "vpt_bc", "la_policy", "la_policy_eval", "prompt_dtla", "prompt_dtla_paper", "prompt_dtla_turned",
+                 "vpt_bc_no_prior",
                  "la_policy_no_prior", "la_policy_eval_no_prior", "prompt_dtla_no_prior", "prompt_dtla_paper_no_prior"}
 
 

@@ -107,7 +107,8 @@ def render_shift(shift: dict[tuple[str, int], dict[str, Any] | None], policies: 
                   "|---|---|---|---|---|---|---|---|"]
         for (stage, n), metrics in shift.items():
             label = f"{RECIPE_NAMES[stage]}, N = {n}"
-            controls = " / ".join(f"{np.mean(v):.2f}" if (v := final_returns(policies.get((stage, n)), env, m)) else "—"
+            own = policies.get((stage, n))
+            controls = " / ".join(f"{np.mean(v):.2f}" if (v := final_returns(own, env, m)) else "—"
                                   for m in ("final_return", "final_return_wrong_prompt", "final_return_no_prompt"))
             if metrics is None:
                 lines.append(f"| {label} | — | — | — | — | — | — | {controls} |")

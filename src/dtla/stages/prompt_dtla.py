@@ -91,9 +91,12 @@ def main() -> None:
         if args.recipe == "turned":
             raise ParamsError("--recipe turned runs on the default LAM only; allowed: no --no-prior-codes")
         allowed = params.no_prior.prompt_dtla_n_unlabelled
+    elif args.recipe == "ours":
+        allowed = params.prompt_dtla.n_unlabelled
+    elif args.recipe == "paper":
+        allowed = params.prompt_dtla.paper_recipe_n_unlabelled
     else:
-        allowed = {"ours": params.prompt_dtla.n_unlabelled, "paper": params.prompt_dtla.paper_recipe_n_unlabelled,
-                   "turned": params.prompt_dtla.turned_recipe_n_unlabelled}[args.recipe]
+        allowed = params.prompt_dtla.turned_recipe_n_unlabelled
     check_grid(params, n_unlabelled, allowed)
     config = params.prompt_dtla
     turns = (SegmentTurns(config.turned_recipe_turn_probability, config.turned_recipe_curriculum_fraction,

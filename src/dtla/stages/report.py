@@ -100,8 +100,9 @@ def shift_section(params: Params) -> str:
 
     grid = out.shift_grid(params)
     n = params.prompt_dtla.turned_recipe_n_unlabelled[0]
-    baselines = {"bc": read(out.policy_metrics("bc", n)), "vpt_bc": read(out.policy_metrics("vpt_bc", n, params.policies.table5_n_labelled)),
-                 "la_policy": read(out.policy_metrics("la_policy", n, params.policies.table5_n_labelled))}
+    labelled = params.policies.table5_n_labelled
+    baselines = {"bc": read(out.policy_metrics("bc", n)), "vpt_bc": read(out.policy_metrics("vpt_bc", n, labelled)),
+                 "la_policy": read(out.policy_metrics("la_policy", n, labelled))}
     return render_shift({key: read(out.shift_metrics(*key)) for key in grid},
                         {key: read(out.policy_metrics(key[0], key[1])) for key in grid}, baselines, n,
                         params.prompt_shift.episodes)

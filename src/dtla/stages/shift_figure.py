@@ -3,8 +3,8 @@ condition (c) (a prompt from another room whose pink target door stands on anoth
 Prompt-DTLA recipe, its prompt above it, as ``rollout_new.png`` shows the same-room prompt.
 
 The same episode and prompt for every recipe (the first seed's models, each stage at the first N
-the shift conditions score it at): the first of the shift episodes (:func:`dtla.stages.prompt_shift.shift_specs`) whose optimal
-path takes at least ``MIN_STEPS`` steps. Each row shows at most ``MAX_FRAMES`` frames.
+the shift conditions score it at): the first of the shift episodes
+(:func:`dtla.stages.prompt_shift.shift_specs`) whose optimal path takes at least ``MIN_STEPS`` steps. Each row shows at most ``MAX_FRAMES`` frames.
 """
 
 from __future__ import annotations

@@ -327,7 +327,8 @@ class SegmentTurns:
         return self.probability if ramp <= 0 else self.probability * min(1.0, step / ramp)
 
 
-def training_loss(model: PromptTransformer, tokens: Tokens, bf16_autocast: bool, door_weight: float = 0.0) -> torch.Tensor:
+def training_loss(model: PromptTransformer, tokens: Tokens, bf16_autocast: bool,
+                  door_weight: float = 0.0) -> torch.Tensor:
     """Algorithm 1, line 21: the MSE between predicted and LAM latents, both standardised, at
     every token that has a target. With ``bf16_autocast`` the matrix products run in bf16
     (fp32 weights, attention and loss: README, Prompt-DTLA speed). With ``door_weight``, plus that
