@@ -999,6 +999,48 @@ stages:
       - reports/figures/rollout_new.png:
           cache: false
 
+  shift_figure:
+    # One GoToDoorNew episode of condition (c) per Prompt-DTLA recipe, its prompt above it.
+    cmd: python -m dtla.stages.shift_figure
+    deps:
+      - data/params_valid.txt
+      - data/dataset
+      - data/lam
+      - data/decoder/n${policies.table5_n_labelled}
+      - data/policies/prompt_dtla_n${prompt_shift.prompt_dtla_n_unlabelled[0]}
+      - data/policies/prompt_dtla_paper_n${prompt_dtla.paper_recipe_n_unlabelled[0]}
+      - data/policies/prompt_dtla_turned_n${prompt_dtla.turned_recipe_n_unlabelled[0]}
+      - src/dtla/envs
+      - src/dtla/data
+      - src/dtla/models
+      - src/dtla/training
+      - src/dtla/report/claims.py
+      - src/dtla/report/results.py
+      - src/dtla/report/shift.py
+      - src/dtla/stages/outputs.py
+      - src/dtla/stages/decoder.py
+      - src/dtla/stages/policy_stage.py
+      - src/dtla/stages/prompt_dtla.py
+      - src/dtla/stages/prompt_shift.py
+      - src/dtla/stages/rollout_figure.py
+      - src/dtla/stages/shift_figure.py
+      - src/dtla/api.py
+      - src/dtla/atomic.py
+      - src/dtla/config.py
+      - src/dtla/stages/action_stage.py
+    params:
+      - seeds
+      - env
+      - dataset.new_tasks
+      - decoder.latent
+      - policies.table5_n_labelled
+      - prompt_shift
+      - prompt_dtla.paper_recipe_n_unlabelled
+      - prompt_dtla.turned_recipe_n_unlabelled
+    outs:
+      - reports/figures/rollout_shift.png:
+          cache: false
+
   report:
     # Reads exactly the metrics files of the current grid (derived from the params below,
     # never a folder's listing); the folders are its deps because dvc.yaml cannot list them.
