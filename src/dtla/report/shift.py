@@ -78,10 +78,13 @@ def _shares(metrics: dict[str, Any], env: str, condition: str) -> str:
 
 
 def _claim_line(claim: Claim) -> str:
+    """``- Claim (statement): quantity estimate, 95% CI [low, high] (the bar): **verdict**``, as
+    tables.md writes every claim."""
     i = claim.interval
-    interval = "no interval" if math.isinf(i.low) else f"95% CI [{i.low:+.3f}, {i.high:+.3f}]"
-    return (f"- {claim.statement}: {claim.quantity} = {i.estimate:+.3f}, {interval}, threshold {claim.threshold:+.2f}: "
-            f"**{claim.verdict}**")
+    spread = (f"no interval ({i.seeds} seed{'s' if i.seeds != 1 else ''})" if math.isinf(i.low)
+              else f"95% CI [{i.low:+.3f}, {i.high:+.3f}]")
+    return (f"- Claim ({claim.statement}): {claim.quantity} {i.estimate:+.3f}, {spread} (the bar: above "
+            f"{claim.threshold:+.2f}): **{claim.verdict}**")
 
 
 def render_shift(shift: dict[tuple[str, int], dict[str, Any] | None], policies: dict[tuple[str, int], dict | None],
