@@ -279,7 +279,7 @@ class PromptDTLAConfig(TrainingBudget):
     # quarter turn with this probability (the trajectories share the target's colour, not its
     # position: a model must read the task from the prompt), reached linearly over this fraction
     # of the updates (a curriculum from same-room pairs; 0: none). README, distribution shift.
-    turned_recipe_n_unlabelled: list[Annotated[int, Field(ge=2)]] = [1000]
+    turned_recipe_n_unlabelled: Annotated[list[Annotated[int, Field(ge=2)]], Field(min_length=1)] = [1000]
     turned_recipe_turn_probability: Annotated[float, Field(gt=0.0, le=1.0)] = 1.0
     turned_recipe_curriculum_fraction: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0
     # The weight of an auxiliary target of the turned recipe: at every token, which door of its
@@ -320,7 +320,7 @@ class PromptShiftConfig(Section):
     seed: Seed = 0
     # N of the default recipe's models scored (each one of prompt_dtla.n_unlabelled); the paper's
     # and the turned recipe are scored at each of their own N.
-    prompt_dtla_n_unlabelled: list[Annotated[int, Field(ge=2)]] = [1000, 10000]
+    prompt_dtla_n_unlabelled: Annotated[list[Annotated[int, Field(ge=2)]], Field(min_length=1)] = [1000, 10000]
 
 
 class Params(Section):
@@ -378,6 +378,8 @@ class Params(Section):
         for name, values in (("policies.n_unlabelled", pol.n_unlabelled),
                              ("prompt_dtla.n_unlabelled", self.prompt_dtla.n_unlabelled),
                              ("prompt_dtla.paper_recipe_n_unlabelled", self.prompt_dtla.paper_recipe_n_unlabelled),
+                             ("prompt_dtla.turned_recipe_n_unlabelled", self.prompt_dtla.turned_recipe_n_unlabelled),
+                             ("prompt_shift.prompt_dtla_n_unlabelled", self.prompt_shift.prompt_dtla_n_unlabelled),
                              ("no_prior.prompt_dtla_n_unlabelled", self.no_prior.prompt_dtla_n_unlabelled)):
             if len(set(values)) != len(values):
                 raise ValueError(f"{name} = {values} must not repeat a value")
