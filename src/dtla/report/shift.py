@@ -130,5 +130,5 @@ def render_shift(shift: dict[tuple[str, int], dict[str, Any] | None], policies: 
             claim = turned_keeps_result(final_returns(metrics, "GoToDoorNew"),
                                         final_returns(policies.get(("prompt_dtla", n)), "GoToDoorNew"), n)
             claims += [claim] if claim else []
-    lines += ["### Claims", ""] + [_claim_line(c) for c in claims] + [""]
+    lines += ["### Claims", ""] + ([_claim_line(c) for c in claims] or ["No shift results yet."]) + [""]
     return "\n".join(lines)
