@@ -128,3 +128,27 @@ def test_reads_task_claim_and_the_shift_table():
     assert "| Prompt-DTLA, N = 1000 | 0.72 ± 0.01 (3) | 0.70 ± 0.00 (3) | 0.28 ± 0.01 (3) | 0.50 / 0.25 / 0.25 |" in text
     assert "| BC, N = 1000 (no prompt) | 0.70 (1) |" in text
     assert text.count("**contradicted**") == 1 and text.count("**reproduces**") == 1
+
+
+def test_the_turned_recipe_turns_each_stitched_trajectory_on_its_own():
+    from dtla.config import AugmentationConfig
+    from dtla.training.augmentation import target_door
+    from dtla.training.prompt_dtla import BatchAssembler, LabelledTrajectories, Segment
+
+    tasks = [Task(("red", "green", "blue", "yellow"), 1), Task(("purple", "orange", "green", "red"), 1)]
+    demos = run_episodes(OraclePolicy(), [EpisodeSpec(t, s) for t in tasks for s in range(3)])
+    segments = [Segment(d.observations, np.zeros((d.length, 4), dtype=np.float32)) for d in demos]
+    assembler = BatchAssembler(LabelledTrajectories(segments, [np.arange(3), np.arange(3, 6)]), 2, True)
+    none = AugmentationConfig(colour_permutation=False, rotation=False)
+
+    def sequence_doors(p: float) -> list[set[int]]:
+        tokens = assembler.batch(64, none, np.random.default_rng(0), p)
+        real = (tokens.sequence_ids >= 0).numpy()
+        # Each token's target door, read from its observation's ball, is the door head's target.
+        assert [target_door(o) for o in tokens.observations[real]] == tokens.doors.numpy()[real].tolist()
+        ids, doors = tokens.sequence_ids.numpy()[real], tokens.doors.numpy()[real]
+        return [set(doors[ids == i].tolist()) for i in np.unique(ids)]
+
+    assert all(d == {1} for d in sequence_doors(0.0))  # stitched in one room: the target on the right wall
+    turned = sequence_doors(1.0)
+    assert any(len(d) == 2 for d in turned) and any(d != {1} for d in turned)
