@@ -298,6 +298,16 @@ class PromptDTLAConfig(TrainingBudget):
     # The paper's recipe, the row beside ours: Table 2's learning rate, no augmentation, at these N.
     paper_recipe_n_unlabelled: list[Annotated[int, Field(ge=2)]] = [1000]
     paper_recipe_learning_rate: LearningRate = 3.0e-4
+    # The turned recipe, at these N: ours, with each stitched trajectory turned by its own random
+    # quarter turn with this probability (the trajectories share the target's colour, not its
+    # position: a model must read the task from the prompt), reached linearly over this fraction
+    # of the updates (a curriculum from same-room pairs; 0: none). README, distribution shift.
+    turned_recipe_n_unlabelled: Annotated[list[Annotated[int, Field(ge=2)]], Field(min_length=1)] = [1000]
+    turned_recipe_turn_probability: Annotated[float, Field(gt=0.0, le=1.0)] = 1.0
+    turned_recipe_curriculum_fraction: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0
+    # The weight of an auxiliary target of the turned recipe: at every token, which door of its
+    # room is the target (read from the ball's colour), by a 4-way head; 0: no head.
+    turned_recipe_door_weight: Annotated[float, Field(ge=0.0, le=100.0)] = 0.0
 
     @model_validator(mode="after")
     def _heads_divide_width(self) -> PromptDTLAConfig:
@@ -323,6 +333,19 @@ class NoPriorConfig(Section):
     prompt_dtla_n_unlabelled: list[Annotated[int, Field(ge=2)]] = [1000]
 
 
+class PromptShiftConfig(Section):
+    """Prompt-DTLA's prompts under distribution shift (stage ``prompt_shift``; README, distribution
+    shift): conditions (a) same room, (b) another room with the target's colour on the same wall,
+    (c) on another wall, (d) the episode's own task turned, scored on the trained models."""
+
+    # Episodes per env and condition, the same start states for every model, seed and condition.
+    episodes: Annotated[int, Field(ge=1, le=100_000)] = 500
+    seed: Seed = 0
+    # N of the default recipe's models scored (each one of prompt_dtla.n_unlabelled); the paper's
+    # and the turned recipe are scored at each of their own N.
+    prompt_dtla_n_unlabelled: Annotated[list[Annotated[int, Field(ge=2)]], Field(min_length=1)] = [1000, 10000]
+
+
 class Params(Section):
     """The whole of ``params.yaml``."""
 
@@ -339,6 +362,15 @@ class Params(Section):
     policy_mlp: PolicyMLPConfig = PolicyMLPConfig()
     prompt_dtla: PromptDTLAConfig = PromptDTLAConfig()
     no_prior: NoPriorConfig = NoPriorConfig()
+    prompt_shift: PromptShiftConfig = PromptShiftConfig()
+
+    @model_validator(mode="after")
+    def _shift_models_trained(self) -> Params:
+        missing = sorted(set(self.prompt_shift.prompt_dtla_n_unlabelled) - set(self.prompt_dtla.n_unlabelled))
+        if missing:
+            raise ValueError(f"prompt_shift.prompt_dtla_n_unlabelled has {missing}, which prompt_dtla does not train; "
+                             f"allowed: values of prompt_dtla.n_unlabelled {self.prompt_dtla.n_unlabelled}")
+        return self
 
     @model_validator(mode="after")
     def _dataset_fits_training_tasks(self) -> Params:
@@ -369,6 +401,8 @@ class Params(Section):
         for name, values in (("policies.n_unlabelled", pol.n_unlabelled),
                              ("prompt_dtla.n_unlabelled", self.prompt_dtla.n_unlabelled),
                              ("prompt_dtla.paper_recipe_n_unlabelled", self.prompt_dtla.paper_recipe_n_unlabelled),
+                             ("prompt_dtla.turned_recipe_n_unlabelled", self.prompt_dtla.turned_recipe_n_unlabelled),
+                             ("prompt_shift.prompt_dtla_n_unlabelled", self.prompt_shift.prompt_dtla_n_unlabelled),
                              ("no_prior.prompt_dtla_n_unlabelled", self.no_prior.prompt_dtla_n_unlabelled)):
             if len(set(values)) != len(values):
                 raise ValueError(f"{name} = {values} must not repeat a value")

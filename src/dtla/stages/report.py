@@ -35,6 +35,7 @@ from dtla.report.families import claim_families
 from dtla.report.figures import (
     claims_figure, figure2, figure2_series, lam_curves_figure, latent_actions_figure, series_csv,
 )
+from dtla.report.shift import render_shift
 from dtla.report.results import code_purity, gather_results, headline_metrics, read_csv, table5_values, to_csv
 from dtla.report.tables import render_tables
 from dtla.stages import run_stage
@@ -97,6 +98,22 @@ def lam_statistics(params: Params) -> dict[str, dict[str, list[float]]]:
     return statistics
 
 
+def shift_section(params: Params) -> str:
+    """The distribution-shift section (:mod:`dtla.report.shift`) from the ``prompt_shift*`` metrics,
+    the Prompt-DTLA stages' own and the baselines' at the turned recipe's first N."""
+    def read(path: Path) -> dict[str, Any] | None:
+        return json.loads(path.read_text()) if path.is_file() else None
+
+    grid = out.shift_grid(params)
+    n = params.prompt_dtla.turned_recipe_n_unlabelled[0]
+    labelled = params.policies.table5_n_labelled
+    baselines = {"bc": read(out.policy_metrics("bc", n)), "vpt_bc": read(out.policy_metrics("vpt_bc", n, labelled)),
+                 "la_policy": read(out.policy_metrics("la_policy", n, labelled))}
+    return render_shift({key: read(out.shift_metrics(*key)) for key in grid},
+                        {key: read(out.policy_metrics(key[0], key[1])) for key in grid}, baselines, n,
+                        params.prompt_shift.episodes)
+
+
 @run_stage
 def main() -> None:
     params = load_params()
@@ -107,7 +124,8 @@ def main() -> None:
     # Everything below is rendered from results.csv as written, so the file is their one source.
     rows = read_csv(RESULTS.read_text())
     families = claim_families(rows, params)  # one list for the glance table, the details and the figure
-    write_text(TABLES, render_tables(rows, params, missing, lam_statistics(params), families))
+    write_text(TABLES, render_tables(rows, params, missing, lam_statistics(params), families)
+               + "\n" + shift_section(params))
     claims_figure(families, CLAIMS_FIGURE)
     write_json(HEADLINE, headline_metrics(rows, params.policies.table5_n_labelled, max(params.policies.n_unlabelled),
                                           min(params.labelled.n_trajectories)))

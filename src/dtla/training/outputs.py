@@ -282,3 +282,31 @@ def minari_id(kind: str, seed: int) -> str:
 def minari_datasets(seeds: list[int]) -> dict[str, tuple[Path, str]]:
     """Minari dataset id -> (the trajectory file it holds, its env), for every seed's replicate."""
     return {minari_id(kind, seed): (path(seed), env) for seed in seeds for kind, (env, path) in MINARI_KINDS.items()}
+
+
+# --- Distribution shift: the turned recipe and the prompts of conditions (a)-(d) ---------------
+POLICY_STAGES["prompt_dtla_turned"] = ("prompt_dtla_turned", 5)
+SHIFT_METRICS = Paths.metrics / "prompt_shift"
+# The Prompt-DTLA stages the shift conditions score: (stage, N) of each, from params.yaml.
+SHIFT_STAGES = ("prompt_dtla", "prompt_dtla_paper", "prompt_dtla_turned")
+
+
+def shift_n_unlabelled(params: Params, stage: str) -> list[int]:
+    """The N at which the shift conditions score ``stage``'s models (``dvc.yaml``'s matrices)."""
+    if stage == "prompt_dtla":
+        return params.prompt_shift.prompt_dtla_n_unlabelled
+    if stage == "prompt_dtla_paper":
+        return params.prompt_dtla.paper_recipe_n_unlabelled
+    if stage == "prompt_dtla_turned":
+        return params.prompt_dtla.turned_recipe_n_unlabelled
+    raise ValueError(f"unknown Prompt-DTLA stage {stage!r}; allowed: {', '.join(SHIFT_STAGES)}")
+
+
+def shift_grid(params: Params) -> list[tuple[str, int]]:
+    """(stage, N) of every Prompt-DTLA model the shift conditions score (stages ``prompt_shift*``)."""
+    return [(stage, n) for stage in SHIFT_STAGES for n in shift_n_unlabelled(params, stage)]
+
+
+def shift_metrics(stage: str, n_unlabelled: int) -> Path:
+    """``reports/metrics/prompt_shift/<stage>_n<N>.json``: one model's returns under (a)-(d)."""
+    return SHIFT_METRICS / f"{policy_stage_name(stage, n_unlabelled)}.json"

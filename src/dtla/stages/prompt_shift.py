@@ -1,0 +1,162 @@
+"""Stage ``prompt_shift@<N>`` (``prompt_shift_paper@<N>``, ``prompt_shift_turned@<N>``): does a
+trained Prompt-DTLA read its task from the prompt, or go where the prompt went?
+
+The paper's future work (question 3) asks how Prompt-DTLA generalises under distribution shift.
+Every seed's final model of the stage (``--recipe``: ours, the paper's, the turned recipe) plays
+``prompt_shift.episodes`` episodes per env under each condition of :mod:`dtla.training.shift`
+((a) same room, (b) other room same wall, (c) other room other wall, (d) its own task turned),
+the same start states for every model, seed and condition. Prompts are drawn from the held-out
+tasks' demonstrations by the seed's own expert (``outputs.prompt_store``), labelled by the seed's LAM; the decoder is that of
+Prompt-DTLA's own stage. Writes ``reports/metrics/prompt_shift/<stage>_n<N>.json``: per seed,
+env and condition the return and the shares of where the episodes went (first door reached).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from dtla.atomic import write_json
+from dtla.config import Params, load_params
+from dtla.data.trajectories import TrajectoryStore
+from dtla.envs import ENV_NAMES, Task, split_tasks
+from dtla.envs.batched import start_state
+from dtla.models.transformer import PromptTransformer, TransformerConfig
+from dtla.stages import run_stage
+from dtla.stages.policy_stage import policy_workers
+from dtla.stages.prompt_dtla import RECIPES, label_store, segments
+from dtla.training.checkpoints import load_checkpoint
+from dtla.training import outputs as out
+from dtla.training.evaluation import heldout_tasks
+from dtla.training.loading import load_decoder, load_lam
+from dtla.training.parallel import map_jobs
+from dtla.training.prompt_dtla import PromptDTLAPolicy
+from dtla.training.rollout import EpisodeSpec, cycled_specs, run_episodes, score_episodes
+from dtla.training.shift import (
+    CONDITIONS, PromptPool, choose_prompts, destination_shares, first_door_reached, turn_store,
+)
+
+# Seed streams of the shift episodes and of each condition's prompt choice.
+EPISODE_STREAM, PROMPT_STREAM = 5, 6
+
+
+def load_prompt_dtla(stage: str, n_unlabelled: int, seed: int) -> PromptTransformer:
+    """The final checkpoint of one seed of a Prompt-DTLA stage."""
+    payload = load_checkpoint(out.policy_model(stage, n_unlabelled, None, seed), stage)
+    fields = TransformerConfig.__dataclass_fields__
+    model = PromptTransformer(TransformerConfig(**{k: v for k, v in payload["config"].items() if k in fields}))
+    model.load_state_dict(payload["state_dict"])
+    return model.eval()
+
+
+@dataclass
+class ConditionEpisodes:
+    """One condition's episodes on one env, and the prompts they were shown."""
+
+    specs: list[EpisodeSpec]
+    prompts: TrajectoryStore | None  # as shown (turned for ``turned``); None: no episode had one
+    pool_index: np.ndarray  # each episode's prompt in the pool
+    prompt_target_door: np.ndarray
+    episodes: list
+
+
+def play_condition(policy_for: Callable[[TrajectoryStore], PromptDTLAPolicy], specs: list[EpisodeSpec],
+                   store: TrajectoryStore, condition: str, rng: np.random.Generator,
+                   training_tasks: frozenset[Task], max_steps: int) -> ConditionEpisodes:
+    """Each episode's prompt chosen under ``condition`` and shown (turned for ``turned``) to the
+    policy ``policy_for(prompts)`` builds; the episodes played."""
+    variant = "random" if specs[0].task.env_name == "GoToDoorRandom" else "new"
+    starts = [start_state(variant, s.task, s.reset_seed) for s in specs]
+    poses = np.array([[*cell, heading] for _, cell, heading in starts])  # (E, 3) x, y, heading
+    choice = choose_prompts(condition, [s.task for s in specs], poses, PromptPool.of(store), rng, training_tasks)
+    kept = np.flatnonzero(choice.index >= 0)  # all but in a pool too small to hold every condition
+    if len(kept) == 0:
+        return ConditionEpisodes([], None, kept, kept, [])
+    shown = store.select(choice.index[kept])
+    if condition == "turned":
+        shown = turn_store(shown, choice.quarter_turns[kept])
+    played = [specs[i] for i in kept]
+    episodes = run_episodes(policy_for(shown), played, batch_size=len(played), max_steps=max_steps)
+    return ConditionEpisodes(played, shown, choice.index[kept], choice.prompt_target_door[kept], episodes)
+
+
+def condition_scores(played: ConditionEpisodes) -> dict[str, float]:
+    """The return and where the episodes went (the first door each reached)."""
+    if not played.episodes:
+        return {"episodes": 0}
+    scores = score_episodes(played.episodes)
+    shares = destination_shares(np.array([first_door_reached(e.observations) for e in played.episodes]),
+                                np.array([s.task.target_door for s in played.specs]), played.prompt_target_door)
+    return {"episodes": len(played.episodes), "return": scores.return_mean, "return_stderr": scores.return_stderr,
+            "success_rate": scores.success_rate, **shares}
+
+
+def policy_maker(params: Params, stage: str, n_unlabelled: int, seed: int
+                 ) -> Callable[[TrajectoryStore], PromptDTLAPolicy]:
+    """Seed ``seed``'s model of the stage, its LAM (which labels the prompts) and its decoder: a
+    function from the prompts shown to the policy."""
+    lam = load_lam(seed)
+    decoder = load_decoder(seed, params.policies.table5_n_labelled)
+    model = load_prompt_dtla(stage, n_unlabelled, seed)
+    latent_kind = params.decoder.latent
+
+    def policy_for(shown: TrajectoryStore) -> PromptDTLAPolicy:
+        return PromptDTLAPolicy(model, decoder, segments(shown, label_store(lam, shown, latent_kind)))
+
+    return policy_for
+
+
+def shift_specs(params: Params, env: str) -> list[EpisodeSpec]:
+    """The shift episodes of an env: the same for every model, seed and condition."""
+    config = params.prompt_shift
+    return cycled_specs(heldout_tasks(params, env), config.episodes,
+                        seed=config.seed * 100 + EPISODE_STREAM + ENV_NAMES.index(env))
+
+
+def prompt_rng(params: Params, env: str, condition: str) -> np.random.Generator:
+    return np.random.default_rng([PROMPT_STREAM, params.prompt_shift.seed, ENV_NAMES.index(env),
+                                  CONDITIONS.index(condition)])
+
+
+def training_tasks(params: Params) -> frozenset[Task]:
+    return frozenset(split_tasks(params.env.heldout_tasks, params.env.split_seed).train)
+
+
+def seed_scores(params: Params, stage: str, n_unlabelled: int, seed: int) -> dict[str, dict[str, dict[str, float]]]:
+    """Every env and condition for one seed's model."""
+    policy_for, training = policy_maker(params, stage, n_unlabelled, seed), training_tasks(params)
+    return {env: {condition: condition_scores(play_condition(
+                policy_for, shift_specs(params, env), out.prompt_store(env, seed), condition,
+                prompt_rng(params, env, condition), training, params.env.max_steps))
+                  for condition in CONDITIONS}
+            for env in ENV_NAMES}
+
+
+@run_stage
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--n-unlabelled", type=int, required=True)
+    parser.add_argument("--recipe", choices=tuple(RECIPES), default="ours")
+    args = parser.parse_args()
+    params = load_params()
+    stage = RECIPES[args.recipe]
+    out.check_in_grid("n-unlabelled", args.n_unlabelled, out.shift_n_unlabelled(params, stage))
+    started = time.perf_counter()
+    results = map_jobs(lambda seed: seed_scores(params, stage, args.n_unlabelled, seed), params.seeds,
+                       policy_workers(params))
+    seeds = {str(seed): result for seed, result in zip(params.seeds, results)}
+    write_json(out.shift_metrics(stage, args.n_unlabelled),
+               {"stage": stage, "n_unlabelled": args.n_unlabelled, "episodes": params.prompt_shift.episodes,
+                "conditions": list(CONDITIONS), "seeds": seeds})
+    means = ", ".join(f"{env} " + " ".join(f"{c} {np.mean([s[env][c].get('return', np.nan) for s in results]):.3f}"
+                                           for c in CONDITIONS) for env in ENV_NAMES)
+    print(f"prompt_shift {out.policy_stage_name(stage, args.n_unlabelled)}: {time.perf_counter() - started:.0f} s, "
+          f"{len(results)} seeds; return (mean over seeds) {means}")
+
+
+if __name__ == "__main__":
+    main()
