@@ -588,14 +588,13 @@ stages:
       - src/dtla/training/rollout.py
       - src/dtla/training/optimisers.py
       - src/dtla/training/shift.py
-      - src/dtla/stages/outputs.py
-      - src/dtla/stages/decoder.py
+      - src/dtla/training/loading.py
+      - src/dtla/training/outputs.py
       - src/dtla/stages/policy_stage.py
       - src/dtla/stages/prompt_dtla.py
       - src/dtla/stages/prompt_shift.py
       - src/dtla/atomic.py
       - src/dtla/config.py
-      - src/dtla/stages/action_stage.py
     params:
       - seeds
       - device
@@ -634,14 +633,13 @@ stages:
       - src/dtla/training/rollout.py
       - src/dtla/training/optimisers.py
       - src/dtla/training/shift.py
-      - src/dtla/stages/outputs.py
-      - src/dtla/stages/decoder.py
+      - src/dtla/training/loading.py
+      - src/dtla/training/outputs.py
       - src/dtla/stages/policy_stage.py
       - src/dtla/stages/prompt_dtla.py
       - src/dtla/stages/prompt_shift.py
       - src/dtla/atomic.py
       - src/dtla/config.py
-      - src/dtla/stages/action_stage.py
     params:
       - seeds
       - device
@@ -680,14 +678,13 @@ stages:
       - src/dtla/training/rollout.py
       - src/dtla/training/optimisers.py
       - src/dtla/training/shift.py
-      - src/dtla/stages/outputs.py
-      - src/dtla/stages/decoder.py
+      - src/dtla/training/loading.py
+      - src/dtla/training/outputs.py
       - src/dtla/stages/policy_stage.py
       - src/dtla/stages/prompt_dtla.py
       - src/dtla/stages/prompt_shift.py
       - src/dtla/atomic.py
       - src/dtla/config.py
-      - src/dtla/stages/action_stage.py
     params:
       - seeds
       - device
@@ -1014,17 +1011,13 @@ stages:
       - src/dtla/report/claims.py
       - src/dtla/report/results.py
       - src/dtla/report/shift.py
-      - src/dtla/stages/outputs.py
-      - src/dtla/stages/decoder.py
       - src/dtla/stages/policy_stage.py
       - src/dtla/stages/prompt_dtla.py
       - src/dtla/stages/prompt_shift.py
       - src/dtla/stages/rollout_figure.py
       - src/dtla/stages/shift_figure.py
-      - src/dtla/api.py
       - src/dtla/atomic.py
       - src/dtla/config.py
-      - src/dtla/stages/action_stage.py
     params:
       - seeds
       - env
