@@ -45,7 +45,7 @@ dataset:                  # 10k expert trajectories, grouped by task (paper sect
   new_tasks: 480
   rollout_batch: 256
 
-lam:                      # latent action model (paper section 3, Table 2; README deviations)
+lam:                      # latent action model (paper section 3, Table 2; docs/deviations.md)
   encoder:                # Table 2 image encoder / decoder
     channels:
     - 16
@@ -127,7 +127,7 @@ policies:                 # shared by BC, VPT-BC, LA policy and Prompt-DTLA (Tab
   - 10
   - 20
   table5_n_labelled: 20   # L of Table 5 and of Prompt-DTLA's decoder
-  min_trajectories_per_task: 2   # a subset spreads over as many tasks as it can (README)
+  min_trajectories_per_task: 2   # a subset spreads over as many tasks as it can (docs/deviations.md)
   eval_checkpoints: 20    # paper A.2: 20 evaluations x 50 rollouts
   eval_episodes: 50
   final_eval_episodes: 500   # the final checkpoint, per env: the numbers the README quotes
@@ -135,7 +135,7 @@ policies:                 # shared by BC, VPT-BC, LA policy and Prompt-DTLA (Tab
   num_workers: 1          # one process per grid point (one GPU)
   figure_n_unlabelled: 1000   # the Prompt-DTLA of reports/figures/rollout_new.png
 
-policy_mlp:               # BC, VPT-BC and LA policy share this recipe (README, deviations)
+policy_mlp:               # BC, VPT-BC and LA policy share this recipe (docs/deviations.md)
   hidden_sizes:
   - 128
   - 128
@@ -157,14 +157,14 @@ prompt_dtla:              # the causal transformer (paper section 3, Table 2)
   embedding_dim: 128
   feedforward_dim: 128
   dropout: 0.1
-  learning_rate: 3.0e-4   # Table 2 (params.yaml: 2e-3 with augmentation, README deviations)
+  learning_rate: 3.0e-4   # Table 2 (params.yaml: 2e-3 with augmentation, docs/deviations.md)
   weight_decay: 0.0
   batch_size: 128
   train_steps: 50000      # paper A.2: 50k transformer updates for every N
   min_train_steps: 50000
   steps_per_trajectory: 1000.0   # large: every N reaches train_steps
   stitch_across_tasks: false  # the paper stitches trajectories of one task
-  bf16_autocast: auto       # training's products in bf16 where the CPU has it natively (README, speed)
+  bf16_autocast: auto       # training's products in bf16 where the CPU has it natively (docs/performance.md)
   augmentation:           # off: the paper trains without it
     colour_permutation: false
     rotation: false
@@ -178,12 +178,12 @@ prompt_dtla:              # the causal transformer (paper section 3, Table 2)
   - 1000
   paper_recipe_learning_rate: 3.0e-4  # Table 2's learning rate
   turned_recipe_n_unlabelled:         # the turned recipe beside ours: each stitched trajectory
-  - 1000                              # turned by its own random quarter turn (README, distribution shift)
+  - 1000                              # turned by its own random quarter turn (docs/deviations.md)
   turned_recipe_turn_probability: 1.0     # the probability a stitched trajectory is turned
   turned_recipe_curriculum_fraction: 0.0  # the share of updates over which it ramps up from 0
   turned_recipe_door_weight: 0.0      # auxiliary target: which door is the target (0: none)
 
-no_prior:                 # the pipeline without the egocentric prior, beside the default (README, Table 1 study)
+no_prior:                 # the pipeline without the egocentric prior, beside the default (docs/deviations.md)
   lam_num_codes:          # K of the vanilla LAMs: lam with invariant_idm false (LAPO's network)
   - 60                    # LAPO's and the paper's K
   - 6                     # |A|, Genie's choice (paper section 2)
@@ -192,7 +192,7 @@ no_prior:                 # the pipeline without the egocentric prior, beside th
   prompt_dtla_n_unlabelled:   # N of the no-prior Prompt-DTLA, both recipes (Table 5's 2 x 2)
   - 1000
 
-prompt_shift:             # Prompt-DTLA's prompts under distribution shift, on the trained models (README)
+prompt_shift:             # Prompt-DTLA's prompts under distribution shift, on the trained models (docs/deviations.md)
   episodes: 500           # per env and condition: (a) same room, (b) other room same wall,
   seed: 0                 # (c) other room other wall, (d) its own task turned
   prompt_dtla_n_unlabelled:   # N of the default recipe scored; the paper's and the turned recipe: their own N

@@ -44,7 +44,7 @@ dataset:                  # 10k expert trajectories, grouped by task (paper sect
   new_tasks: 480
   rollout_batch: 256
 
-lam:                      # latent action model (paper section 3, Table 2; README deviations)
+lam:                      # latent action model (paper section 3, Table 2; docs/deviations.md)
   encoder:                # Table 2 image encoder / decoder
     channels:
     - 16
@@ -73,7 +73,7 @@ lam:                      # latent action model (paper section 3, Table 2; READM
   batch_size: 128
   max_grad_norm: 2.0      # LAPO
   log_every: 20
-  num_workers: 3           # seeds side by side, one process each (README)
+  num_workers: 3           # seeds side by side, one process each (docs/performance.md)
 
 labelled:                 # Table 1's labelled subsets and the rule decoder and IDM share
   n_trajectories:
@@ -87,7 +87,7 @@ labelled:                 # Table 1's labelled subsets and the rule decoder and 
   eval_every: 50
   patience: 4
   batch_size: 128
-  num_workers: 3           # seeds side by side, one process each (README)
+  num_workers: 3           # seeds side by side, one process each (docs/performance.md)
 
 decoder:                  # action decoder p(a | z) (Table 2)
   hidden_sizes:
@@ -126,15 +126,15 @@ policies:                 # shared by BC, VPT-BC, LA policy and Prompt-DTLA (Tab
   - 10
   - 20
   table5_n_labelled: 20   # L of Table 5 and of Prompt-DTLA's decoder
-  min_trajectories_per_task: 2   # a subset spreads over as many tasks as it can (README)
+  min_trajectories_per_task: 2   # a subset spreads over as many tasks as it can (docs/deviations.md)
   eval_checkpoints: 20    # paper A.2: 20 evaluations x 50 rollouts
   eval_episodes: 50
   final_eval_episodes: 500   # the final checkpoint, per env: the numbers the README quotes
   eval_seed: 0
-  num_workers: 3          # seeds of one grid point train side by side (all 3 at once: README)
+  num_workers: 3          # seeds of one grid point train side by side (all 3 at once: docs/performance.md)
   figure_n_unlabelled: 1000   # the Prompt-DTLA of reports/figures/rollout_new.png
 
-policy_mlp:               # BC, VPT-BC and LA policy share this recipe (README, deviations)
+policy_mlp:               # BC, VPT-BC and LA policy share this recipe (docs/deviations.md)
   hidden_sizes:
   - 128
   - 128
@@ -156,14 +156,14 @@ prompt_dtla:              # the causal transformer (paper section 3, Table 2)
   embedding_dim: 128
   feedforward_dim: 128
   dropout: 0.1
-  learning_rate: 2.0e-3   # paper: 3e-4 (README, deviations)
+  learning_rate: 2.0e-3   # paper: 3e-4 (docs/deviations.md)
   weight_decay: 0.0
   batch_size: 128
   train_steps: 4500       # steps = clip(steps_per_trajectory * N, min_train_steps, train_steps); paper: 50k
   min_train_steps: 1500
   steps_per_trajectory: 6.0
-  stitch_across_tasks: true   # K trajectories of one target door, recoloured into one room (README)
-  bf16_autocast: auto       # training's products in bf16 where the CPU has it natively (README, speed)
+  stitch_across_tasks: true   # K trajectories of one target door, recoloured into one room (docs/deviations.md)
+  bf16_autocast: auto       # training's products in bf16 where the CPU has it natively (docs/performance.md)
   augmentation:
     colour_permutation: true
     rotation: false
@@ -177,12 +177,12 @@ prompt_dtla:              # the causal transformer (paper section 3, Table 2)
   - 1000
   paper_recipe_learning_rate: 3.0e-4  # Table 2's learning rate
   turned_recipe_n_unlabelled:         # the turned recipe beside ours: each stitched trajectory
-  - 1000                              # turned by its own random quarter turn (README, distribution shift)
+  - 1000                              # turned by its own random quarter turn (docs/deviations.md)
   turned_recipe_turn_probability: 1.0     # the probability a stitched trajectory is turned
   turned_recipe_curriculum_fraction: 0.0  # the share of updates over which it ramps up from 0
   turned_recipe_door_weight: 0.0      # auxiliary target: which door is the target (0: none)
 
-no_prior:                 # the pipeline without the egocentric prior, beside the default (README, Table 1 study)
+no_prior:                 # the pipeline without the egocentric prior, beside the default (docs/deviations.md)
   lam_num_codes:          # K of the vanilla LAMs: lam with invariant_idm false (LAPO's network)
   - 60                    # LAPO's and the paper's K
   - 6                     # |A|, Genie's choice (paper section 2)
@@ -191,7 +191,7 @@ no_prior:                 # the pipeline without the egocentric prior, beside th
   prompt_dtla_n_unlabelled:   # N of the no-prior Prompt-DTLA, both recipes (Table 5's 2 x 2)
   - 1000
 
-prompt_shift:             # Prompt-DTLA's prompts under distribution shift, on the trained models (README)
+prompt_shift:             # Prompt-DTLA's prompts under distribution shift, on the trained models (docs/deviations.md)
   episodes: 500           # per env and condition: (a) same room, (b) other room same wall,
   seed: 0                 # (c) other room other wall, (d) its own task turned
   prompt_dtla_n_unlabelled:   # N of the default recipe scored; the paper's and the turned recipe: their own N

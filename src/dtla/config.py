@@ -301,7 +301,7 @@ class PromptDTLAConfig(TrainingBudget):
     # The turned recipe, at these N: ours, with each stitched trajectory turned by its own random
     # quarter turn with this probability (the trajectories share the target's colour, not its
     # position: a model must read the task from the prompt), reached linearly over this fraction
-    # of the updates (a curriculum from same-room pairs; 0: none). README, distribution shift.
+    # of the updates (a curriculum from same-room pairs; 0: none). docs/deviations.md.
     turned_recipe_n_unlabelled: Annotated[list[Annotated[int, Field(ge=2)]], Field(min_length=1)] = [1000]
     turned_recipe_turn_probability: Annotated[float, Field(gt=0.0, le=1.0)] = 1.0
     turned_recipe_curriculum_fraction: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0
@@ -334,7 +334,7 @@ class NoPriorConfig(Section):
 
 
 class PromptShiftConfig(Section):
-    """Prompt-DTLA's prompts under distribution shift (stage ``prompt_shift``; README, distribution
+    """Prompt-DTLA's prompts under distribution shift (stage ``prompt_shift``; docs/deviations.md, distribution
     shift): conditions (a) same room, (b) another room with the target's colour on the same wall,
     (c) on another wall, (d) the episode's own task turned, scored on the trained models."""
 
