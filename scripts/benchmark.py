@@ -522,14 +522,31 @@ def micro_benchmarks(root: Path) -> dict[str, float]:
 
 
 # --- the report -----------------------------------------------------------------------------
+def cpu_model_name() -> str:
+    """The CPU's model name (``lscpu``'s "Model name", from /proc/cpuinfo), or the platform's word."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def machine() -> dict[str, object]:
     info: dict[str, object] = {
         "cpu_cores": os.cpu_count(), "cpu": platform.processor() or platform.machine(),
         "memory_gib": round(psutil.virtual_memory().total / 2**30, 1), "python": platform.python_version(),
+        "cpu_model": cpu_model_name(),
     }
     try:
         import torch
 
+        from dtla.config import resolve_bf16_autocast
+
+        # Whether this CPU computes bf16 natively (AMX or AVX512-BF16): stage times on such a CPU
+        # and on an AVX2-only one are not comparable.
+        info["cpu_bf16_native"] = resolve_bf16_autocast("auto", "cpu")
         if torch.cuda.is_available():
             info["gpu"] = torch.cuda.get_device_name(0)
     except ImportError:
@@ -544,7 +561,8 @@ def render(summary: dict) -> str:
     lines = [
         "# Benchmarks",
         "",
-        f"Measured by `python scripts/benchmark.py` on {host['cpu_cores']} CPU cores ({host['cpu']}{gpu}), "
+        f"Measured by `python scripts/benchmark.py` on {host['cpu_cores']} CPU cores "
+        f"({host.get('cpu_model', host['cpu'])}, bf16 {'native' if host.get('cpu_bf16_native') else 'not native'}{gpu}), "
         f"{host['memory_gib']} GiB, Python {host['python']}, {summary['date']}: one `dvc repro` of "
         f"{'the targets ' + ', '.join(summary['targets']) if summary['targets'] else 'the whole DAG'} "
         f"on `{summary['params']}`, in a fresh clone with an empty DVC cache (every stage ran).",

@@ -80,11 +80,8 @@ def dag_edges(repo: Path, target: str | None = None) -> list[tuple[str, str]]:
     return re.findall(r'"([^"]+)" -> "([^"]+)"', run(dag, repo).stdout)
 
 
-def downstream(names: set[str], repo: Path, target: str | None = None,
-               edges: list[tuple[str, str]] | None = None) -> set[str]:
-    """``names`` and every stage that depends on one of them, from ``dvc dag`` (of ``target``;
-    or from ``edges`` already read)."""
-    edges = dag_edges(repo, target) if edges is None else edges
+def reached_from(names: set[str], edges: list[tuple[str, str]]) -> set[str]:
+    """``names`` and every stage reached from them along ``edges`` ((from, to) pairs)."""
     reached, frontier = set(names), list(names)
     while frontier:
         stage = frontier.pop()
@@ -93,6 +90,18 @@ def downstream(names: set[str], repo: Path, target: str | None = None,
                 reached.add(target_stage)
                 frontier.append(target_stage)
     return reached
+
+
+def downstream(names: set[str], repo: Path, target: str | None = None,
+               edges: list[tuple[str, str]] | None = None) -> set[str]:
+    """``names`` and every stage that depends on one of them, from ``dvc dag`` (of ``target``;
+    or from ``edges`` already read)."""
+    return reached_from(names, dag_edges(repo, target) if edges is None else edges)
+
+
+def upstream(names: set[str], edges: list[tuple[str, str]]) -> set[str]:
+    """``names`` and every stage they depend on."""
+    return reached_from(names, [(target, source) for source, target in edges])
 
 
 def make_dvc_repo(root: Path, params: dict[str, Any]) -> Path:

@@ -130,7 +130,9 @@ def test_tiny_twin_of_the_paper_params_runs_end_to_end(tmp_path_factory):
     (repo / "params.yaml").write_text(yaml.safe_dump(tiny_twin(paper_params()), sort_keys=False))
     ran = stages_run(run(["dvc", "repro"], repo).stdout)
     policies = {spec.name for spec in pipeline_stages() if spec.group in POLICY_GROUPS}
-    assert ran == {"validate_params"} | downstream(policies, repo), sorted(ran)
+    # Their dependants may be up to date where a model came out unchanged (the paper's recipe is
+    # prompt_dtla_paper's already), so the shift stage that reads only it need not run.
+    assert policies | {"validate_params", "report"} <= ran <= {"validate_params"} | downstream(policies, repo), sorted(ran)
     lock = yaml.safe_load((repo / "dvc.lock").read_text())
     assert set(lock["stages"]) == {spec.name for spec in pipeline_stages()}
     assert "Data and pipelines are up to date." in run(["dvc", "status"], repo).stdout

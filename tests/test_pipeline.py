@@ -126,14 +126,16 @@ def test_the_la_policy_keeps_each_checkpoint_as_it_was(built):
 def test_subsets_are_the_same_for_every_method(built):
     subsets = {path.stem: json.loads(path.read_text())["seeds"]["0"]["subset"]
                for path in (built / "reports/metrics/policies").glob("*_n16.json")}
-    # BC, VPT-BC at 2 L, the LA policy scored at 2 L, Prompt-DTLA in both recipes; and without the
-    # prior VPT-BC at 2 L, the LA policy at 2 L and Prompt-DTLA in both recipes.
-    assert len(subsets) == 13 and len({json.dumps(s, sort_keys=True) for s in subsets.values()}) == 1
+    # BC, VPT-BC at 2 L, the LA policy scored at 2 L, Prompt-DTLA in its three recipes; and without
+    # the prior VPT-BC at 2 L, the LA policy at 2 L and Prompt-DTLA in both recipes.
+    assert len(subsets) == 14 and len({json.dumps(s, sort_keys=True) for s in subsets.values()}) == 1
 
 
-# The stages downstream of a decoder at Table 5's L, prior and vanilla: Prompt-DTLA (both recipes).
-PROMPT_DTLA = {"prompt_dtla@8", "prompt_dtla@16", "prompt_dtla_paper@16",
-               f"prompt_dtla_no_prior@{NO_PRIOR_K}-16", f"prompt_dtla_paper_no_prior@{NO_PRIOR_K}-16"}
+# The stages downstream of a decoder at Table 5's L, prior and vanilla: Prompt-DTLA (every recipe)
+# and the shift conditions played by its models.
+PROMPT_DTLA = {"prompt_dtla@8", "prompt_dtla@16", "prompt_dtla_paper@16", "prompt_dtla_turned@16",
+               f"prompt_dtla_no_prior@{NO_PRIOR_K}-16", f"prompt_dtla_paper_no_prior@{NO_PRIOR_K}-16",
+               "prompt_shift@16", "prompt_shift_paper@16", "prompt_shift_turned@16"}
 
 
 def test_lam_param_change_reruns_the_lam_and_downstream_only(built):
@@ -142,8 +144,8 @@ def test_lam_param_change_reruns_the_lam_and_downstream_only(built):
         # The vanilla LAMs take their K from no_prior.lam_num_codes, not from lam.num_codes.
         assert would_run(built) == {"lam", "decoder@2", "decoder@4", "la_policy@8", "la_policy@16",
                                     "la_policy_eval@2-8", "la_policy_eval@2-16", "la_policy_eval@4-8",
-                                    "la_policy_eval@4-16", "prompt_dtla@8", "prompt_dtla@16", "prompt_dtla_paper@16",
-                                    "report"}
+                                    "la_policy_eval@4-16", "report"} | PROMPT_DTLA - {
+                                    f"prompt_dtla_no_prior@{NO_PRIOR_K}-16", f"prompt_dtla_paper_no_prior@{NO_PRIOR_K}-16"}
 
 
 def test_an_expert_or_dataset_param_reruns_every_seeds_replicate(built):

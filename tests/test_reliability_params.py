@@ -44,6 +44,12 @@ BAD_PARAMS: list[tuple[str, dict[str, Any], list[str]]] = [
      ["expert.min_fraction_of_optimal = -0.1", "greater than or equal to 0"]),
     ("expert-workers-zero", {"expert": {"num_workers": 0}},
      ["expert.num_workers = 0", "greater than or equal to 1"]),
+    ("shift-episodes-zero", {"prompt_shift": {"episodes": 0}},
+     ["prompt_shift.episodes = 0", "greater than or equal to 1"]),
+    ("shift-n-not-trained", {"prompt_shift": {"prompt_dtla_n_unlabelled": [8]}},
+     ["prompt_shift.prompt_dtla_n_unlabelled has [8]", "allowed: values of prompt_dtla.n_unlabelled [16]"]),
+    ("turn-probability-above-one", {"prompt_dtla": {"turned_recipe_turn_probability": 1.5}},
+     ["prompt_dtla.turned_recipe_turn_probability = 1.5", "less than or equal to 1"]),
     ("zero-evaluation-rollouts", {"expert": {"eval_episodes": 0}},
      ["expert.eval_episodes = 0", "greater than or equal to 1"]),
     ("one-trajectory-per-task", {"dataset": {"trajectories_per_task": 1, "n_trajectories": 12}},
@@ -273,7 +279,8 @@ STAGE_CASES = ["lam-num-codes-zero", "lam-code-dim-zero", "expert-learning-rate-
                "more-unlabelled-than-dataset", "one-trajectory-per-task-for-the-paper-recipe",
                "expert-learning-rate-negative", "no-prior-policy-k-without-its-lam", "no-prior-codes-zero",
                "no-prior-n-above-dataset", "lam-num-codes-negative", "lam-learning-rate-zero", "unknown-expert-key",
-               "wrong-type", "unknown-device", "prompt-dtla-without-a-baseline-n"]
+               "wrong-type", "unknown-device", "prompt-dtla-without-a-baseline-n", "shift-episodes-zero",
+               "shift-n-not-trained", "turn-probability-above-one", "expert-bar-above-one"]
 CASES = {name: (override, expected) for name, override, expected in BAD_PARAMS}
 CASES["invalid-yaml"] = (None, ["params.yaml is not valid YAML at line 2"])
 

@@ -1,7 +1,7 @@
 """One reproduction split over two machines and assembled on a third (README, "Sharing and scaling").
 
-Machine 1 reproduces ``prompt_dtla@16`` (and what it needs), machine 2 every stage that does not
-depend on it; each pushes its cached outputs and run-cache to one DVC remote and its ``dvc.lock``
+Machine 1 reproduces ``prompt_dtla@16`` with the stages that read only it (its shift conditions and
+the rollout figure) and what they need, machine 2 every stage that does not depend on it; each pushes its cached outputs and run-cache to one DVC remote and its ``dvc.lock``
 and committed results to a git branch. Machine 3 merges both branches (``dvc.lock`` by
 ``scripts/merge_dvc_lock.py``, the union of their stage entries), pulls, and ``dvc repro`` runs
 only the stages that depend on both halves. The lock travels by git, not the run-cache alone,
@@ -23,23 +23,11 @@ from pathlib import Path
 import pytest
 import yaml
 
-from conftest import REPO_ROOT, dag_edges, downstream, run, stages_run
+from conftest import REPO_ROOT, dag_edges, downstream, run, stages_run, upstream
 from reliability_pipeline import built_pipeline, output_hashes
 
-TARGETS_1 = {"prompt_dtla@16"}
+TARGETS_1 = {"prompt_shift@16", "rollout_figure"}  # both run prompt_dtla@16 and read nothing else of it
 MERGE_DRIVER = f"{sys.executable} {REPO_ROOT / 'scripts' / 'merge_dvc_lock.py'} %O %A %B"
-
-
-def upstream(names: set[str], edges: list[tuple[str, str]]) -> set[str]:
-    """``names`` and every stage they depend on."""
-    reached, frontier = set(names), list(names)
-    while frontier:
-        stage = frontier.pop()
-        for source, target in edges:
-            if target == stage and source not in reached:
-                reached.add(source)
-                frontier.append(source)
-    return reached
 
 
 def machine(origin: Path, root: Path, remote: Path) -> Path:
@@ -88,7 +76,7 @@ def split(tmp_path_factory) -> tuple[Path, Path, set[str], str]:
     edges = dag_edges(built)
     everything = {name for edge in edges for name in edge}
     part_1 = upstream(TARGETS_1, edges)
-    part_2 = everything - downstream(TARGETS_1, built, edges=edges)  # the rest: none of it needs part 1
+    part_2 = everything - downstream({"prompt_dtla@16"}, built, edges=edges)  # the rest: none of it needs part 1
     reproduce_part(built, machine(origin, scratch / "machine-1", remote), part_1, "part-1")
     reproduce_part(built, machine(origin, scratch / "machine-2", remote), part_2, "part-2")
 

@@ -109,7 +109,7 @@ def shift_metrics(values: dict[str, list[float]], env: str = "GoToDoorNew") -> d
 
 
 def test_reads_task_claim_and_the_shift_table():
-    from dtla.report.shift import reads_task_under_shift, render_shift, turned_keeps_result
+    from dtla.report.shift import reads_task_under_shift, render_shift, shift_families, turned_keeps_result
 
     metrics = shift_metrics({"same_room": [0.70, 0.72, 0.74], "same_wall": [0.7, 0.7, 0.7],
                              "other_wall": [0.26, 0.28, 0.30], "turned": [0.66, 0.68, 0.70]})
@@ -127,7 +127,16 @@ def test_reads_task_claim_and_the_shift_table():
                         {"bc": policy}, 1000, 500)
     assert "| Prompt-DTLA, N = 1000 | 0.72 ± 0.01 (3) | 0.70 ± 0.00 (3) | 0.28 ± 0.01 (3) | 0.50 / 0.25 / 0.25 |" in text
     assert "| BC, N = 1000 (no prompt) | 0.70 (1) |" in text
-    assert text.count("**contradicted**") == 1 and text.count("**reproduces**") == 1
+    assert "**contradicted**" not in text  # the claims are rows of the claim tables, not of this section
+    turned = {"results": [{"env": "GoToDoorNew", "metric": "final_return", "value": v} for v in (0.60, 0.61, 0.62)]}
+    today = {"results": [{"env": "GoToDoorNew", "metric": "final_return", "value": v} for v in (0.70, 0.71, 0.72)]}
+    reads, keeps = shift_families({("prompt_dtla", 1000): metrics},
+                                  {("prompt_dtla", 1000): today, ("prompt_dtla_turned", 1000): turned})
+    # Condition (c) on GoToDoorNew only (the metrics hold one env): contradicted; (d) reproduces.
+    assert [c.verdict for c in reads.claims] == ["contradicted", "reproduces"]
+    assert reads.headline_claim.where[-1] == ("condition", "(c) other room, other wall")
+    # 0.61 − 0.71 = −0.10, half-width 0.0453: the interval lies below −0.05.
+    assert keeps.claims[0].interval.estimate == pytest.approx(-0.10) and keeps.claims[0].verdict == "contradicted"
 
 
 def test_the_turned_recipe_turns_each_stitched_trajectory_on_its_own():

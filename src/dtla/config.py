@@ -365,14 +365,6 @@ class Params(Section):
     prompt_shift: PromptShiftConfig = PromptShiftConfig()
 
     @model_validator(mode="after")
-    def _shift_models_trained(self) -> Params:
-        missing = sorted(set(self.prompt_shift.prompt_dtla_n_unlabelled) - set(self.prompt_dtla.n_unlabelled))
-        if missing:
-            raise ValueError(f"prompt_shift.prompt_dtla_n_unlabelled has {missing}, which prompt_dtla does not train; "
-                             f"allowed: values of prompt_dtla.n_unlabelled {self.prompt_dtla.n_unlabelled}")
-        return self
-
-    @model_validator(mode="after")
     def _dataset_fits_training_tasks(self) -> Params:
         ds = self.dataset
         if ds.n_trajectories % ds.trajectories_per_task:
@@ -457,6 +449,17 @@ class Params(Section):
                 f"(prompt_dtla.paper_recipe_n_unlabelled, no_prior.prompt_dtla_n_unlabelled) stitches within "
                 f"one task; allowed: min_trajectories_per_task >= {k}, or both lists empty"
             )
+        return self
+
+    @model_validator(mode="after")
+    def _shift_models_trained(self) -> Params:
+        missing = sorted(set(self.prompt_shift.prompt_dtla_n_unlabelled) - set(self.prompt_dtla.n_unlabelled))
+        if missing:
+            raise ValueError(f"prompt_shift.prompt_dtla_n_unlabelled has {missing}, which prompt_dtla does not train; "
+                             f"allowed: values of prompt_dtla.n_unlabelled {self.prompt_dtla.n_unlabelled}")
+        if not self.prompt_dtla.paper_recipe_n_unlabelled:
+            raise ValueError("prompt_dtla.paper_recipe_n_unlabelled = [] leaves the shift conditions and their figure "
+                             "without the paper's recipe; allowed: at least one N")
         return self
 
 

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from dtla.report.claims import Claim, difference_interval
+from dtla.report.claims import Claim, Family, difference_interval, family
 
 CONDITION_NAMES = {"same_room": "(a) same room", "same_wall": "(b) other room, same wall",
                    "other_wall": "(c) other room, other wall", "turned": "(d) turned prompt"}
@@ -29,6 +29,10 @@ RECIPE_NAMES = {"prompt_dtla": "Prompt-DTLA", "prompt_dtla_paper": "Prompt-DTLA,
                 "prompt_dtla_turned": "Prompt-DTLA, turned recipe"}
 BASELINE_NAMES = {"bc": "BC", "vpt_bc": "VPT-BC", "la_policy": "LA policy"}
 ENVS = ("GoToDoorRandom", "GoToDoorNew")
+READS_TASK = ("Ours (distribution shift): Prompt-DTLA reads its task, not where its prompt went: a prompt from "
+              "another room (c) or a turned one (d) costs at most 0.10 of the same-room return (a)")
+KEEPS_RESULT = ("Ours (distribution shift): the turned recipe keeps our recipe's result, the right prompt on "
+                "GoToDoorNew within 0.05")
 
 
 def condition_values(metrics: dict[str, Any], env: str, condition: str, key: str = "return") -> list[float]:
@@ -42,18 +46,17 @@ def reads_task_under_shift(metrics: dict[str, Any], label: str, env: str, condit
     shifted, same = condition_values(metrics, env, condition), condition_values(metrics, env, "same_room")
     if not shifted or not same:
         return None
-    return Claim(f"Prompt-DTLA reads its task under shift; {label}, {env}, {CONDITION_NAMES[condition]}",
-                 f"return {CONDITION_NAMES[condition][:3]} − (a)", difference_interval(shifted, same),
-                 READS_TASK_MARGIN, "difference")
+    return Claim(READS_TASK, "return under the shift − (a) same room", difference_interval(shifted, same),
+                 READS_TASK_MARGIN, "difference",
+                 (("model", label), ("env", env), ("condition", CONDITION_NAMES[condition])))
 
 
 def turned_keeps_result(turned: list[float], today: list[float], n: int) -> Claim | None:
     """The turned recipe's right-prompt final return on GoToDoorNew minus today's recipe's, "> -0.05"."""
     if not turned or not today:
         return None
-    return Claim(f"The turned recipe keeps today's result; GoToDoorNew, right prompt, N = {n}",
-                 "turned − today's recipe, final return", difference_interval(turned, today),
-                 KEEPS_RESULT_MARGIN, "difference")
+    return Claim(KEEPS_RESULT, "turned − our recipe, final return", difference_interval(turned, today),
+                 KEEPS_RESULT_MARGIN, "difference", (("env", "GoToDoorNew"), ("prompt", "right prompt"), ("N", str(n))))
 
 
 def final_returns(policy_metrics: dict[str, Any] | None, env: str, metric: str = "final_return") -> list[float]:
@@ -77,16 +80,6 @@ def _shares(metrics: dict[str, Any], env: str, condition: str) -> str:
     return " / ".join(f"{np.mean(p):.2f}" if p else "—" for p in parts)
 
 
-def _claim_line(claim: Claim) -> str:
-    """``- Claim (statement): quantity estimate, 95% CI [low, high] (the bar): **verdict**``, as
-    tables.md writes every claim."""
-    i = claim.interval
-    spread = (f"no interval ({i.seeds} seed{'s' if i.seeds != 1 else ''})" if math.isinf(i.low)
-              else f"95% CI [{i.low:+.3f}, {i.high:+.3f}]")
-    return (f"- Claim ({claim.statement}): {claim.quantity} {i.estimate:+.3f}, {spread} (the bar: above "
-            f"{claim.threshold:+.2f}): **{claim.verdict}**")
-
-
 def render_shift(shift: dict[tuple[str, int], dict[str, Any] | None], policies: dict[tuple[str, int], dict | None],
                  baselines: dict[str, dict | None], baseline_n: int, episodes: int) -> str:
     """The section: per env, a row per Prompt-DTLA model (``shift``: (stage, N) -> its prompt_shift
@@ -102,7 +95,6 @@ def render_shift(shift: dict[tuple[str, int], dict[str, Any] | None], policies: 
              "first door reached is the target / the door at the prompt's target position / another door. "
              "*controls*: the policy stage's own right / same-room wrong / no prompt returns. The baselines take "
              "no prompt: one reference row.", ""]
-    claims: list[Claim] = []
     for env in ENVS:
         lines += [f"### {env}", "",
                   "| method | (a) same room | (b) same wall | (c) other wall | (c) went | (d) turned | (d) went "
@@ -120,15 +112,28 @@ def render_shift(shift: dict[tuple[str, int], dict[str, Any] | None], policies: 
             lines.append(f"| {label} | {' | '.join(cells)} | {_shares(metrics, env, 'other_wall')} | "
                          f"{_cell(condition_values(metrics, env, 'turned'))} | {_shares(metrics, env, 'turned')} | "
                          f"{controls} |")
-            claims += [c for cond in SHIFTED if (c := reads_task_under_shift(metrics, label, env, cond))]
         for method, metrics in baselines.items():
             lines.append(f"| {BASELINE_NAMES[method]}, N = {baseline_n} (no prompt) | "
                          f"{_cell(final_returns(metrics, env))} | — | — | — | — | — | — |")
         lines.append("")
-    for (stage, n), metrics in policies.items():
-        if stage == "prompt_dtla_turned":
-            claim = turned_keeps_result(final_returns(metrics, "GoToDoorNew"),
-                                        final_returns(policies.get(("prompt_dtla", n)), "GoToDoorNew"), n)
-            claims += [claim] if claim else []
-    lines += ["### Claims", ""] + ([_claim_line(c) for c in claims] or ["No shift results yet."]) + [""]
+    lines += ["Its claims are tables of the claims section above ([reads its task](#shift-reads-task), "
+              "[the turned recipe keeps the result](#shift-turned-keeps)).", ""]
     return "\n".join(lines)
+
+
+def shift_families(shift: dict[tuple[str, int], dict[str, Any] | None],
+                   policies: dict[tuple[str, int], dict | None]) -> list[Family]:
+    """The distribution-shift claims as claim families (the glance table, the detail tables and the
+    figure take them as they take the paper's): every model x env x shifted condition, and the
+    turned recipe against ours at each N both ran."""
+    reads = [reads_task_under_shift(metrics, f"{RECIPE_NAMES[stage]}, N = {n}", env, condition)
+             for (stage, n), metrics in shift.items() if metrics for env in ENVS for condition in SHIFTED]
+    keeps = [turned_keeps_result(final_returns(metrics, "GoToDoorNew"),
+                                 final_returns(policies.get(("prompt_dtla", n)), "GoToDoorNew"), n)
+             for (stage, n), metrics in policies.items() if stage == "prompt_dtla_turned"]
+    headline = (("model", f"{RECIPE_NAMES['prompt_dtla']}, N = {min((n for s, n in shift if s == 'prompt_dtla'), default=0)}"),
+                ("env", "GoToDoorNew"), ("condition", CONDITION_NAMES["other_wall"]))
+    return [found for found in (
+        family("shift-reads-task", "Ours (distribution shift): Prompt-DTLA reads its task under shift", reads, headline),
+        family("shift-turned-keeps", "Ours (distribution shift): the turned recipe keeps our recipe's result", keeps))
+        if found]

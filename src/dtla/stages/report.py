@@ -35,7 +35,7 @@ from dtla.report.families import claim_families
 from dtla.report.figures import (
     claims_figure, figure2, figure2_series, lam_curves_figure, latent_actions_figure, series_csv,
 )
-from dtla.report.shift import render_shift
+from dtla.report.shift import render_shift, shift_families
 from dtla.report.results import code_purity, gather_results, headline_metrics, read_csv, table5_values, to_csv
 from dtla.report.tables import render_tables
 from dtla.stages import run_stage
@@ -98,9 +98,9 @@ def lam_statistics(params: Params) -> dict[str, dict[str, list[float]]]:
     return statistics
 
 
-def shift_section(params: Params) -> str:
-    """The distribution-shift section (:mod:`dtla.report.shift`) from the ``prompt_shift*`` metrics,
-    the Prompt-DTLA stages' own and the baselines' at the turned recipe's first N."""
+def shift_inputs(params: Params) -> tuple[dict, dict, dict, int]:
+    """The ``prompt_shift*`` metrics of every scored model, the same models' policy-stage metrics
+    (their standard controls), and the baselines' at the turned recipe's first N (None: missing)."""
     def read(path: Path) -> dict[str, Any] | None:
         return json.loads(path.read_text()) if path.is_file() else None
 
@@ -109,9 +109,8 @@ def shift_section(params: Params) -> str:
     labelled = params.policies.table5_n_labelled
     baselines = {"bc": read(out.policy_metrics("bc", n)), "vpt_bc": read(out.policy_metrics("vpt_bc", n, labelled)),
                  "la_policy": read(out.policy_metrics("la_policy", n, labelled))}
-    return render_shift({key: read(out.shift_metrics(*key)) for key in grid},
-                        {key: read(out.policy_metrics(key[0], key[1])) for key in grid}, baselines, n,
-                        params.prompt_shift.episodes)
+    return ({key: read(out.shift_metrics(*key)) for key in grid},
+            {key: read(out.policy_metrics(key[0], key[1])) for key in grid}, baselines, n)
 
 
 @run_stage
@@ -123,9 +122,11 @@ def main() -> None:
     write_text(RESULTS, to_csv(rows))
     # Everything below is rendered from results.csv as written, so the file is their one source.
     rows = read_csv(RESULTS.read_text())
-    families = claim_families(rows, params)  # one list for the glance table, the details and the figure
-    write_text(TABLES, render_tables(rows, params, missing, lam_statistics(params), families)
-               + "\n" + shift_section(params))
+    shift, shift_policies, baselines, baseline_n = shift_inputs(params)
+    # One list for the glance table, the details and the figure.
+    families = claim_families(rows, params) + shift_families(shift, shift_policies)
+    write_text(TABLES, render_tables(rows, params, missing, lam_statistics(params), families) + "\n"
+               + render_shift(shift, shift_policies, baselines, baseline_n, params.prompt_shift.episodes))
     claims_figure(families, CLAIMS_FIGURE)
     write_json(HEADLINE, headline_metrics(rows, params.policies.table5_n_labelled, max(params.policies.n_unlabelled),
                                           min(params.labelled.n_trajectories)))

@@ -46,6 +46,15 @@ def replay(door_colours: np.ndarray, target_door: int, reset_seed: int, actions:
     return frames
 
 
+def draw_frames(axes, frames: list, actions, fontsize: float) -> None:
+    """One row of a figure: frame t in ``axes[t]`` titled with t and the action taken there."""
+    for c, ax in enumerate(axes):
+        ax.axis("off")
+        if c < len(frames):
+            ax.imshow(frames[c])
+            ax.set_title(f"t={c}" + (f"\n{ACTION_NAMES[actions[c]]}" if c < len(actions) else "\nend"), fontsize=fontsize)
+
+
 @run_stage
 def main() -> None:
     params = load_params()
@@ -71,12 +80,7 @@ def main() -> None:
     width = max(len(frames) for _, frames, _ in rows)
     fig, axes = plt.subplots(2, width, figsize=(1.5 * width, 3.8), squeeze=False)
     for r, (title, frames, actions) in enumerate(rows):
-        for c in range(width):
-            ax = axes[r][c]
-            ax.axis("off")
-            if c < len(frames):
-                ax.imshow(frames[c])
-                ax.set_title(f"t={c}" + (f"\n{ACTION_NAMES[actions[c]]}" if c < len(actions) else "\nend"), fontsize=7)
+        draw_frames(axes[r], frames, actions, fontsize=7)
         fig.text(0.01, 0.51 - 0.5 * r, title, fontsize=9, ha="left")
     fig.subplots_adjust(left=0.01, right=0.99, top=0.9, bottom=0.08, hspace=0.6, wspace=0.05)
     with atomic_path(FIGURE) as tmp:

@@ -18,14 +18,13 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from dtla.atomic import atomic_path  # noqa: E402
 from dtla.config import Paths, load_params  # noqa: E402
-from dtla.envs import ACTION_NAMES  # noqa: E402
 from dtla.envs.tasks import DOOR_NAMES  # noqa: E402
 from dtla.report.shift import RECIPE_NAMES  # noqa: E402
 from dtla.stages import run_stage  # noqa: E402
 from dtla.stages.prompt_shift import (  # noqa: E402
     play_condition, policy_maker, prompt_rng, shift_specs, training_tasks,
 )
-from dtla.stages.rollout_figure import ENV, replay  # noqa: E402
+from dtla.stages.rollout_figure import ENV, draw_frames, replay  # noqa: E402
 from dtla.training import outputs as out  # noqa: E402
 from dtla.training.shift import first_door_reached  # noqa: E402
 
@@ -63,12 +62,7 @@ def main() -> None:
     width = min(MAX_FRAMES, max(len(frames) for _, frames, _ in rows))
     fig, axes = plt.subplots(len(rows), width, figsize=(1.3 * width, 1.9 * len(rows)), squeeze=False)
     for r, (title, frames, actions) in enumerate(rows):
-        for c in range(width):
-            ax = axes[r][c]
-            ax.axis("off")
-            if c < len(frames):
-                ax.imshow(frames[c])
-                ax.set_title(f"t={c}" + (f"\n{ACTION_NAMES[actions[c]]}" if c < len(actions) else "\nend"), fontsize=6)
+        draw_frames(axes[r], frames, actions, fontsize=6)
         axes[r][0].text(0.0, 1.45, title, transform=axes[r][0].transAxes, fontsize=8, ha="left")
     fig.subplots_adjust(left=0.01, right=0.99, top=0.95, bottom=0.02, hspace=0.9, wspace=0.05)
     with atomic_path(FIGURE) as tmp:
