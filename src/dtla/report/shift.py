@@ -116,8 +116,11 @@ def render_shift(shift: dict[tuple[str, int], dict[str, Any] | None], policies: 
             lines.append(f"| {BASELINE_NAMES[method]}, N = {baseline_n} (no prompt) | "
                          f"{_cell(final_returns(metrics, env))} | — | — | — | — | — | — |")
         lines.append("")
-    lines += ["Its claims are tables of the claims section above ([reads its task](#shift-reads-task), "
-              "[the turned recipe keeps the result](#shift-turned-keeps)).", ""]
+    if any(metrics is not None for metrics in shift.values()):
+        lines += ["Its claims are tables of the claims section above ([reads its task](#shift-reads-task), "
+                  "[the turned recipe keeps the result](#shift-turned-keeps)).", ""]
+    else:
+        lines += ["No shift results yet: `dvc repro` runs the `prompt_shift*` stages.", ""]
     return "\n".join(lines)
 
 
