@@ -25,14 +25,12 @@ from dtla.config import Params, load_params
 from dtla.data.trajectories import TrajectoryStore
 from dtla.envs import ENV_NAMES, Task, split_tasks
 from dtla.envs.batched import start_state
-from dtla.models.transformer import PromptTransformer, TransformerConfig
 from dtla.stages import run_stage
 from dtla.stages.policy_stage import policy_workers
 from dtla.stages.prompt_dtla import RECIPES, label_store, segments
-from dtla.training.checkpoints import load_checkpoint
 from dtla.training import outputs as out
 from dtla.training.evaluation import heldout_tasks
-from dtla.training.loading import load_decoder, load_lam
+from dtla.training.loading import load_decoder, load_lam, load_policy_network
 from dtla.training.parallel import map_jobs
 from dtla.training.prompt_dtla import PromptDTLAPolicy
 from dtla.training.rollout import EpisodeSpec, cycled_specs, run_episodes, score_episodes
@@ -42,15 +40,6 @@ from dtla.training.shift import (
 
 # Seed streams of the shift episodes and of each condition's prompt choice.
 EPISODE_STREAM, PROMPT_STREAM = 5, 6
-
-
-def load_prompt_dtla(stage: str, n_unlabelled: int, seed: int) -> PromptTransformer:
-    """The final checkpoint of one seed of a Prompt-DTLA stage."""
-    payload = load_checkpoint(out.policy_model(stage, n_unlabelled, None, seed), stage)
-    fields = TransformerConfig.__dataclass_fields__
-    model = PromptTransformer(TransformerConfig(**{k: v for k, v in payload["config"].items() if k in fields}))
-    model.load_state_dict(payload["state_dict"])
-    return model.eval()
 
 
 @dataclass
@@ -101,7 +90,7 @@ def policy_maker(params: Params, stage: str, n_unlabelled: int, seed: int
     function from the prompts shown to the policy."""
     lam = load_lam(seed)
     decoder = load_decoder(seed, params.policies.table5_n_labelled)
-    model = load_prompt_dtla(stage, n_unlabelled, seed)
+    model = load_policy_network(stage, n_unlabelled, None, seed)
     latent_kind = params.decoder.latent
 
     def policy_for(shown: TrajectoryStore) -> PromptDTLAPolicy:
