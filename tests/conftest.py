@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import copy
+import importlib.util
 import os
 import re
 import shutil
 import subprocess
+import sys
+import types
 from pathlib import Path
 from typing import Any
 
@@ -59,6 +62,15 @@ def default_params() -> dict[str, Any]:
 def tiny_params(extra: dict[str, Any] | None = None) -> dict[str, Any]:
     params = deep_update(default_params(), TINY_OVERRIDES)
     return deep_update(params, extra or {})
+
+
+def load_script(name: str) -> types.ModuleType:
+    """A module of ``scripts/`` (not a package: they run as ``python scripts/<name>.py``)."""
+    spec = importlib.util.spec_from_file_location(name, REPO_ROOT / "scripts" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # dataclasses look their module up by name
+    spec.loader.exec_module(module)
+    return module
 
 
 def run(cmd: list[str], cwd: Path, check: bool = True, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:

@@ -136,26 +136,45 @@ def test_the_update_breakdown_quoted_is_the_benchmark():
     assert f"from {before:.1f} to {after:.1f} ms" in text
 
 
-def test_the_expert_line_is_its_metrics():
+SEEDS = yaml.safe_load((REPO_ROOT / "params.yaml").read_text())["seeds"]
+
+
+def per_seed(values: list[float]) -> str:
+    """Three decimals per seed, in seed order, as the deviations page lists them."""
+    return " / ".join(f"{value:.3f}" for value in values)
+
+
+def test_the_expert_lines_are_its_metrics():
     expert = json.loads((METRICS / "expert.json").read_text())
+    assert sorted(expert) == sorted(f"seed_{seed}" for seed in SEEDS)  # one expert per seed
     text = words("reports/metrics/expert.json", DEVIATIONS)
-    assert {expert[env]["episodes"] for env in ENVS} == {200} and "200 episodes" in text
-    (success,) = {f"{expert[env]['success_rate']:.3f}" for env in ENVS}
-    assert f"success {success} on both" in text
-    assert (f"{expert['GoToDoorRandom']['fraction_of_optimal']:.3f} (GoToDoorRandom) and "
-            f"{expert['GoToDoorNew']['fraction_of_optimal']:.3f} (GoToDoorNew) of the BFS optimum") in text
+    assert {expert[f"seed_{s}"][env]["episodes"] for s in SEEDS for env in ENVS} == {200} and "200 episodes" in text
+    (success,) = {f"{expert[f'seed_{s}'][env]['success_rate']:.3f}" for s in SEEDS for env in ENVS}
+    assert f"success {success} for every seed on both envs" in text
+    seeds = " / ".join(str(seed) for seed in SEEDS)
+    for env in ENVS:
+        fractions = per_seed([expert[f"seed_{s}"][env]["fraction_of_optimal"] for s in SEEDS])
+        assert f"{fractions} ({env}, seeds {seeds}) of the BFS optimum" in text
 
 
-def test_the_dataset_line_is_its_metrics():
+def test_the_dataset_lines_are_its_metrics():
     dataset = json.loads((METRICS / "dataset.json").read_text())
-    train, random, new = (dataset[k] for k in ("train", "prompts_GoToDoorRandom", "prompts_GoToDoorNew"))
+    assert sorted(dataset) == sorted(f"seed_{seed}" for seed in SEEDS)  # one dataset per seed
+    trains = [dataset[f"seed_{s}"]["train"] for s in SEEDS]
     text = words("reports/metrics/dataset.json", DEVIATIONS)
-    assert f"{train['trajectories']:,} trajectories on {train['tasks']:,} training tasks" in text
-    assert f"mean length {train['mean_length']:.2f}, {train['mean_fraction_of_optimal']:.3f} of optimal" in text
-    assert train["success_rate"] == 1.0 and "every one a success" in text
-    (per_task,) = {random["trajectories"] / random["tasks"], new["trajectories"] / new["tasks"]}
-    assert (f"the {random['tasks']} held-out GoToDoorRandom tasks and all {new['tasks']} GoToDoorNew tasks "
-            f"({per_task:.0f} each)") in text
+    ((trajectories, tasks),) = {(train["trajectories"], train["tasks"]) for train in trains}
+    assert f"{trajectories:,} trajectories on {tasks:,} training tasks per seed" in text
+    lengths = " / ".join(f"{train['mean_length']:.2f}" for train in trains)
+    fractions = per_seed([train["mean_fraction_of_optimal"] for train in trains])
+    assert f"mean length {lengths}, {fractions} of optimal" in text
+    assert all(train["success_rate"] == 1.0 for train in trains) and "every one a success" in text
+    prompts = {(dataset[f"seed_{s}"][f"prompts_{env}"]["tasks"], dataset[f"seed_{s}"][f"prompts_{env}"]["trajectories"])
+               for s in SEEDS for env in ENVS}
+    random_tasks = dataset[f"seed_{SEEDS[0]}"]["prompts_GoToDoorRandom"]["tasks"]
+    new_tasks = dataset[f"seed_{SEEDS[0]}"]["prompts_GoToDoorNew"]["tasks"]
+    (per_task,) = {count / task_count for task_count, count in prompts}
+    assert (f"the {random_tasks} held-out GoToDoorRandom tasks and all {new_tasks} GoToDoorNew tasks "
+            f"({per_task:.0f} each, per seed)") in text
 
 
 def test_the_table1_line_is_results_csv():
@@ -297,3 +316,39 @@ def test_the_papers_baselines_on_gotodoornew():
     baselines = [by_env[1][0] for by_method in PAPER_TABLE5.values()
                  for method, by_env in by_method.items() if method != "prompt_dtla"]
     assert f"the paper's baselines score {min(baselines):.2f}-{max(baselines):.2f} there" in " ".join(README.split())
+
+
+def test_the_replicates_page_after_column_is_results_csv():
+    """docs/replicates.md (scripts/compare_replicates.py): its After column is this checkout's
+    results.csv, row by row (its Before column is a committed run of the past, in git history)."""
+    from conftest import load_script
+    from dtla.report.results import TABLE5_METHODS, mean_and_standard_error
+    from dtla.report.tables import METHOD_LABELS
+
+    page = (REPO_ROOT / "docs" / "replicates.md").read_text()
+    label_to_method = {METHOD_LABELS[method]: method for method in TABLE5_METHODS}
+    table_rows = re.findall(r"^\| ([^|]+) \| (GoToDoor\w+) \| ([a-z ]+) \| [^|]+ \| ([0-9.]+) ± ([0-9.]+) \|", page, re.MULTILINE)
+    assert len(table_rows) == len(TABLE5_METHODS) * len(ENVS) * len(load_script("compare_replicates").COMPARED_METRICS)
+    for label, env, quantity, mean, error in table_rows:
+        values = TABLE5[(label_to_method[label], env, HEADLINE_N_UNLABELLED, quantity.replace(" ", "_"))]
+        assert (mean, error) == tuple(f"{x:.3f}" for x in mean_and_standard_error(values)), (label, env, quantity)
+
+
+def test_the_shift_lines_are_its_metrics():
+    """docs/deviations.md's distribution-shift numbers: each recipe's mean return over seeds under
+    (a), (c) and (d) at N = 1,000, GoToDoorRandom / GoToDoorNew, and where (c) went on GoToDoorNew."""
+    from dtla.report.shift import condition_values
+
+    text = words("reports/metrics/prompt_shift", DEVIATIONS)
+    for recipe, label in (("prompt_dtla", "our recipe"), ("prompt_dtla_turned", "the turned recipe")):
+        metrics = json.loads((METRICS / "prompt_shift" / f"{recipe}_n{HEADLINE_N_UNLABELLED}.json").read_text())
+
+        def mean(env: str, condition: str, key: str = "return") -> str:
+            values = condition_values(metrics, env, condition, key)
+            assert len(values) == len(SEEDS), (recipe, env, condition, key)
+            return two(sum(values) / len(values))
+
+        returns = ", ".join(f"({letter}) {mean(ENVS[0], condition)} / {mean(ENVS[1], condition)}"
+                            for letter, condition in (("a", "same_room"), ("c", "other_wall"), ("d", "turned")))
+        went = " / ".join(mean("GoToDoorNew", "other_wall", key) for key in ("target", "prompt_position", "other_door"))
+        assert f"{label}: {returns}; (c) on GoToDoorNew went to the target / the prompt's position / another door {went}" in text, label

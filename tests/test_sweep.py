@@ -1,10 +1,14 @@
 """A parameter sweep through DVC's experiment queue, as README "Sharing and scaling" shows.
 
-Two values of ``lam.num_codes`` are queued with one ``dvc exp run --queue -S key=a,b``, run by
-``dvc queue start -j 2`` (two workers side by side), and both experiments must come out of
-``dvc exp show --json`` finished, each with its own value. Each reran the LAMs and what depends
-on them, and nothing else (its ``dvc queue logs``): not the expert, the dataset or the IDMs, whose
-params it did not change (``tests/test_params_tracking.py`` checks the keys stage by stage).
+Two values of ``prompt_dtla.dropout`` are queued with one ``dvc exp run --queue -S key=a,b``, run
+by ``dvc queue start -j 2`` (two workers side by side), and both experiments must come out of
+``dvc exp show --json`` finished, each with its own value. Each reran the Prompt-DTLA stages and
+what depends on them, and nothing else (its ``dvc queue logs``): not the LAMs, the decoders or the
+baselines, whose params it did not change (``tests/test_params_tracking.py`` checks the keys stage
+by stage; ``tests/test_pipeline.py`` which stages a ``lam.*`` change reruns). The README's own
+example sweeps ``lam.num_codes``; the queue works the same for any key, and Prompt-DTLA's
+downstream is half the LAMs' (about 11 tiny stages an experiment, not 20), which halves this
+test's time on both cores.
 """
 
 from __future__ import annotations
@@ -22,7 +26,9 @@ from reliability_pipeline import PIPELINE_PARAMS, built_pipeline, copy_repo, pip
 
 pytestmark = pytest.mark.slow
 
-SWEEP = (PIPELINE_PARAMS["lam"]["num_codes"] // 2, PIPELINE_PARAMS["lam"]["num_codes"] // 4)
+KEY = ("prompt_dtla", "dropout")
+SWEEP = (0.0, 0.2)
+assert PIPELINE_PARAMS[KEY[0]][KEY[1]] not in SWEEP  # both values are changes
 TIMEOUT_S = 900
 
 
@@ -33,8 +39,8 @@ def experiments(show: list[dict[str, Any]]) -> Iterator[dict[str, Any]]:
             yield from experiment.get("revs", [])
 
 
-def num_codes(revision: dict[str, Any]) -> int:
-    return revision["data"]["params"]["params.yaml"]["data"]["lam"]["num_codes"]
+def swept_value(revision: dict[str, Any]) -> float:
+    return revision["data"]["params"]["params.yaml"]["data"][KEY[0]][KEY[1]]
 
 
 @pytest.fixture
@@ -47,7 +53,7 @@ def repo(tmp_path_factory) -> Iterator[Path]:
 
 
 def test_queued_sweep_runs_both_values(repo):
-    run(["dvc", "exp", "run", "--queue", "-S", f"lam.num_codes={SWEEP[0]},{SWEEP[1]}"], repo)
+    run(["dvc", "exp", "run", "--queue", "-S", f"{'.'.join(KEY)}={SWEEP[0]},{SWEEP[1]}"], repo)
     queued = run(["dvc", "queue", "status"], repo).stdout
     assert queued.count("Queued") == 2, queued
 
@@ -63,17 +69,18 @@ def test_queued_sweep_runs_both_values(repo):
 
     show = json.loads(run(["dvc", "exp", "show", "--json"], repo).stdout)
     finished = [rev for rev in experiments(show) if rev.get("data") and not rev.get("error")]
-    assert sorted(num_codes(rev) for rev in finished) == sorted(SWEEP)
+    assert sorted(swept_value(rev) for rev in finished) == sorted(SWEEP)
     for rev in finished:  # each experiment ran through to the report's headline metrics
         metrics = rev["data"]["metrics"]
         assert "reports/metrics/headline.json" in metrics, sorted(metrics)
 
-    # Each experiment's own log: the LAMs and their dependants reran, nothing else. The gate
-    # tracks the whole file; its output, a constant stamp, reruns nobody.
-    lams = {spec.name for spec in pipeline_stages() if spec.group == "lam"}
-    expected = {"validate_params"} | downstream(lams, repo)
-    assert {"decoder@2", "report"} <= expected and not expected & {"expert", "dataset", "tasks_figure"}
-    assert not {name for name in expected if name.split("@")[0] in {"idm", "bc", "vpt_bc"}}
+    # Each experiment's own log: the Prompt-DTLA stages and their dependants reran, nothing else.
+    # The gate tracks the whole file; its output, a constant stamp, reruns nobody.
+    trained = {spec.name for spec in pipeline_stages() if spec.group.startswith("prompt_dtla")}
+    expected = {"validate_params"} | downstream(trained, repo)
+    assert {"prompt_dtla_turned@16", "prompt_shift@16", "report"} <= expected
+    assert not {name for name in expected if name.split("@")[0] in {"expert", "dataset", "lam", "decoder", "idm",
+                                                                     "bc", "vpt_bc", "la_policy", "la_policy_eval"}}
     tasks = re.findall(r"^(\w+)\s.*\bSuccess\b", status, re.MULTILINE)
     assert len(tasks) == 2, status
     for task in tasks:
