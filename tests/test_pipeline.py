@@ -1,10 +1,11 @@
 """The whole pipeline end to end in a throwaway DVC repository: the LAM, decoder and IDM stages
 (Table 1), the policy stages (Tables 3-5) and the report.
 
-The shared tiny pipeline (tests/reliability_pipeline.py) gets a second point on each policy grid
-(N in {8, 16}, L in {2, 4}) and `dvc repro report` builds only the new stages and the report
-(each stage tracks only its own grid point); then which stages a params change would rerun
-(`dvc status` and the DAG).
+The shared tiny pipeline (tests/reliability_pipeline.py) gets a second L on the policy grid
+(L in {2, 4}) and `dvc repro report` builds only the new stages and the report (each stage tracks
+only its own grid point); a second N (8) must leave every built stage up to date too (`dvc status`
+names only the new N's stages, the report and the params gate); then which stages a params change
+would rerun (`dvc status` and the DAG).
 """
 
 from __future__ import annotations
@@ -23,9 +24,11 @@ from reliability_pipeline import PIPELINE_PARAMS, built_pipeline, copy_repo
 
 pytestmark = pytest.mark.slow
 
-# Two N and two L (Table 1's two labelled sizes are the shared pipeline's own).
-GRID = {"policies": {"n_unlabelled": [8, 16], "n_labelled": [2, 4]}, "prompt_dtla": {"n_unlabelled": [8, 16]}}
+# Two L, built (Table 1's two labelled sizes are the shared pipeline's own); a second N is only
+# checked by `dvc status` (test_a_new_n_leaves_every_built_stage_up_to_date), not built.
+GRID = {"policies": {"n_labelled": [2, 4]}}
 GRID_PARAMS = deep_update(PIPELINE_PARAMS, GRID)
+NEW_N = {"policies": {"n_unlabelled": [8, 16]}, "prompt_dtla": {"n_unlabelled": [8, 16]}}
 NO_PRIOR_K = GRID_PARAMS["no_prior"]["policy_num_codes"][0]  # the vanilla LAM under the policies
 
 
@@ -95,12 +98,10 @@ def test_repro_through_report_fills_tables_3_to_5(built):
     with open(built / "reports" / "results.csv") as handle:
         rows = [row for row in csv.DictReader(handle) if row["table"] != "1" and row["variant"] == ""]
     cells = {(r["table"], r["method"], r["n_labelled"], r["n_unlabelled"]) for r in rows}
-    # N in {8, 16}; L in {2, 4}; Table 5's L (and Prompt-DTLA's decoder) is 4.
-    assert cells == ({("3", "vpt_bc", l, n) for l in ("2", "4") for n in ("8", "16")}
-                     | {("4", "la_policy", l, n) for l in ("2", "4") for n in ("8", "16")}
-                     | {("5", "bc", "", n) for n in ("8", "16")}
-                     | {("5", "prompt_dtla", "4", n) for n in ("8", "16")}
-                     | {("5", "prompt_dtla_paper", "4", "16")})
+    # N = 16; L in {2, 4}; Table 5's L (and Prompt-DTLA's decoder) is 4.
+    assert cells == ({("3", "vpt_bc", l, "16") for l in ("2", "4")}
+                     | {("4", "la_policy", l, "16") for l in ("2", "4")}
+                     | {("5", "bc", "", "16"), ("5", "prompt_dtla", "4", "16"), ("5", "prompt_dtla_paper", "4", "16")})
     metrics = {r["metric"] for r in rows if r["method"] == "prompt_dtla"}
     assert {"final_return_wrong_prompt", "final_return_no_prompt", "best_return", "final_return"} <= metrics
     assert all(0.0 <= float(r["value"]) <= 1.0 for r in rows if r["metric"].endswith("return"))
@@ -133,7 +134,7 @@ def test_subsets_are_the_same_for_every_method(built):
 
 # The stages downstream of a decoder at Table 5's L, prior and vanilla: Prompt-DTLA (every recipe)
 # and the shift conditions played by its models.
-PROMPT_DTLA = {"prompt_dtla@8", "prompt_dtla@16", "prompt_dtla_paper@16", "prompt_dtla_turned@16",
+PROMPT_DTLA = {"prompt_dtla@16", "prompt_dtla_paper@16", "prompt_dtla_turned@16",
                f"prompt_dtla_no_prior@{NO_PRIOR_K}-16", f"prompt_dtla_paper_no_prior@{NO_PRIOR_K}-16",
                "prompt_shift@16", "prompt_shift_paper@16", "prompt_shift_turned@16"}
 
@@ -142,9 +143,8 @@ def test_lam_param_change_reruns_the_lam_and_downstream_only(built):
     codes = GRID_PARAMS["lam"]["num_codes"]
     with changed_param(built, "lam", "num_codes", codes // 2):
         # The vanilla LAMs take their K from no_prior.lam_num_codes, not from lam.num_codes.
-        assert would_run(built) == {"lam", "decoder@2", "decoder@4", "la_policy@8", "la_policy@16",
-                                    "la_policy_eval@2-8", "la_policy_eval@2-16", "la_policy_eval@4-8",
-                                    "la_policy_eval@4-16", "report"} | PROMPT_DTLA - {
+        assert would_run(built) == {"lam", "decoder@2", "decoder@4", "la_policy@16",
+                                    "la_policy_eval@2-16", "la_policy_eval@4-16", "report"} | PROMPT_DTLA - {
                                     f"prompt_dtla_no_prior@{NO_PRIOR_K}-16", f"prompt_dtla_paper_no_prior@{NO_PRIOR_K}-16"}
 
 
@@ -170,15 +170,33 @@ def test_decoder_param_change_reruns_no_lam(built):
         # The LA policy trains on the LAM's latents; only its evaluation reads a decoder.
         k = NO_PRIOR_K
         assert would_run(built) == {"decoder@2", "decoder@4", f"decoder_no_prior@{k}-2", f"decoder_no_prior@{k}-4",
-                                    "la_policy_eval@2-8", "la_policy_eval@2-16", "la_policy_eval@4-8",
-                                    "la_policy_eval@4-16", f"la_policy_eval_no_prior@{k}-2-8",
-                                    f"la_policy_eval_no_prior@{k}-2-16", f"la_policy_eval_no_prior@{k}-4-8",
+                                    "la_policy_eval@2-16", "la_policy_eval@4-16", f"la_policy_eval_no_prior@{k}-2-16",
                                     f"la_policy_eval_no_prior@{k}-4-16", "report"} | PROMPT_DTLA
 
 
 def test_table5_labelled_size_reruns_only_what_reads_it(built):
     with changed_param(built, "policies", "table5_n_labelled", 2):
         assert would_run(built) == PROMPT_DTLA | {"report"}
+
+
+def test_a_new_n_leaves_every_built_stage_up_to_date(built):
+    """A second N on the policy grid: DVC names as out of date only the new N's stages (they have
+    no lock entry yet), the report and the params gate, which read every list; every built stage
+    tracks only its own N (what `dvc repro` would run is what `dvc status` names)."""
+    before = set(yaml.safe_load((built / "dvc.lock").read_text())["stages"])
+    path = built / "params.yaml"
+    original = path.read_text()
+    path.write_text(yaml.safe_dump(deep_update(GRID_PARAMS, NEW_N), sort_keys=False))
+    try:
+        stages = set(run(["dvc", "stage", "list", "--all", "--name-only"], built).stdout.split())
+        new = stages - before
+        assert {"bc@8", "prompt_dtla@8", "la_policy@8", "vpt_bc@2-8", "vpt_bc@4-8", "la_policy_eval@4-8",
+                f"la_policy_no_prior@{NO_PRIOR_K}-8"} <= new
+        assert all(name.endswith("-8") or name.endswith("@8") for name in new), sorted(new)
+        status = set(json.loads(run(["dvc", "status", "--json", "--with-deps", "report"], built).stdout))
+        assert status == new | {GATE, "report"}, sorted(status ^ (new | {GATE, "report"}))
+    finally:
+        path.write_text(original)
 
 
 def test_a_new_table1_grid_point_reruns_only_the_report(built, tmp_path):

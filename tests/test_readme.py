@@ -105,10 +105,16 @@ def test_prompt_dtla_on_all_the_data_is_its_results():
 
 def test_the_sweep_example_is_the_benchmarks_capture():
     # scripts/benchmark.py writes reports/sweep_example.md (its provenance line, then the console
-    # block); the README quotes the whole file after its marker, and the output fits 200 columns.
-    capture = (REPO_ROOT / "reports/sweep_example.md").read_text()
+    # block) when it times the sweep point, and only then; the README quotes the whole file after
+    # its marker, and the output fits 200 columns. A run without the sweep point has no capture,
+    # and the README quotes none.
+    path = REPO_ROOT / "reports/sweep_example.md"
     marker = "<!-- from reports/sweep_example.md -->\n"
-    assert marker in README
+    assert path.is_file() == (BENCHMARK["lam_sweep_wall_s"] is not None) == (marker in README)
+    if not path.is_file():
+        assert "`python scripts/benchmark.py --sweep-in <clone>`" in README
+        return
+    capture = path.read_text()
     quoted = README.split(marker, 1)[1]
     assert quoted.startswith(capture), "README's sweep example is not reports/sweep_example.md"
     block = capture.split("```console\n", 1)[1].split("```", 1)[0]

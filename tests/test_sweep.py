@@ -1,14 +1,14 @@
 """A parameter sweep through DVC's experiment queue, as README "Sharing and scaling" shows.
 
-Two values of ``prompt_dtla.dropout`` are queued with one ``dvc exp run --queue -S key=a,b``, run
-by ``dvc queue start -j 2`` (two workers side by side), and both experiments must come out of
-``dvc exp show --json`` finished, each with its own value. Each reran the Prompt-DTLA stages and
-what depends on them, and nothing else (its ``dvc queue logs``): not the LAMs, the decoders or the
+Two values of the turned recipe's door-head weight (``prompt_dtla.turned_recipe_door_weight``, the
+lever docs/deviations.md weighs) are queued with one ``dvc exp run --queue -S key=a,b``, run by
+``dvc queue start -j 2`` (two workers side by side), and both experiments must come out of
+``dvc exp show --json`` finished, each with its own value. Each reran the turned recipe and what
+depends on it, and nothing else (its ``dvc queue logs``): not the other recipes, the LAMs or the
 baselines, whose params it did not change (``tests/test_params_tracking.py`` checks the keys stage
-by stage; ``tests/test_pipeline.py`` which stages a ``lam.*`` change reruns). The README's own
-example sweeps ``lam.num_codes``; the queue works the same for any key, and Prompt-DTLA's
-downstream is half the LAMs' (about 11 tiny stages an experiment, not 20), which halves this
-test's time on both cores.
+by stage; ``tests/test_pipeline.py`` which stages a ``lam.*`` change reruns). The README's example
+sweeps ``lam.num_codes``; the queue works the same for any key, and this one's downstream is five
+tiny stages an experiment where the LAMs' is twenty, on both cores.
 """
 
 from __future__ import annotations
@@ -26,8 +26,8 @@ from reliability_pipeline import PIPELINE_PARAMS, built_pipeline, copy_repo, pip
 
 pytestmark = pytest.mark.slow
 
-KEY = ("prompt_dtla", "dropout")
-SWEEP = (0.0, 0.2)
+KEY = ("prompt_dtla", "turned_recipe_door_weight")
+SWEEP = (0.0, 0.5)
 assert PIPELINE_PARAMS[KEY[0]][KEY[1]] not in SWEEP  # both values are changes
 TIMEOUT_S = 900
 
@@ -74,13 +74,13 @@ def test_queued_sweep_runs_both_values(repo):
         metrics = rev["data"]["metrics"]
         assert "reports/metrics/headline.json" in metrics, sorted(metrics)
 
-    # Each experiment's own log: the Prompt-DTLA stages and their dependants reran, nothing else.
-    # The gate tracks the whole file; its output, a constant stamp, reruns nobody.
-    trained = {spec.name for spec in pipeline_stages() if spec.group.startswith("prompt_dtla")}
-    expected = {"validate_params"} | downstream(trained, repo)
-    assert {"prompt_dtla_turned@16", "prompt_shift@16", "report"} <= expected
-    assert not {name for name in expected if name.split("@")[0] in {"expert", "dataset", "lam", "decoder", "idm",
-                                                                     "bc", "vpt_bc", "la_policy", "la_policy_eval"}}
+    # Each experiment's own log: the turned recipe and its dependants reran, nothing else. The
+    # gate tracks the whole file; its output, a constant stamp, reruns nobody.
+    turned = {spec.name for spec in pipeline_stages() if spec.group == "prompt_dtla_turned"}
+    expected = {"validate_params"} | downstream(turned, repo)
+    assert {"prompt_dtla_turned@16", "prompt_shift_turned@16", "report"} <= expected
+    assert not {name for name in expected if name.split("@")[0] in {"prompt_dtla", "prompt_dtla_paper", "prompt_shift",
+                                                                     "lam", "decoder", "bc", "la_policy"}}
     tasks = re.findall(r"^(\w+)\s.*\bSuccess\b", status, re.MULTILINE)
     assert len(tasks) == 2, status
     for task in tasks:
