@@ -186,6 +186,16 @@ def test_verdict_summary_names_the_settings_of_each_verdict():
         "reproduces (4 of 10); contradicted (4 of 10); not resolved with 3 seeds at n = 75 (2 of 10)")
 
 
+def test_verdict_summary_joins_values_that_are_not_numbers_with_or():
+    # The shift study's models are names with commas of their own: no range, no comma list.
+    models = ("M, N = 1", "M, N = 2", "P, N = 1", "T, N = 1")
+    spans = {"c": (-0.2, -0.1), "u": (-0.1, 0.1)}
+    found = Family("key", "title", tuple(claim((("model", m), ("env", env)), *spans["c" if m.startswith("M") else "u"])
+                                         for m in models for env in ("A", "B")))
+    assert claims.verdict_summary(found) == ("contradicted at model = M, N = 1 or M, N = 2 (4 of 8); "
+                                             "not resolved with 3 seeds at model = P, N = 1 or T, N = 1 (4 of 8)")
+
+
 def test_a_claim_without_a_setting_carries_it_in_its_statement():
     lone = Claim("A study's claim; shift = 2, env X", "q", Interval(0.1, 0.0, 0.2, 3), 0.0, "difference")
     assert lone.wording == "A study's claim" and lone.where == (("setting", "shift = 2, env X"),)

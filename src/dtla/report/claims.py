@@ -330,10 +330,22 @@ def _verdict_rank(word: str) -> int:
     return 0 if word == REPRODUCES else 1 if word == CONTRADICTED else 2
 
 
+def _is_number(value: str) -> bool:
+    try:
+        float(value)
+    except ValueError:
+        return False
+    return True
+
+
 def _values_words(name: str, chosen: Sequence[str], order: Sequence[str]) -> str:
-    """``n = 10-20`` for a run of two or more consecutive values of the grid, else ``n = 10, 50``."""
+    """``n = 10-20`` for a run of two or more consecutive numbers of the grid, else ``n = 10, 50``;
+    values that are not numbers, which may hold commas themselves ("Prompt-DTLA, N = 1000"), are
+    joined by "or"."""
     positions = [order.index(value) for value in chosen]
-    if len(chosen) >= 2 and positions == list(range(positions[0], positions[0] + len(chosen))):
+    if not all(_is_number(value) for value in chosen):
+        values = " or ".join(chosen)
+    elif len(chosen) >= 2 and positions == list(range(positions[0], positions[0] + len(chosen))):
         values = f"{chosen[0]}-{chosen[-1]}"
     else:
         values = ", ".join(chosen)
