@@ -37,8 +37,9 @@ ROWS = {"BC": "bc", "VPT-BC (L = 20)": "vpt_bc", "LA policy (L = 20)": "la_polic
 
 
 def block(source: str, document: str = README) -> str:
-    """The document's lines after the marker ``<!-- from <source> -->``, up to the next blank line or marker."""
-    match = re.search(rf"<!-- from {re.escape(source)} -->\n(.*?)\n(?:\s*\n|\s*<!-- from )", document, re.DOTALL)
+    """The document's lines after the marker ``<!-- from <source> -->``, up to the next blank line,
+    marker or the document's end."""
+    match = re.search(rf"<!-- from {re.escape(source)} -->\n(.*?)\n(?:\s*\n|\s*<!-- from |\Z)", document, re.DOTALL)
     assert match, f"no block marked <!-- from {source} -->"
     return match.group(1)
 
@@ -189,14 +190,19 @@ def test_the_table1_line_is_results_csv():
               if table == 1}
     ns = sorted({n for _, _, n in values})
     assert {env for _, env, _ in values} == set(ENVS)
-    decoded = {env: {f"{sum(v) / len(v):.3f}" for (method, e, _), v in values.items() if method == "lam_decoder" and e == env}
-               for env in ENVS}
-    (random,), (new,) = decoded["GoToDoorRandom"], decoded["GoToDoorNew"]  # one value at every n
-    assert (f"decodes {random} (GoToDoorRandom) and {new} (GoToDoorNew) of held-out true actions at every n in "
-            f"{{{', '.join(map(str, ns))}}}") in text
-    # "exactly as accurate on every seed": the IDM's accuracy is the decoder's, seed by seed.
-    assert all(values[("vpt_idm", env, n)] == values[("lam_decoder", env, n)] for _, env, n in values)
-    assert "exactly as accurate on every seed" in text
+    means = {key: sum(v) / len(v) for key, v in values.items()}
+
+    def span(env: str) -> str:
+        decoded = sorted(f"{value:.3f}" for (method, e, _), value in means.items() if method == "lam_decoder" and e == env)
+        return decoded[0] if decoded[0] == decoded[-1] else f"{decoded[0]}-{decoded[-1]}"
+
+    assert (f"decodes {span('GoToDoorRandom')} (GoToDoorRandom) and {span('GoToDoorNew')} (GoToDoorNew) of "
+            f"held-out true actions over n in {{{', '.join(map(str, ns))}}}") in text
+    # The IDM's mean is the decoder's to within the gap quoted, at every env and n.
+    gap = max(abs(means[("vpt_idm", env, n)] - means[("lam_decoder", env, n)]) for _, env, n in values)
+    assert f"comes within {gap:.3f} of it at every n" in text
+    same = sum(a == b for _, env, n in values for a, b in zip(values[("vpt_idm", env, n)], values[("lam_decoder", env, n)]))
+    assert same > len(values) // 2 * len(SEEDS) / 2 and "on most seeds to the last digit" in text
     codes = [json.loads(path.read_text())["final"]["codes_in_use"] for path in sorted((METRICS / "lam").glob("seed_*.json"))]
     num_codes = yaml.safe_load((REPO_ROOT / "params.yaml").read_text())["lam"]["num_codes"]
     assert f"Each LAM uses {min(codes)}-{max(codes)} of its {num_codes} codes" in text
@@ -296,21 +302,23 @@ def test_every_claim_of_tables_md_is_a_table_row_with_an_interval_and_a_verdict(
 
 
 def test_the_verdicts_quoted_are_those_of_tables_md():
-    assert set(claim_verdicts("Insight #1, a LAM + decoder")) == {"contradicted"}
-    assert "Insight #1 is contradicted under a fair baseline" in words("reports/results.csv (table 1)")
-    downstream = [(where, verdict) for wording, where, verdict in claim_rows() if wording.startswith(claims.TABLES34)]
-    contradicted = [where for where, verdict in downstream if verdict == "contradicted"]
-    assert contradicted and all(where["checkpoint"] == "best checkpoint" and where["N"] in ("1000", "50→1000")
-                                for where in contradicted), contradicted
-    assert {verdict for _, verdict in downstream} == {"contradicted", "not resolved with 3 seeds"}
-    assert ("Insight #1 downstream is contradicted at N = 1,000 on the best checkpoint and not resolved with 3 "
-            "seeds elsewhere") in words("reports/metrics/policies (idm_label_accuracy)")
+    assert set(claim_verdicts("Insight #1, a LAM + decoder")) == {"not resolved with 3 seeds"}
+    assert "Insight #1 is not resolved under a fair baseline" in words("reports/results.csv (table 1)")
+    with_prior = {verdict for wording, _, verdict in claim_rows() if wording.startswith(claims.TABLES34)}
+    without = [(where, verdict) for wording, where, verdict in claim_rows()
+               if wording.startswith("Insight #1 downstream without the prior")]
+    assert with_prior == {"not resolved with 3 seeds"}
+    contradicted = [where for where, verdict in without if verdict == "contradicted"]
+    assert contradicted and all(where["checkpoint"] == "final checkpoint" for where in contradicted), contradicted
+    assert ("Insight #1 downstream is not resolved with 3 seeds with the prior, and contradicted without it on the "
+            "final checkpoint") in words("reports/metrics/policies (idm_label_accuracy)")
     no_prior = words("reports/results.csv (table 1, no prior)")
-    assert set(claim_verdicts("without the prior on either side")) == {"contradicted", "not resolved with 3 seeds"}
-    assert "the fair pairing without the prior goes the other way" in no_prior
+    fair = [(where, verdict) for wording, where, verdict in claim_rows() if "without the prior on either side" in wording]
+    assert {(where["env"], where["n"]) for where, verdict in fair if verdict != "contradicted"} == {("GoToDoorRandom", "10")}
+    assert "contradicted except at GoToDoorRandom, n = 10, not resolved there" in no_prior
     paired = claim_verdicts("as the paper likely paired them")
-    assert paired == (["reproduces"] * 3 + ["not resolved with 3 seeds"] * 2) * 2
-    assert "reproduces at n = 10-20, not resolved at n = 50-75" in no_prior
+    assert paired == (["reproduces"] * 4 + ["not resolved with 3 seeds"]) * 2
+    assert "reproduces at n = 10-50, not resolved at n = 75" in no_prior
     text = words("reports/tables.md (claims)")
     assert claim_verdicts("by over 40%", N="1000") == ["not resolved with 3 seeds"] * 2
     assert "Insight #2's ratio is not resolved with 3 seeds in this run" in text
