@@ -63,17 +63,20 @@ def would_run(repo: Path) -> set[str]:
 
 
 @contextmanager
-def changed_param(repo: Path, section: str, key: str, value) -> Iterator[None]:
-    """``params.yaml``'s ``section.key`` set to ``value`` inside the block, then restored."""
+def changed_params(repo: Path, overrides: dict) -> Iterator[None]:
+    """``params.yaml`` with ``overrides`` merged in, section by section, inside the block; then restored."""
     path = repo / "params.yaml"
     original = path.read_text()
-    params = yaml.safe_load(original)
-    params[section][key] = value
-    path.write_text(yaml.safe_dump(params, sort_keys=False))
+    path.write_text(yaml.safe_dump(deep_update(yaml.safe_load(original), overrides), sort_keys=False))
     try:
         yield
     finally:
         path.write_text(original)
+
+
+def changed_param(repo: Path, section: str, key: str, value):
+    """``params.yaml``'s ``section.key`` set to ``value`` inside the block, then restored."""
+    return changed_params(repo, {section: {key: value}})
 
 
 def test_repro_through_report_writes_table1(built):
@@ -184,10 +187,7 @@ def test_a_new_n_leaves_every_built_stage_up_to_date(built):
     no lock entry yet), the report and the params gate, which read every list; every built stage
     tracks only its own N (what `dvc repro` would run is what `dvc status` names)."""
     before = set(yaml.safe_load((built / "dvc.lock").read_text())["stages"])
-    path = built / "params.yaml"
-    original = path.read_text()
-    path.write_text(yaml.safe_dump(deep_update(GRID_PARAMS, NEW_N), sort_keys=False))
-    try:
+    with changed_params(built, NEW_N):
         stages = set(run(["dvc", "stage", "list", "--all", "--name-only"], built).stdout.split())
         new = stages - before
         assert {"bc@8", "prompt_dtla@8", "la_policy@8", "vpt_bc@2-8", "vpt_bc@4-8", "la_policy_eval@4-8",
@@ -195,8 +195,6 @@ def test_a_new_n_leaves_every_built_stage_up_to_date(built):
         assert all(name.endswith("-8") or name.endswith("@8") for name in new), sorted(new)
         status = set(json.loads(run(["dvc", "status", "--json", "--with-deps", "report"], built).stdout))
         assert status == new | {GATE, "report"}, sorted(status ^ (new | {GATE, "report"}))
-    finally:
-        path.write_text(original)
 
 
 def test_a_new_table1_grid_point_reruns_only_the_report(built, tmp_path):

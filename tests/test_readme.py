@@ -16,12 +16,15 @@ import re
 
 import yaml
 
-from conftest import REPO_ROOT
+from conftest import REPO_ROOT, load_script
 from dtla.report import claims
 from dtla.report.paper import PAPER_TABLE1, PAPER_TABLE5
 from dtla.report.results import (
-    HEADLINE_METHODS, HEADLINE_N_UNLABELLED, PROMPT_CONTROLS, aggregate, mean_or_none, read_csv, table5_values,
+    HEADLINE_METHODS, HEADLINE_N_UNLABELLED, PROMPT_CONTROLS, TABLE5_METHODS, aggregate, mean_and_standard_error,
+    mean_or_none, read_csv, table5_values,
 )
+from dtla.report.shift import condition_values
+from dtla.report.tables import METHOD_LABELS
 
 README = (REPO_ROOT / "README.md").read_text()
 DEVIATIONS = (REPO_ROOT / "docs" / "deviations.md").read_text()
@@ -201,8 +204,10 @@ def test_the_table1_line_is_results_csv():
     # The IDM's mean is the decoder's to within the gap quoted, at every env and n.
     gap = max(abs(means[("vpt_idm", env, n)] - means[("lam_decoder", env, n)]) for _, env, n in values)
     assert f"comes within {gap:.3f} of it at every n" in text
-    same = sum(a == b for _, env, n in values for a, b in zip(values[("vpt_idm", env, n)], values[("lam_decoder", env, n)]))
-    assert same > len(values) // 2 * len(SEEDS) / 2 and "on most seeds to the last digit" in text
+    # "on most seeds to the last digit": over every (env, n), the seeds whose two accuracies are equal.
+    settings = {(env, n) for _, env, n in values}
+    same = sum(a == b for env, n in settings for a, b in zip(values[("vpt_idm", env, n)], values[("lam_decoder", env, n)]))
+    assert same > len(settings) * len(SEEDS) / 2 and "on most seeds to the last digit" in text
     codes = [json.loads(path.read_text())["final"]["codes_in_use"] for path in sorted((METRICS / "lam").glob("seed_*.json"))]
     num_codes = yaml.safe_load((REPO_ROOT / "params.yaml").read_text())["lam"]["num_codes"]
     assert f"Each LAM uses {min(codes)}-{max(codes)} of its {num_codes} codes" in text
@@ -335,10 +340,6 @@ def test_the_papers_baselines_on_gotodoornew():
 def test_the_replicates_page_after_column_is_results_csv():
     """docs/replicates.md (scripts/compare_replicates.py): its After column is this checkout's
     results.csv, row by row (its Before column is a committed run of the past, in git history)."""
-    from conftest import load_script
-    from dtla.report.results import TABLE5_METHODS, mean_and_standard_error
-    from dtla.report.tables import METHOD_LABELS
-
     page = (REPO_ROOT / "docs" / "replicates.md").read_text()
     label_to_method = {METHOD_LABELS[method]: method for method in TABLE5_METHODS}
     table_rows = re.findall(r"^\| ([^|]+) \| (GoToDoor\w+) \| ([a-z ]+) \| [^|]+ \| ([0-9.]+) ± ([0-9.]+) \|", page, re.MULTILINE)
@@ -351,8 +352,6 @@ def test_the_replicates_page_after_column_is_results_csv():
 def test_the_shift_lines_are_its_metrics():
     """docs/deviations.md's distribution-shift numbers: each recipe's mean return over seeds under
     (a), (c) and (d) at N = 1,000, GoToDoorRandom / GoToDoorNew, and where (c) went on GoToDoorNew."""
-    from dtla.report.shift import condition_values
-
     text = words("reports/metrics/prompt_shift", DEVIATIONS)
     for recipe, label in (("prompt_dtla", "our recipe"), ("prompt_dtla_turned", "the turned recipe")):
         metrics = json.loads((METRICS / "prompt_shift" / f"{recipe}_n{HEADLINE_N_UNLABELLED}.json").read_text())
