@@ -57,6 +57,7 @@ expert:                   # goal-conditioned PPO oracle (paper section 4), one p
   eval_episodes: 200
   min_success_rate: 0.99          # every seed's expert, on both envs, or the stage stops
   min_fraction_of_optimal: 0.97
+  max_attempts: 10         # a seed below the bar trains again from a new PPO seed, at most 10 runs in all
   num_workers: auto       # seeds side by side, one process each (dtla.training.parallel.resolve_workers)
 
 dataset:                  # 10k expert trajectories, grouped by task (paper section 4), one per seed

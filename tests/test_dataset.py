@@ -18,6 +18,7 @@ import pytest
 import yaml
 
 from dtla.config import parse_params, replicate_seed
+from dtla.stages import expert as expert_stage
 from dtla.data.trajectories import FORMAT_VERSION, DataError, ObservationTrajectories, TrajectoryStore
 from dtla.envs import Task, all_tasks, new_eval_tasks, split_tasks
 from dtla.envs.oracle import optimal_return
@@ -100,12 +101,14 @@ def test_replicate_seeds_are_the_written_values_distinct_and_do_not_shift_with_t
 def test_an_expert_below_the_bar_stops_the_stage_and_writes_nothing(tmp_path):
     """The tiny expert (8 PPO updates) is far below success 0.99: the stage refuses it, naming
     the seed, the env and the numbers, and writes no model and no metrics."""
-    params = tiny_params({"seeds": [0, 1], "expert": {"min_success_rate": 0.99, "min_fraction_of_optimal": 0.97}})
+    params = tiny_params({"seeds": [0, 1], "expert": {"min_success_rate": 0.99, "min_fraction_of_optimal": 0.97,
+                                                      "max_attempts": 2}})
     (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
     result = run_module(["dtla.stages.expert"], tmp_path)
     assert result.returncode == 2, result.stderr
     message = result.stderr.strip().splitlines()[-1]
-    assert message.startswith("error: expert below the bar on 8 held-out episodes per env: ")
+    assert message.startswith("error: expert below the bar on 8 held-out episodes per env after "
+                              "expert.max_attempts = 2 PPO runs per seed: ")
     for seed in (0, 1):
         assert f"seed {seed}'s expert on GoToDoorRandom: success_rate 0." in message
     assert "< expert.min_success_rate 0.99" in message
@@ -196,3 +199,29 @@ def test_ten_thousand_trajectories_load_fast(tmp_path):
     loaded = TrajectoryStore.load(tmp_path / "big.npz")
     assert time.perf_counter() - started < 2.0
     assert np.array_equal(loaded.observations, store.observations)
+
+
+def test_an_expert_retries_from_its_own_seed_until_it_clears_the_bar():
+    # A seed's first PPO seed is its replicate seed (an expert that clears the bar at once is the
+    # one it always had: 1484405855 is seed 0's at expert.seed 0); a retry draws another, distinct
+    # per seed and attempt.
+    assert expert_stage.attempt_seed(0, 0, 0) == replicate_seed(0, 0) == 1484405855
+    retries = {expert_stage.attempt_seed(0, seed, attempt) for seed in range(8) for attempt in range(1, 6)}
+    assert len(retries) == 40 and not retries & {replicate_seed(0, seed) for seed in range(8)}
+
+    def trained(returns):
+        def train(attempt):
+            return expert_stage.SeedExpert(3, 100 + attempt, {}, {"GoToDoorNew": {"fraction_of_optimal": returns[attempt]}}, 1.0)
+        return train
+
+    def misses(expert):
+        return ["short"] if expert.metrics["GoToDoorNew"]["fraction_of_optimal"] < 0.97 else []
+
+    kept = expert_stage.first_at_bar(trained([0.54, 0.96, 0.98, 0.99]), misses, max_attempts=6)
+    assert kept.ppo_seed == 102 and [miss["ppo_seed"] for miss in kept.missed_attempts] == [100, 101]
+    assert kept.missed_attempts[1]["GoToDoorNew"] == {"fraction_of_optimal": 0.96}
+    first = expert_stage.first_at_bar(trained([0.98]), misses, max_attempts=6)
+    assert first.ppo_seed == 100 and first.missed_attempts == []
+    # Every attempt short: the last one comes back, with its misses for the stage to name.
+    last = expert_stage.first_at_bar(trained([0.50, 0.60, 0.70]), misses, max_attempts=3)
+    assert last.ppo_seed == 102 and len(last.missed_attempts) == 2 and misses(last) == ["short"]

@@ -8,11 +8,15 @@ side (``expert.num_workers`` processes, one thread each, as the LAMs do).
 Each expert plays ``expert.eval_episodes`` greedy episodes on the held-out tasks of both
 environments (the same episodes for every seed): success rate, mean return, the oracle's optimal
 mean return from the same start states, and their ratio. An expert below
-``expert.min_success_rate`` or ``expert.min_fraction_of_optimal`` on either env stops the stage,
-naming the seed, the env and the numbers, before any model or metrics file is written: its
-dataset, prompts and every policy of its seed would inherit its mistakes (the training curves,
-logged with DVCLive to ``reports/expert/seed_<s>/`` as PPO runs, stay to show why). Otherwise it
-writes ``data/expert/seed_<s>/model.pt`` and ``reports/metrics/expert.json`` (one entry per seed).
+``expert.min_success_rate`` or ``expert.min_fraction_of_optimal`` on either env trains again from a
+PPO seed of its own (:func:`attempt_seed`), up to ``expert.max_attempts`` runs in all: the expert is
+the data's source, not a method under test, and a PPO run at this budget sometimes stops short of
+the bar or collapses. A seed whose every attempt misses stops the stage, naming the seed, the env and
+the numbers, before any model or metrics file is written: its dataset, prompts and every policy of
+its seed would inherit its mistakes (the last attempt's training curves, logged with DVCLive to
+``reports/expert/seed_<s>/`` as PPO runs, stay to show why). Otherwise it writes
+``data/expert/seed_<s>/model.pt`` and ``reports/metrics/expert.json`` (one entry per seed, with the
+scores of the attempts that missed, ``missed_attempts``).
 ``--replicates claims`` (stage ``expert_claims``): the seeds of ``claims.seeds``, into ``data/claims/expert``,
 ``reports/metrics/claims/expert.json`` and ``reports/claims/expert``.
 """
@@ -21,8 +25,10 @@ from __future__ import annotations
 
 import argparse
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Callable
 
+import numpy as np
 import torch
 from dvclive import Live
 
@@ -51,6 +57,32 @@ class SeedExpert:
     state_dict: dict[str, torch.Tensor]
     metrics: dict[str, dict]
     seconds: float
+    missed_attempts: list[dict] = field(default_factory=list)  # {"ppo_seed", env: scores} of each miss
+
+
+def attempt_seed(base: int, seed: int, attempt: int) -> int:
+    """The PPO seed of replicate ``seed``'s ``attempt``-th expert (0 first): the first is
+    :func:`replicate_seed` (``base``, ``seed``), so a seed that clears the bar at once keeps the
+    expert it always had; a retry draws ``numpy.random.SeedSequence([base, seed, attempt])``, a
+    stream of its own."""
+    if attempt == 0:
+        return replicate_seed(base, seed)
+    return int(np.random.SeedSequence([base, seed, attempt]).generate_state(1)[0] >> 1)
+
+
+def first_at_bar(train: Callable[[int], SeedExpert], misses: Callable[[SeedExpert], list[str]],
+                 max_attempts: int) -> SeedExpert:
+    """``train(attempt)`` for attempt 0, 1, ... until ``misses`` of its expert is empty or
+    ``max_attempts`` ran: the first expert at the bar (or the last one), carrying the scores of those
+    before it."""
+    missed: list[dict] = []
+    for attempt in range(max_attempts):
+        result = train(attempt)
+        if not misses(result) or attempt == max_attempts - 1:
+            result.missed_attempts = missed
+            return result
+        missed.append({"ppo_seed": result.ppo_seed, **result.metrics})
+    raise AssertionError("max_attempts >= 1")  # unreachable: the config refuses 0
 
 
 def evaluate(policy: ExpertPolicy, params: Params) -> dict[str, dict]:
@@ -88,11 +120,11 @@ def main() -> None:
     config = params.expert
     device = resolve_device(params.device)
 
-    def job(seed: int) -> SeedExpert:
-        torch.set_num_threads(1)  # a 64-unit MLP: one thread is fastest, and the same on any machine
+    def attempt(seed: int, number: int) -> SeedExpert:
         started = time.perf_counter()
-        ppo_seed = replicate_seed(config.seed, seed)
-        # DVCLive writes the curves as PPO runs; the folder is the stage's (DVC cleared it).
+        ppo_seed = attempt_seed(config.seed, seed, number)
+        # DVCLive writes the curves as PPO runs; the folder is the stage's (DVC cleared it), and
+        # a retry's Live starts it afresh, so it holds the kept attempt's curves.
         with Live(dir=str(out.expert_live_dir(seed, replicates)), dvcyaml=None, save_dvc_exp=False, report=None) as live:
             def log(update: PPOUpdateLog) -> None:
                 live.step = update.step
@@ -105,13 +137,22 @@ def main() -> None:
         return SeedExpert(seed, ppo_seed, {k: v.detach().cpu() for k, v in agent.state_dict().items()},
                           metrics, time.perf_counter() - started)
 
+    def job(seed: int) -> SeedExpert:
+        torch.set_num_threads(1)  # a 64-unit MLP: one thread is fastest, and the same on any machine
+        started = time.perf_counter()
+        result = first_at_bar(lambda number: attempt(seed, number),
+                              lambda expert: shortfalls(expert.seed, expert.metrics, config), config.max_attempts)
+        result.seconds = time.perf_counter() - started
+        return result
+
     # CUDA cannot be used in forked workers: on a GPU the seeds run one after another.
     results: list[SeedExpert] = map_jobs(job, params.seeds, 1 if device == "cuda" else config.num_workers)
     misses = [miss for result in results for miss in shortfalls(result.seed, result.metrics, config)]
     if misses:
-        raise ExpertBelowBar(f"expert below the bar on {config.eval_episodes} held-out episodes per env: "
-                             + "; ".join(misses) + ". No expert is written; allowed: an expert at or above both "
-                             "bars (train longer with expert.total_env_steps, or lower the bar)")
+        raise ExpertBelowBar(f"expert below the bar on {config.eval_episodes} held-out episodes per env after "
+                             f"expert.max_attempts = {config.max_attempts} PPO runs per seed: " + "; ".join(misses)
+                             + ". No expert is written; allowed: an expert at or above both bars (train longer "
+                             "with expert.total_env_steps, allow more attempts, or lower the bar)")
 
     with atomic_dir(out.expert_models_dir(replicates)) as folder:
         for result in results:
@@ -119,12 +160,13 @@ def main() -> None:
             path.parent.mkdir(parents=True)
             save_checkpoint(path, kind="expert", config={"hidden_sizes": list(config.hidden_sizes)},
                             state_dict=result.state_dict)
-    write_json(out.expert_metrics(replicates), {f"seed_{r.seed}": {"ppo_seed": r.ppo_seed, **r.metrics} for r in results})
+    write_json(out.expert_metrics(replicates), {
+        f"seed_{r.seed}": {"ppo_seed": r.ppo_seed, **r.metrics, "missed_attempts": r.missed_attempts} for r in results})
     for result in results:
         summary = ", ".join(f"{name}: success {m['success_rate']:.3f}, {m['fraction_of_optimal']:.3f} of optimal"
                             for name, m in result.metrics.items())
-        print(f"expert seed {result.seed} (PPO seed {result.ppo_seed}): {config.total_env_steps} env steps in "
-              f"{result.seconds:.0f} s; {summary}")
+        print(f"expert seed {result.seed} (PPO seed {result.ppo_seed}, attempt {len(result.missed_attempts) + 1}): "
+              f"{config.total_env_steps} env steps in {result.seconds:.0f} s; {summary}")
 
 
 if __name__ == "__main__":
