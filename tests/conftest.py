@@ -137,6 +137,37 @@ def make_dvc_repo(root: Path, params: dict[str, Any]) -> Path:
     return root
 
 
+@pytest.fixture(scope="session", autouse=True)
+def quick_stage_starts(tmp_path_factory):
+    """Each test worker's stages start forked from a process that imported their libraries
+    (tests/zygote.py); ``DTLA_TEST_ZYGOTE=0`` runs them with the real interpreter."""
+    if os.environ.get("DTLA_TEST_ZYGOTE", "1") == "0":
+        yield
+        return
+    import zygote
+
+    env, server = zygote.install(str(tmp_path_factory.mktemp("zygote")))
+    saved = {key: os.environ.get(key) for key in env}
+    os.environ.update(env)
+    try:
+        yield
+    finally:
+        server.kill()
+        server.wait()
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+
+
+def real_interpreter_env() -> dict[str, str]:
+    """The environment with every stage run by the real interpreter, not forked (tests/zygote.py)."""
+    import zygote
+
+    return {key: value for key, value in os.environ.items() if key != zygote.SOCKET_VARIABLE}
+
+
 @pytest.fixture
 def tiny_repo(tmp_path: Path) -> Path:
     """A throwaway DVC repo with tiny params (no stage run yet)."""

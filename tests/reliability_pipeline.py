@@ -11,8 +11,11 @@ every parametrised test by itself.
 from __future__ import annotations
 
 import functools
+import graphlib
 import hashlib
+import json
 import os
+import shlex
 import shutil
 import tempfile
 from dataclasses import dataclass
@@ -22,7 +25,8 @@ from typing import Any
 import yaml
 from filelock import FileLock
 
-from conftest import REPO_ROOT, make_dvc_repo, run, tiny_params
+from conftest import REPO_ROOT, dag_edges, make_dvc_repo, run, tiny_params
+from stage_runner import run_module
 
 # The tiny params with one seed. Its expert trains 8 PPO updates of about 0.3 s each: the
 # interruption test kills it after 4 (it watches the training log, not the clock).
@@ -86,31 +90,90 @@ def one_stage_per_group() -> list[StageSpec]:
     return list(firsts.values())
 
 
-_BUILT: dict[str, Path] = {}
+_SHARED: dict[str, Path] = {}
 
 
-def built_pipeline(factory) -> Path:
-    """A tiny repository in which ``dvc repro`` has run every stage, built once per test run:
-    under pytest-xdist, the first worker that needs it builds it in the run's shared temporary
-    folder while the others wait (the build is most of a worker's setup); tests only read it,
-    or copy it (:func:`copy_repo`)."""
-    if "root" not in _BUILT:
+def _shared(name: str, factory, build) -> Path:
+    """``build(root)`` once per test run: under pytest-xdist, the first worker that asks builds it
+    in the run's shared temporary folder while the others wait (a build is most of a worker's
+    setup); one process builds in its own temporary folder."""
+    if name not in _SHARED:
         run_id = os.environ.get("PYTEST_XDIST_TESTRUNUID")
-        if run_id is None:  # one process: its own temporary folder
-            root = make_dvc_repo(factory.mktemp("pipeline") / "repo", PIPELINE_PARAMS)
-            run(["dvc", "repro"], root)
+        if run_id is None:
+            root = factory.mktemp(name) / "repo"
+            build(root)
         else:
-            shared = factory.getbasetemp().parent / f"pipeline-{run_id}"
+            shared = factory.getbasetemp().parent / f"{name}-{run_id}"
             shared.mkdir(exist_ok=True)
             root = shared / "repo"
             with FileLock(shared / "build.lock"):
                 if not (shared / "built").is_file():
                     shutil.rmtree(root, ignore_errors=True)  # a build that failed half-way
-                    make_dvc_repo(root, PIPELINE_PARAMS)
-                    run(["dvc", "repro"], root)
+                    build(root)
                     (shared / "built").touch()
-        _BUILT["root"] = root
-    return _BUILT["root"]
+        _SHARED[name] = root
+    return _SHARED[name]
+
+
+def _build(root: Path) -> None:
+    make_dvc_repo(root, PIPELINE_PARAMS)
+    run(["dvc", "repro"], root)
+
+
+def built_pipeline(factory) -> Path:
+    """A tiny repository in which ``dvc repro`` has run every stage, built once per test run;
+    tests only read it, or copy it (:func:`copy_repo`)."""
+    return _shared("pipeline", factory, _build)
+
+
+TRACER = "params_tracer"  # tests/params_tracer.py
+TRACES = "traces"  # beside the second run's repository: one OUT.json of the tracer per stage
+
+
+def dag_order(root: Path) -> list[str]:
+    """The stages of the repository at ``root``, each after every stage it depends on."""
+    graph = graphlib.TopologicalSorter({spec.name: set() for spec in pipeline_stages()})
+    for upstream_stage, downstream_stage in dag_edges(root):
+        graph.add(downstream_stage, upstream_stage)
+    return list(graph.static_order())
+
+
+def _rerun(first: Path):
+    def build(root: Path) -> None:
+        """Every stage's command once more, in DVC's order, on a committed copy of the first run:
+        as ``dvc repro --force`` runs it (its outs deleted first, in the repository root, with
+        ``DVC_ROOT`` and ``DVC_STAGE`` set), but forked from a process that has its libraries
+        imported (tests/stage_runner.py), under the params tracer."""
+        copy_repo(first, root)
+        run(["git", "add", "-A"], root)
+        run(["git", "commit", "-qm", "pipeline ran"], root)
+        traces = root.parent / TRACES
+        traces.mkdir(exist_ok=True)
+        specs = {spec.name: spec for spec in pipeline_stages()}
+        for name in dag_order(root):
+            spec = specs[name]
+            for out in spec.outs:
+                path = root / out
+                shutil.rmtree(path) if path.is_dir() else path.unlink(missing_ok=True)
+            words = shlex.split(spec.cmd)
+            assert words[:2] == ["python", "-m"], spec.cmd
+            result = run_module([TRACER, str(traces / f"{name}.json"), *words[2:]], root,
+                                env={"DVC_ROOT": str(root), "DVC_STAGE": name})
+            assert result.returncode == 0, f"{name} failed on its second run:\n{result.stderr}"
+    return build
+
+
+def second_run(factory) -> Path:
+    """A committed copy of :func:`built_pipeline` in which every stage then ran a second time,
+    built once per test run: its outputs are a second run's (tests/test_reliability_determinism.py),
+    and each stage's trace, the params it read and the ``src/`` files it imported, is
+    :func:`stage_trace` (tests/test_params_tracking.py)."""
+    return _shared("second-run", factory, _rerun(built_pipeline(factory)))
+
+
+def stage_trace(factory, name: str) -> dict[str, list[str]]:
+    """The params tracer's record of stage ``name``'s second run (tests/params_tracer.py)."""
+    return json.loads((second_run(factory).parent / TRACES / f"{name}.json").read_text())
 
 
 def copy_repo(source: Path, destination: Path) -> Path:

@@ -1,7 +1,8 @@
 """Each stage tracks exactly the params it reads.
 
 Two views of one property. Each stage's command runs once more in a copy of the tiny
-pipeline under :mod:`params_tracer`, which records every params path the stage reads; that
+pipeline under :mod:`params_tracer` (the second run that tests/test_reliability_determinism.py
+compares with the first), which records every params path the stage reads; that
 set must be covered by the keys the stage lists under ``params:`` in ``dvc.yaml`` (else a
 change of a value it reads would not rerun it), and every listed key must be read (else a
 change would rerun it for nothing). The paths interpolated into the stage's own ``matrix:``
@@ -14,9 +15,9 @@ experiments). A stage added to ``dvc.yaml`` joins both tests by itself.
 from __future__ import annotations
 
 import ast
+import functools
 import json
 import re
-import shlex
 import shutil
 import tempfile
 from pathlib import Path
@@ -25,15 +26,14 @@ import pytest
 import yaml
 
 from conftest import REPO_ROOT, run, stages_run
-from stage_runner import run_module
-from reliability_pipeline import PIPELINE_PARAMS, built_pipeline, copy_repo, one_stage_per_group
+from reliability_pipeline import PIPELINE_PARAMS, built_pipeline, copy_repo, one_stage_per_group, stage_trace
 
 pytestmark = pytest.mark.slow
 
-TRACER = "params_tracer"  # tests/params_tracer.py
 GATE = "validate_params"
 
 
+@functools.cache
 def tracked_params() -> dict[str, list[str]]:
     """Each resolved stage's ``params:`` keys, as DVC reads them (``[]``: the whole file)."""
     from dvc.dependency.param import ParamsDependency
@@ -66,30 +66,15 @@ def test_the_gate_tracks_the_whole_params_file():
 
 
 @pytest.fixture(scope="module")
-def traced_repo(tmp_path_factory) -> Path:
-    return copy_repo(built_pipeline(tmp_path_factory), tmp_path_factory.mktemp("traced") / "repo")
-
-
-_TRACES: dict[str, dict[str, list[str]]] = {}
-
-
-def trace(repo: Path, spec) -> dict[str, list[str]]:
-    """The stage's command run once under the tracer (forked: tests/stage_runner.py): the params
-    it read and the ``src/`` files it imported."""
-    if spec.name not in _TRACES:
-        words = shlex.split(spec.cmd)
-        assert words[:2] == ["python", "-m"], spec.cmd
-        with tempfile.TemporaryDirectory() as scratch:
-            out = Path(scratch) / "trace.json"
-            traced = run_module([TRACER, str(out), *words[2:]], repo)
-            assert traced.returncode == 0, traced.stderr
-            _TRACES[spec.name] = json.loads(out.read_text())
-    return _TRACES[spec.name]
+def traces(tmp_path_factory):
+    """Each stage's second run under the tracer (tests/reliability_pipeline.py): the params it
+    read and the ``src/`` files it imported."""
+    return lambda spec: stage_trace(tmp_path_factory, spec.name)
 
 
 @pytest.mark.parametrize("spec", [s for s in one_stage_per_group() if s.name != GATE], ids=lambda s: s.name)
-def test_stage_tracks_exactly_the_params_it_reads(traced_repo, spec):
-    read = set(trace(traced_repo, spec)["params"])
+def test_stage_tracks_exactly_the_params_it_reads(traces, spec):
+    read = set(traces(spec)["params"])
     tracked = tracked_params()[spec.name]
     exempt = matrix_paths(spec.group)
 
@@ -112,10 +97,10 @@ def is_empty(source: str) -> bool:
 
 
 @pytest.mark.parametrize("spec", one_stage_per_group(), ids=lambda s: s.name)
-def test_stage_depends_on_exactly_the_code_it_imports(traced_repo, spec):
+def test_stage_depends_on_exactly_the_code_it_imports(traces, spec):
     """Each ``src/dtla`` file the stage imports is one of its deps (or in a folder that is), so
     that a change to it reruns the stage; and each ``src/`` dep holds a file it imports."""
-    imported = set(trace(traced_repo, spec)["sources"])
+    imported = set(traces(spec)["sources"])
     code = [dep for dep in spec.deps if dep.startswith("src/")]
 
     def in_dep(source: str, dep: str) -> bool:

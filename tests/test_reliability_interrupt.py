@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from conftest import make_dvc_repo, run
+from conftest import make_dvc_repo, real_interpreter_env, run
 from dtla.data.trajectories import DataError, TrajectoryStore
 from dtla.training.checkpoints import load_checkpoint
 from reliability_pipeline import PIPELINE_PARAMS, PPO_UPDATES, built_pipeline, output_hashes
@@ -150,7 +150,8 @@ def test_dvc_repro_killed_mid_stage_then_rerun_gives_the_uninterrupted_outputs(t
     repo = make_dvc_repo(tmp_path_factory.mktemp("interrupted") / "repo", PIPELINE_PARAMS)
     log = repo / "reports/expert/seed_0/plots/metrics/charts/episode_return.tsv"
 
-    repro = subprocess.Popen(["dvc", "repro", "expert"], cwd=repo, start_new_session=True,
+    # The real interpreter: the stage is a child of dvc's process group, as on a user's machine.
+    repro = subprocess.Popen(["dvc", "repro", "expert"], cwd=repo, start_new_session=True, env=real_interpreter_env(),
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         wait_for_updates(log, PPO_UPDATES // 2, repro)

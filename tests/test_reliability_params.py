@@ -42,6 +42,8 @@ BAD_PARAMS: list[tuple[str, dict[str, Any], list[str]]] = [
      ["expert.min_success_rate = 1.5", "less than or equal to 1"]),
     ("expert-bar-negative", {"expert": {"min_fraction_of_optimal": -0.1}},
      ["expert.min_fraction_of_optimal = -0.1", "greater than or equal to 0"]),
+    ("expert-attempts-zero", {"expert": {"max_attempts": 0}},
+     ["expert.max_attempts = 0", "greater than or equal to 1"]),
     ("expert-workers-zero", {"expert": {"num_workers": 0}},
      ["expert.num_workers = 0", "allowed: auto", "or an integer in 1..64"]),
     ("lam-workers-word", {"lam": {"num_workers": "all"}},
@@ -307,7 +309,7 @@ STAGE_CASES = ["lam-num-codes-zero", "lam-code-dim-zero", "expert-learning-rate-
                "claims-shift-n-untrained", "expert-workers-zero", "lam-workers-word", "labelled-workers-too-many",
                "policies-workers-bool", "expert-workers-float", "expert-bar-negative", "lam-num-codes-float",
                "lam-num-codes-string", "lam-num-codes-bool", "lam-unknown-key", "no-prior-without-a-lam",
-               "one-trajectory-per-task"]
+               "one-trajectory-per-task", "expert-attempts-zero"]
 CASES = {name: (override, expected) for name, override, expected in BAD_PARAMS}
 CASES["invalid-yaml"] = (None, ["params.yaml is not valid YAML at line 2"])
 
@@ -317,8 +319,17 @@ def stage_repo(tmp_path_factory) -> Path:
     return copy_repo(built_pipeline(tmp_path_factory), tmp_path_factory.mktemp("bad-input") / "repo")
 
 
-def outputs(repo: Path) -> dict[str, str]:
-    return file_hashes(repo, "data", "reports")
+def outputs(repo: Path) -> dict[str, tuple[int, int, int]]:
+    """Each file under data/ and reports/ as a stage that stops before any work leaves it: not
+    rewritten, even with the same bytes (inode, size, modification time; an md5 of the tiny
+    pipeline's 50 MB would cost more than the stage's run)."""
+    states = {}
+    for folder in ("data", "reports"):
+        for path in sorted((repo / folder).rglob("*")):
+            if path.is_file():
+                info = path.stat()
+                states[str(path.relative_to(repo))] = (info.st_ino, info.st_size, info.st_mtime_ns)
+    return states
 
 
 def run_stage_cmd(repo: Path, spec: StageSpec):
@@ -428,7 +439,7 @@ def other_outputs(repo: Path, spec: StageSpec) -> dict[str, str]:
     def own(path: str) -> bool:
         return any(path == out or path.startswith(out + "/") for out in spec.outs)
 
-    return {path: md5 for path, md5 in outputs(repo).items() if not own(path)}
+    return {path: md5 for path, md5 in file_hashes(repo, "data", "reports").items() if not own(path)}
 
 
 def assert_dvc_stopped(result, spec: StageSpec, expected: list[str]) -> None:
@@ -479,6 +490,6 @@ def test_dvc_repro_keeps_the_outputs_of_the_stage_whose_param_is_bad(dvc_repo):
     (dvc_repo / "params.yaml").write_text(
         yaml.safe_dump(bad_params({"expert": {"eval_episodes": 0}}), sort_keys=False))
     run(["dvc", "repro"], dvc_repo, check=False)
-    after = outputs(dvc_repo)
+    after = file_hashes(dvc_repo, "data", "reports")
     assert {path: after.get(path) for path in before} == before
     assert "data/expert/seed_0/model.pt" in before and "reports/metrics/expert.json" in before
