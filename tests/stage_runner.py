@@ -15,14 +15,11 @@ from __future__ import annotations
 
 import multiprocessing
 import os
-import runpy
 import subprocess
-import sys
 import tempfile
-import traceback
 from pathlib import Path
 
-from zygote import PRELOAD  # the libraries the stages import, dtla's params-free ones among them
+from zygote import PRELOAD, run_as_main  # the libraries the stages import, dtla's params-free ones among them
 
 _CONTEXT = multiprocessing.get_context("forkserver")
 _CONTEXT.set_forkserver_preload(PRELOAD)
@@ -56,20 +53,4 @@ def _main(argv: list[str], cwd: str, out: str, err: str, env: dict[str, str]) ->
         handle = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
         os.dup2(handle, fd)
         os.close(handle)
-    sys.argv = argv
-    code = 0
-    try:
-        runpy.run_module(argv[0], run_name="__main__", alter_sys=True)
-    except SystemExit as stop:
-        if stop.code is None or isinstance(stop.code, int):
-            code = stop.code or 0
-        else:  # sys.exit("message"), as the interpreter reports it
-            print(stop.code, file=sys.stderr)
-            code = 1
-    except BaseException:
-        traceback.print_exc()
-        code = 1
-    finally:
-        sys.stdout.flush()
-        sys.stderr.flush()
-    os._exit(code)
+    os._exit(run_as_main(argv))

@@ -106,10 +106,8 @@ def serve(path: str) -> None:
 
 def _child(connection: socket.socket, fds: list[int], request: dict) -> None:
     """Run the requested module as ``python -m`` runs it; send its exit code; exit with it."""
-    import runpy
     import signal
     import threading
-    import traceback
 
     for target, fd in enumerate(fds):
         os.dup2(fd, target)
@@ -117,7 +115,6 @@ def _child(connection: socket.socket, fds: list[int], request: dict) -> None:
     os.chdir(request["cwd"])
     os.environ.clear()
     os.environ.update(request["env"])
-    sys.argv = list(request["argv"])
     sys.path[0] = request["cwd"]  # as ``python -m`` puts it, not this module's folder
 
     def die_with_the_client() -> None:
@@ -125,9 +122,21 @@ def _child(connection: socket.socket, fds: list[int], request: dict) -> None:
         os.kill(os.getpid(), signal.SIGKILL)
 
     threading.Thread(target=die_with_the_client, daemon=True).start()
+    code = run_as_main(request["argv"])
+    connection.sendall(code.to_bytes(4, "little", signed=True))
+    os._exit(code)
+
+
+def run_as_main(argv: list[str]) -> int:
+    """``python -m argv[0] *argv[1:]`` in this process (``runpy``, ``__main__``): the exit code the
+    interpreter would give it, its output flushed."""
+    import runpy
+    import traceback
+
+    sys.argv = list(argv)
     code = 0
     try:
-        runpy.run_module(sys.argv[0], run_name="__main__", alter_sys=True)
+        runpy.run_module(argv[0], run_name="__main__", alter_sys=True)
     except SystemExit as stop:
         if stop.code is None or isinstance(stop.code, int):
             code = stop.code or 0
@@ -140,8 +149,7 @@ def _child(connection: socket.socket, fds: list[int], request: dict) -> None:
     finally:
         sys.stdout.flush()
         sys.stderr.flush()
-    connection.sendall(code.to_bytes(4, "little", signed=True))
-    os._exit(code)
+    return code
 
 
 def install(folder: str) -> tuple[dict[str, str], "subprocess.Popen"]:
