@@ -315,16 +315,22 @@ def test_the_idm_label_accuracy_quoted_is_the_policies_metrics():
     plain = label_accuracies("vpt_bc_no_prior_l*_n*.json")
     assert f"the plain IDM's labels are {100 * min(plain):.0f}-{100 * max(plain):.0f}% right" in text
     # The LA policy against VPT-BC on GoToDoorRandom, both L and checkpoints: within 0.05 ("about") at
-    # N <= 500, more than 0.05 below at N = 1,000, where its lowest seed is under half its highest.
+    # N <= 100, more than 0.05 below at N >= 500; at N = 1,000 its lowest seed is under half its highest.
     values = aggregate(RESULTS)
+    below: dict[int, list[float]] = {500: [], 1000: []}
     for (table, method, env, l, n, metric), la in values.items():
         if (table, method, env) != (4, "la_policy", "GoToDoorRandom") or metric not in ("best_return", "final_return"):
             continue
         gap = sum(la) / len(la) - mean_or_none(values[(3, "vpt_bc", env, l, n, metric)])
-        assert (abs(gap) <= 0.05 if n <= 500 else gap < -0.05), (l, n, metric, gap)
+        if n <= 100:
+            assert abs(gap) <= 0.05, (l, n, metric, gap)
+        else:
+            below[n].append(-gap)
         if n == HEADLINE_N_UNLABELLED:
             assert min(la) < max(la) / 2, (l, metric, la)
-    assert "VPT-BC's at N <= 500 and below it at N = 1,000 on GoToDoorRandom, where one seed of it wanders" in text
+    spans = {n: f"{min(gaps):.2f}-{max(gaps):.2f}" for n, gaps in below.items()}
+    assert (f"VPT-BC's at N <= 100, {spans[500]} below it at N = 500 and {spans[1000]} below at N = 1,000 on "
+            "GoToDoorRandom, where some of its seeds wander") in text
     decoder = [sum(v) / len(v) for (table, m, e, _, _, _), v in aggregate(RESULTS, "no_prior_k60").items()
                if (table, m, e) == (1, "lam_decoder", "GoToDoorRandom")]
     assert {f"{value:.2f}" for value in decoder} <= {"0.67", "0.68", "0.69"} and "at ~0.68 (Table 1)" in text
@@ -455,31 +461,38 @@ def test_the_verdicts_quoted_are_those_of_tables_md():
     with_prior = {verdict for wording, _, verdict in claim_rows() if wording.startswith(claims.TABLES34)}
     without = {verdict for wording, _, verdict in claim_rows()
                if wording.startswith("Insight #1 downstream without the prior")}
-    assert with_prior == {"not resolved", "no difference that matters"} and without == {"not resolved"}
-    assert ("Insight #1 downstream is not resolved with the prior or without it"
-            in words("reports/metrics/policies (idm_label_accuracy)"))
+    assert with_prior == without == {"not resolved", "contradicted"}
+    assert {where["L"] for wording, where, verdict in claim_rows() if verdict == "contradicted"
+            and wording.startswith(("Insight #1 downstream", claims.TABLES34))} == {"20"}
+    assert ("Insight #1 downstream is contradicted where it is decided, at L = 20, with the prior or without it, "
+            "and not resolved elsewhere" in words("reports/metrics/policies (idm_label_accuracy)"))
     no_prior = words("reports/results.csv (table 1, no prior)")
     unfair = [(where, verdict) for wording, where, verdict in claim_rows() if "without the prior on either side" in wording]
     assert {verdict for _, verdict in unfair} == {"contradicted", "not resolved"}
     assert all(float(where["n"]) >= 20 for where, verdict in unfair if verdict == "contradicted")
     assert "contradicted at n = 20-75 where decided, never reproduced" in no_prior
-    assert set(claim_verdicts("as the paper likely paired them")) == {"not resolved"}
-    assert "the paper's likely pairing is not resolved after the correction" in no_prior
+    likely = [(where["env"], where["n"], verdict) for wording, where, verdict in claim_rows()
+              if "as the paper likely paired them" in wording]
+    assert {verdict for _, _, verdict in likely} == {"reproduces", "not resolved"}
+    assert {(env, n) for env, n, verdict in likely if verdict == "reproduces"} == {
+        ("GoToDoorRandom", "20"), ("GoToDoorNew", "20"), ("GoToDoorNew", "50")}
+    assert ("the paper's likely pairing reproduces at n = 20 (8 seeds) and on GoToDoorNew at n = 50, and is not "
+            "resolved elsewhere after the correction") in no_prior
     text = words("reports/tables.md (claims)")
-    assert claim_verdicts("by over 40%", N="1000") == ["not resolved"]
-    assert "Insight #2's ratio is not resolved in this run" in text
+    assert claim_verdicts("by over 40%", N="1000") == ["reproduces", "reproduces"]
+    assert "Insight #2's ratio reproduces in this run" in text
     ratios = [row for row in claim_table_rows() if row.family == "insight-2-ratio" and row.where["N"] == "1000"]
-    assert [row.where["checkpoint"] for row in ratios] == ["final checkpoint"]
-    assert all(row.estimate > 0 and row.interval[0] < 0 for row in ratios)
-    assert {row.where["against (binding)"] for row in ratios} == {"Latent Action Policy"}
-    assert ("Its mean is over 1.4x every baseline's on the final checkpoint, but against the baseline that binds "
-            "(the LA policy) the paired interval of Prompt-DTLA − 1.4 × baseline reaches below 0") in text
+    assert [row.where["checkpoint"] for row in ratios] == ["best checkpoint, re-scored", "final checkpoint"]
+    assert all(row.estimate > 0 and row.interval[0] > 0 for row in ratios)
+    assert ("Its mean is over 1.4x every baseline's on the final checkpoint, and so is the paired interval of "
+            "Prompt-DTLA − 1.4 × baseline against every baseline at once, on the re-scored best checkpoint and on "
+            "the final one") in text
     # Every baseline's mean below Prompt-DTLA's / 1.4 on GoToDoorNew's final checkpoint.
     ours = table5_mean("prompt_dtla", "GoToDoorNew", "final_return", 1000)
     assert all(table5_mean(method, "GoToDoorNew", "final_return", 1000) * 1.4 < ours
                for method in ("bc", "vpt_bc", "la_policy"))
-    assert claim_verdicts("Prompt-DTLA scales with N", N="50→1000") == ["reproduces"]
-    assert "the gain from N = 50 to 1,000 reproduces on the final checkpoint" in text
+    assert claim_verdicts("Prompt-DTLA scales with N", N="50→1000") == ["reproduces", "reproduces"]
+    assert "the gain from N = 50 to 1,000 reproduces on the re-scored best checkpoint and the final one" in text
     # At the smallest N: no better than the best baseline (by more than 0.05, the seeds' noise), and
     # the prompt claim unresolved; N // min_trajectories_per_task tasks.
     small = [n for n in PARAMS["policies"]["n_unlabelled"] if n <= 100]
@@ -500,17 +513,16 @@ def test_the_shift_paragraph_is_the_claim_tables():
     ours = [(where, verdict) for where, _, verdict in rows if where["model"].startswith("Prompt-DTLA, N = ")]
     assert {where["model"] for where, _ in ours} == {"Prompt-DTLA, N = 1000", "Prompt-DTLA, N = 10000"}
     assert {where["env"] for where, _ in ours} == set(ENVS)
-    assert sorted(verdict for where, verdict in ours if where["model"].endswith("10000")) == [
-        "contradicted"] * 3 + ["not resolved"]
-    assert {verdict for where, verdict in ours if where["model"].endswith("= 1000")} == {"not resolved"}
+    assert {verdict for where, verdict in ours} == {"contradicted"}
     assert all(estimate < shift.READS_TASK_MARGIN for where, estimate, _ in rows
                if where["model"].startswith("Prompt-DTLA, N = "))
-    assert ("contradicted at N = 10,000 on three of its four settings, not resolved at N = 1,000 with 3 seeds after "
-            "the correction") in text
-    turned = [(estimate, verdict) for where, estimate, verdict in rows if where["model"].startswith("Prompt-DTLA, turned")]
-    assert turned and all(estimate > shift.READS_TASK_MARGIN and verdict.startswith("not resolved")
-                          for estimate, verdict in turned)
-    assert f"(not resolved, its means above the claim's margin of {-shift.READS_TASK_MARGIN:.2f} below" in text
+    assert "contradicted at N = 1,000 and N = 10,000 on every setting after the correction" in text
+    turned = [(where, estimate, verdict) for where, estimate, verdict in rows
+              if where["model"].startswith("Prompt-DTLA, turned")]
+    assert turned and all(verdict == "not resolved" and where["against (binding)"] == "no prompt"
+                          for where, _, verdict in turned)
+    assert (f"(not resolved: under shift it scores within {max(abs(estimate) for _, estimate, _ in turned):.2f} "
+            "of its own no-prompt return)") in text
 
 
 def test_the_replicates_page_moved_verdicts_are_tables_md():
@@ -522,7 +534,9 @@ def test_the_replicates_page_moved_verdicts_are_tables_md():
     assert len(rows) == int(moved) <= int(held) <= len(claim_rows())
     # The glance table names each family by the title the page uses, and links its anchor.
     keys = dict(re.findall(r"^\| ([^|]+?) \| .*\]\(#([a-z0-9-]+)\) \|$", TABLES, re.MULTILINE))
-    verdicts = {(row.family, ", ".join(f"{name} = {value}" for name, value in row.where.items())): row.verdict
+    # A setting as the page names it: without the binding contrast, which is a result, not a setting.
+    verdicts = {(row.family, ", ".join(f"{name} = {value}" for name, value in row.where.items()
+                                       if name != "against (binding)")): row.verdict
                 for row in claim_table_rows()}
     for family, setting, before, after in rows:
         assert before.strip() != after.strip(), (family, setting)
@@ -573,17 +587,34 @@ def test_the_shift_lines_are_its_metrics():
 
     assert "((c) >= 0.60 on GoToDoorRandom and >= 0.50 on GoToDoorNew while the same-room GoToDoorNew return " \
            "stays >= 0.70)" in text
-    assert turned_mean("GoToDoorNew", "other_wall") >= 0.50 and "the turned recipe meets (c) on GoToDoorNew" in text
-    assert f"misses it on GoToDoorRandom by {0.60 - turned_mean('GoToDoorRandom', 'other_wall'):.2f}" in text
+    assert turned_mean("GoToDoorRandom", "other_wall") >= 0.60 and turned_mean("GoToDoorNew", "other_wall") >= 0.50
+    assert "the turned recipe meets (c) on both envs" in text
     assert f"gives up {0.70 - turned_mean('GoToDoorNew', 'same_room'):.2f} of the same-room return" in text
+    # It meets it as a prompt-blind model would: its shift conditions bind against its no-prompt return.
+    blind = [row for row in claim_table_rows()
+             if row.family == "shift-reads-task" and row.where["model"] == "Prompt-DTLA, turned recipe, N = 1000"]
+    assert {row.where["against (binding)"] for row in blind} == {"no prompt"}
+    assert f"it scores within {max(abs(row.estimate) for row in blind):.2f} of its own no-prompt return" in text
     (keeps,) = [row for row in claim_table_rows() if row.family == "shift-turned-keeps"]
     assert keeps.verdict.startswith("not resolved") and (
         f"keeps our recipe's result, {keeps.estimate:+.3f} [{keeps.interval[0]:+.3f}, {keeps.interval[1]:+.3f}]") in text
-    reads = {row.verdict for row in claim_table_rows()
-             if row.family == "shift-reads-task" and row.where["model"] == "Prompt-DTLA, turned recipe, N = 1000"}
-    assert reads == {"not resolved"}
+    assert {row.verdict for row in blind} == {"not resolved"}
     ours = [row for row in claim_table_rows() if row.family == "shift-reads-task" and row.where["model"] == "Prompt-DTLA, N = 1000"]
-    assert {row.verdict for row in ours} == {"not resolved"}
+    assert {row.verdict for row in ours} == {"contradicted"}
     drops = [-row.estimate for row in ours]
-    assert f"its means {min(drops):.2f}-{max(drops):.2f} below its same-room return there" in text
-    assert "our recipe's \"reads its task\" is contradicted at N = 10,000 and not resolved at N = 1,000" in text
+    assert f"its means {min(drops):.2f}-{max(drops):.2f} below its same-room return at N = 1,000" in text
+    assert "our recipe's \"reads its task\" is contradicted at N = 1,000 and N = 10,000" in text
+
+
+def test_the_held_out_rule_lines_are_results_csv():
+    """docs/deviations.md's "what it changed": each method's final GoToDoorRandom return at N = 1,000
+    over seeds 0-2 after the rule (the committed run; the numbers before it are a run in git history)."""
+    text = words("reports/results.csv (held-out rule)", DEVIATIONS)
+    for label, method in (("BC", "bc"), ("VPT-BC", "vpt_bc"), ("the LA policy", "la_policy"),
+                          ("our Prompt-DTLA", "prompt_dtla"), ("the paper's recipe, which permutes nothing,", "prompt_dtla_paper")):
+        values = [row["value"] for row in RESULTS if row["method"] == method and row["metric"] == "final_return"
+                  and row["env"] == "GoToDoorRandom" and row["n_unlabelled"] == HEADLINE_N_UNLABELLED
+                  and row["variant"] == "" and row["table"] in (3, 4, 5) and row["n_labelled"] in ("", 20, None)
+                  and row["seed"] in SEEDS]
+        assert len(values) == len(SEEDS), method
+        assert re.search(rf"{re.escape(label)} \d\.\d{{3}} -> {sum(values) / len(values):.3f}", text), label
