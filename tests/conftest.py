@@ -147,18 +147,14 @@ def quick_stage_starts(tmp_path_factory):
     import zygote
 
     env, server = zygote.install(str(tmp_path_factory.mktemp("zygote")))
-    saved = {key: os.environ.get(key) for key in env}
-    os.environ.update(env)
-    try:
-        yield
-    finally:
-        server.kill()
-        server.wait()
-        for key, value in saved.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
+    with pytest.MonkeyPatch.context() as patch:  # the environment as it was, after the session
+        for key, value in env.items():
+            patch.setenv(key, value)
+        try:
+            yield
+        finally:
+            server.kill()
+            server.wait()
 
 
 def real_interpreter_env() -> dict[str, str]:
