@@ -8,12 +8,14 @@ seeds:                    # one run of each learned stage per seed (paper: three
 - 1
 - 2
 claims:                   # where the report's claims are decided (more replicates: docs/pipeline.md) and how (docs/statistics.md)
-  seeds:                  # trained by the stages <stage>_claims, beside seeds: 8 seeds in those cells (10 do not fit
-  - 3                     # two hours on a 2-core CPU: docs/performance.md)
+  seeds:                  # trained by the stages <stage>_claims, beside seeds: 10 seeds in those cells
+  - 3                     # (the whole DAG's cost with them: docs/performance.md)
   - 4
   - 5
   - 6
   - 7
+  - 8
+  - 9
   n_unlabelled:           # N of their policies (L = policies.table5_n_labelled): the grid's smallest and largest
   - 50
   - 1000

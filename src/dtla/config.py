@@ -382,9 +382,9 @@ class ClaimsConfig(Section):
     family's smallest difference that matters, fixed before the results are seen."""
 
     # Disjoint from seeds: a seed is one replicate, trained by one stage.
-    # Eight replicates in those cells with seeds: ten do not fit two hours on a 2-core CPU
-    # (docs/performance.md).
-    seeds: Annotated[list[Seed], Field(min_length=1)] = [3, 4, 5, 6, 7]
+    # Ten replicates in those cells with seeds, the number Colas et al. (2018)'s pilot estimate
+    # asks for (docs/statistics.md); their cost on a 2-core CPU: docs/performance.md.
+    seeds: Annotated[list[Seed], Field(min_length=1)] = [3, 4, 5, 6, 7, 8, 9]
     # The N of the claims' policy stages: the smallest and largest N of policies.n_unlabelled,
     # where the claims compare methods and their scaling (src/dtla/report/families.py).
     n_unlabelled: list[Annotated[int, Field(ge=2)]] = [50, 1000]

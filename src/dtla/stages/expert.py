@@ -56,7 +56,7 @@ class SeedExpert:
     ppo_seed: int
     state_dict: dict[str, torch.Tensor]
     metrics: dict[str, dict]
-    seconds: float
+    seconds: float = 0.0  # every attempt of the seed (main's job)
     missed_attempts: list[dict] = field(default_factory=list)  # {"ppo_seed", env: scores} of each miss
 
 
@@ -76,13 +76,15 @@ def first_at_bar(train: Callable[[int], SeedExpert], misses: Callable[[SeedExper
     ``max_attempts`` ran: the first expert at the bar (or the last one), carrying the scores of those
     before it."""
     missed: list[dict] = []
-    for attempt in range(max_attempts):
+    for attempt in range(max_attempts - 1):
         result = train(attempt)
-        if not misses(result) or attempt == max_attempts - 1:
-            result.missed_attempts = missed
-            return result
+        if not misses(result):
+            break
         missed.append({"ppo_seed": result.ppo_seed, **result.metrics})
-    raise AssertionError("max_attempts >= 1")  # unreachable: the config refuses 0
+    else:
+        result = train(max_attempts - 1)
+    result.missed_attempts = missed
+    return result
 
 
 def evaluate(policy: ExpertPolicy, params: Params) -> dict[str, dict]:
@@ -121,7 +123,6 @@ def main() -> None:
     device = resolve_device(params.device)
 
     def attempt(seed: int, number: int) -> SeedExpert:
-        started = time.perf_counter()
         ppo_seed = attempt_seed(config.seed, seed, number)
         # DVCLive writes the curves as PPO runs; the folder is the stage's (DVC cleared it), and
         # a retry's Live starts it afresh, so it holds the kept attempt's curves.
@@ -134,8 +135,7 @@ def main() -> None:
 
             agent = train_ppo(config.model_copy(update={"seed": ppo_seed}), params.env.max_steps, device, log=log)
         metrics = evaluate(ExpertPolicy(agent, device), params)
-        return SeedExpert(seed, ppo_seed, {k: v.detach().cpu() for k, v in agent.state_dict().items()},
-                          metrics, time.perf_counter() - started)
+        return SeedExpert(seed, ppo_seed, {k: v.detach().cpu() for k, v in agent.state_dict().items()}, metrics)
 
     def job(seed: int) -> SeedExpert:
         torch.set_num_threads(1)  # a 64-unit MLP: one thread is fastest, and the same on any machine
