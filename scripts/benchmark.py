@@ -6,6 +6,7 @@ Run from anywhere; it measures the committed state of a repository (default: thi
     python scripts/benchmark.py                          # the whole DAG on the committed params.yaml
     python scripts/benchmark.py --params params-paper.yaml
     python scripts/benchmark.py --stages lam@0           # dvc repro of these targets (and their upstream)
+    python scripts/benchmark.py --resume /tmp/dtla-bench-x  # the rest, after a run whose repro finished
 
 The repository is ``git clone``d into a scratch folder, whose DVC cache and run-cache are
 empty, and ``dvc repro --force`` runs every stage (``--force`` for the ``cache: false`` outputs
@@ -140,6 +141,17 @@ def measure_repro(cwd: Path, targets: list[str], env: dict[str, str], log_path: 
 SWEEP_PARAM = "lam.num_codes=30"  # the README's sweep point
 # The code before the Prompt-DTLA speed-up (docs/performance.md), timed beside the current one.
 BASELINE_REF = "014fb1b807113e0458a1531f01094859392efca2"
+
+
+REPRO_RECORD = "repro.json"  # the scratch folder's record of its dvc repro
+
+
+def load_repro(path: Path) -> ReproRecord:
+    """The :class:`ReproRecord` that a run wrote to ``path`` when its ``dvc repro`` finished."""
+    if not path.is_file():
+        raise SystemExit(f"--resume: {path} does not exist (the run's dvc repro did not finish)")
+    record = json.loads(path.read_text())
+    return ReproRecord(**{**record, "stages": [StageRecord(**stage) for stage in record["stages"]]})
 
 
 def prompt_model(root: Path) -> Path:
@@ -469,10 +481,11 @@ def update_breakdown(inputs: Path) -> dict[str, float]:
     return result
 
 
-def evaluation_breakdown(root: Path) -> dict[str, float]:
+def evaluation_breakdown(root: Path, n_unlabelled: int = BREAKDOWN_N) -> dict[str, float]:
     """Seconds of one Prompt-DTLA checkpoint evaluation (2 x 50 episodes) and of the final one
     (2 envs x 500 episodes x 3 prompt kinds, and the best checkpoint's 500 test episodes per env
-    where the code has them), with the final N = 1,000 model of seed 0."""
+    where the code has them), with the final model of seed 0 at ``n_unlabelled``, prompted as the
+    stage prompts it (``dtla.stages.prompt_dtla``)."""
     import torch
 
     os.chdir(root)
@@ -488,8 +501,8 @@ def evaluation_breakdown(root: Path) -> dict[str, float]:
     torch.set_num_threads(1)
     params = load_params()
     lam, decoder = load_lam(BREAKDOWN_SEED), load_decoder(BREAKDOWN_SEED, params.policies.table5_n_labelled)
-    model = load_policy_model("prompt_dtla", BREAKDOWN_N, None, BREAKDOWN_SEED)
-    pools = {kind: {env: (segments(s, label_store(lam, s, params.decoder.latent)), s.task_index)
+    model = load_policy_model("prompt_dtla", n_unlabelled, None, BREAKDOWN_SEED)
+    pools = {kind: {env: (segments(s, label_store(lam, s, params.decoder.latent)), s)
                     for env, s in ((env, load(env, BREAKDOWN_SEED)) for env in ENV_NAMES)}
              for kind, load in (("right", prompt_store), ("wrong", control_store))}
 
@@ -498,7 +511,7 @@ def evaluation_breakdown(root: Path) -> dict[str, float]:
                                                                             params.policies.eval_seed)
         return PromptDTLAPolicy(model, decoder, prompts)
 
-    evaluator = Evaluator(evaluation_plan(params, params.prompt_dtla.steps_for(BREAKDOWN_N)), make_policy)
+    evaluator = Evaluator(evaluation_plan(params, params.prompt_dtla.steps_for(n_unlabelled)), make_policy)
     started = time.perf_counter()
     evaluator(1, model)
     checkpoint = time.perf_counter() - started
@@ -677,6 +690,9 @@ def main() -> None:
     parser.add_argument("--sweep-in", type=Path, metavar="CLONE",
                         help="only the sweep point, in the repository CLONE of a finished --keep --no-sweep run "
                              "(brought up to date with `dvc repro` first); adds it to that run's benchmark files")
+    parser.add_argument("--resume", type=Path, metavar="SCRATCH",
+                        help="the measurements after the repro only, in the scratch folder SCRATCH of a run "
+                             "that finished its dvc repro (its repro.json) but not the rest")
     parser.add_argument("--breakdown", type=Path, help=argparse.SUPPRESS)  # internal: time one code version
     args = parser.parse_args()
     if args.breakdown:  # run in a subprocess, with that code version on PYTHONPATH
@@ -688,16 +704,21 @@ def main() -> None:
         return sweep_only(args.sweep_in.resolve(), out_dir)
     params_file = args.params.resolve() if args.params else None
 
-    scratch = Path(tempfile.mkdtemp(prefix="dtla-bench-"))
+    scratch = args.resume.resolve() if args.resume else Path(tempfile.mkdtemp(prefix="dtla-bench-"))
     root = scratch / "repo"
+    env = {**os.environ, "PYTHONPATH": str(root / "src"), "PYTHONUNBUFFERED": "1", "DVC_NO_ANALYTICS": "1"}
     finished = False
     try:
-        subprocess.run(["git", "clone", "-q", "--no-hardlinks", str(repo), str(root)], check=True)
-        if params_file:
-            shutil.copy(params_file, root / "params.yaml")
-        env = {**os.environ, "PYTHONPATH": str(root / "src"), "PYTHONUNBUFFERED": "1", "DVC_NO_ANALYTICS": "1"}
-        print(f"benchmark: dvc repro in {root} (log: {scratch / 'repro.log'})", flush=True)
-        repro = measure_repro(root, args.stages, env, scratch / "repro.log")
+        if args.resume:
+            repro = load_repro(scratch / REPRO_RECORD)
+        else:
+            subprocess.run(["git", "clone", "-q", "--no-hardlinks", str(repo), str(root)], check=True)
+            if params_file:
+                shutil.copy(params_file, root / "params.yaml")
+            print(f"benchmark: dvc repro in {root} (log: {scratch / 'repro.log'})", flush=True)
+            repro = measure_repro(root, args.stages, env, scratch / "repro.log")
+            # Kept at once: what follows the repro can fail without losing its hour (--resume).
+            (scratch / REPRO_RECORD).write_text(json.dumps(asdict(repro)))
 
         sys.path.insert(0, str(root / "src"))
         from dtla.atomic import write_json, write_text
@@ -713,6 +734,7 @@ def main() -> None:
             inputs = scratch / "prompt_dtla_inputs.npz"
             prompt_dtla_inputs(root, inputs)
             baseline = scratch / "baseline"
+            shutil.rmtree(baseline, ignore_errors=True)  # a resumed run's
             subprocess.run(["git", "clone", "-q", "--no-hardlinks", str(repo), str(baseline)], check=True)
             subprocess.run(["git", "checkout", "-q", args.baseline_ref], cwd=baseline, check=True)
             for label, code in ((f"before ({args.baseline_ref[:7]})", baseline), ("after (this commit)", root)):
@@ -723,7 +745,7 @@ def main() -> None:
             sweep = measure_sweep(root, env, scratch / "sweep.log")
         finished = True
     finally:
-        if args.keep or not finished:
+        if args.keep or args.resume or not finished:
             print(f"benchmark: kept {scratch}")
         else:
             os.chdir(REPO)

@@ -39,6 +39,7 @@ class SeedSpread:
     metric: str
     before: tuple[float, float]
     after: tuple[float, float]
+    seeds: tuple[int, int]  # before, after: the claims' cells have more seeds than the grid
 
     @property
     def error_ratio(self) -> float:
@@ -65,7 +66,7 @@ def seed_spreads(before: list[dict[str, Any]], after: list[dict[str, Any]], n_la
                 key = (method, env, n_unlabelled, metric)
                 if key in first and key in second:
                     spreads.append(SeedSpread(method, env, metric, mean_and_standard_error(first[key]),
-                                              mean_and_standard_error(second[key])))
+                                              mean_and_standard_error(second[key]), (len(first[key]), len(second[key]))))
     return spreads
 
 
@@ -100,18 +101,18 @@ def render(before: list[dict[str, Any]], after: list[dict[str, Any]], params: Pa
            before_label: str, after_label: str, n_unlabelled: int) -> str:
     """The comparison as markdown: a table of seed means ± standard errors, then the moved verdicts."""
     n_labelled = params.policies.table5_n_labelled
-    seeds = len(params.seeds)
     lines = [
-        f"Table 5 at N = {n_unlabelled:,} (L = {n_labelled}), mean ± standard error over {seeds} seeds.",
+        f"Table 5 at N = {n_unlabelled:,} (L = {n_labelled}), mean ± standard error over seeds (their number in the last column).",
         f"Before: {before_label}. After: {after_label}.",
         "",
-        "| Method | Env | Quantity | Before | After | SE after / before |",
-        "|---|---|---|---|---|---|",
+        "| Method | Env | Quantity | Before | After | SE after / before | Seeds before / after |",
+        "|---|---|---|---|---|---|---:|",
     ]
     spreads = seed_spreads(before, after, n_labelled, n_unlabelled)
     for spread in spreads:
         lines.append(f"| {METHOD_LABELS[spread.method]} | {spread.env} | {spread.metric.replace('_', ' ')} | "
-                     f"{_cell(spread.before)} | {_cell(spread.after)} | {spread.error_ratio:.2f} |")
+                     f"{_cell(spread.before)} | {_cell(spread.after)} | {spread.error_ratio:.2f} | "
+                     f"{spread.seeds[0]} / {spread.seeds[1]} |")
     if spreads:
         lines += ["", f"Median standard-error ratio (after / before): {median_error_ratio(spreads):.2f}."]
     shared, moved = moved_verdicts(before, after, params)

@@ -3,20 +3,22 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
+import re
 import sys
 
 import pytest
 
 from conftest import REPO_ROOT, make_dvc_repo, run
-from reliability_pipeline import PIPELINE_PARAMS
+from reliability_pipeline import PIPELINE_PARAMS, built_pipeline
 
 pytestmark = pytest.mark.slow
 
 
 def test_benchmark_times_a_repro_in_a_fresh_clone(tmp_path):
     repo = make_dvc_repo(tmp_path / "repo", PIPELINE_PARAMS)
-    output = run([sys.executable, str(REPO_ROOT / "scripts" / "benchmark.py"), "--repo", str(repo),
+    output = run([sys.executable, str(REPO_ROOT / "scripts" / "benchmark.py"), "--repo", str(repo), "--keep",
                   "--stages", "tasks_figure", "decoder"], tmp_path).stdout
     assert "mean busy cores" in output
     assert not (repo / "data").exists()  # the clone ran, not the repository
@@ -37,3 +39,25 @@ def test_benchmark_times_a_repro_in_a_fresh_clone(tmp_path):
 
     markdown = (repo / "reports" / "benchmarks.md").read_text()
     assert f"dvc repro wall-clock: {total:.1f} s" in markdown and "| `tasks_figure` |" in markdown
+
+    # The measurements after the repro, again from the kept scratch folder's record of it.
+    scratch = re.search(r"benchmark: kept (\S+)", output).group(1)
+    (repo / "reports" / "metrics" / "benchmark.json").unlink()
+    run([sys.executable, str(REPO_ROOT / "scripts" / "benchmark.py"), "--repo", str(repo), "--resume", scratch],
+        tmp_path)
+    resumed = json.loads((repo / "reports" / "metrics" / "benchmark.json").read_text())
+    assert resumed["repro"] == summary["repro"] and resumed["dvc_repro_wall_s"] == total
+
+
+def test_the_evaluation_breakdown_prompts_as_the_stage_does(tmp_path_factory, monkeypatch):
+    """The benchmark's timed evaluation runs the stage's own prompt assignment on a trained model."""
+    spec = importlib.util.spec_from_file_location("benchmark", REPO_ROOT / "scripts" / "benchmark.py")
+    benchmark = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, "benchmark", benchmark)  # its dataclasses look their module up
+    spec.loader.exec_module(benchmark)
+    root = built_pipeline(tmp_path_factory)
+    monkeypatch.chdir(root)  # the function works in the clone
+    n_unlabelled = PIPELINE_PARAMS["prompt_dtla"]["n_unlabelled"][0]
+    seconds = benchmark.evaluation_breakdown(root, n_unlabelled)
+    assert set(seconds) == {"checkpoint evaluation (s)", "final evaluation (s)"}
+    assert all(value > 0 for value in seconds.values())

@@ -476,7 +476,7 @@ def test_the_verdicts_quoted_are_those_of_tables_md():
     assert {verdict for _, _, verdict in likely} == {"reproduces", "not resolved"}
     assert {(env, n) for env, n, verdict in likely if verdict == "reproduces"} == {
         ("GoToDoorRandom", "20"), ("GoToDoorNew", "20"), ("GoToDoorNew", "50")}
-    assert ("the paper's likely pairing reproduces at n = 20 (8 seeds) and on GoToDoorNew at n = 50, and is not "
+    assert ("the paper's likely pairing reproduces at n = 20 (10 seeds) and on GoToDoorNew at n = 50, and is not "
             "resolved elsewhere after the correction") in no_prior
     text = words("reports/tables.md (claims)")
     assert claim_verdicts("by over 40%", N="1000") == ["reproduces", "reproduces"]
