@@ -33,9 +33,9 @@ def test_a_worker_count_is_taken_as_it_is():
     assert resolve_workers(2, 7, cores=16) == 2 and resolve_workers(1, 3, cores=2) == 1
 
 
-def test_default_params_train_eight_seeds_in_the_claims_cells():
+def test_default_params_train_ten_seeds_in_the_claims_cells():
     params = Params()
-    assert params.seeds + params.claims.seeds == list(range(8))
+    assert params.seeds + params.claims.seeds == list(range(10))
     assert params.claims.n_unlabelled == [min(params.policies.n_unlabelled), max(params.policies.n_unlabelled)]
     assert all(section.num_workers == "auto" for section in (params.expert, params.lam, params.labelled,
                                                              params.policies))
@@ -76,10 +76,10 @@ def test_the_report_lists_every_seed_of_every_cell():
     assert len(policy_files) - len(claims_files) == len(out.policy_grid(params))
     table1 = out.table1_metrics_files(params)
     claims_table1 = [path for path in table1 if path.parts[2] == "claims"]
-    # Decoder, IDM, the K = 60 decoder and the plain IDM at n = 20, each of 5 seeds; seeds 0-2 at every n.
-    assert len(claims_table1) == 4 * 5
+    # Decoder, IDM, the K = 60 decoder and the plain IDM at n = 20, each of 7 seeds; seeds 0-2 at every n.
+    assert len(claims_table1) == 4 * 7
     assert len(table1) - len(claims_table1) == (2 + 2 + 1) * 3 * 5
-    assert {path.name for path in claims_table1} == {f"seed_{s}.json" for s in range(3, 8)}
+    assert {path.name for path in claims_table1} == {f"seed_{s}.json" for s in range(3, 10)}
     assert {path.parent.name for path in claims_table1} == {"decoder_n20", "idm_n20", "decoder_no_prior_k60_n20",
                                                           "idm_no_prior_n20"}
 
