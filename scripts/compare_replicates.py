@@ -39,7 +39,7 @@ class SeedSpread:
     metric: str
     before: tuple[float, float]
     after: tuple[float, float]
-    seeds: tuple[int, int]  # before, after: the claims' cells have more seeds than the grid
+    seeds: int  # those both runs have
 
     @property
     def error_ratio(self) -> float:
@@ -57,8 +57,11 @@ class MovedVerdict:
 
 def seed_spreads(before: list[dict[str, Any]], after: list[dict[str, Any]], n_labelled: int,
                  n_unlabelled: int) -> list[SeedSpread]:
-    """Every Table 5 method, env and metric at N = ``n_unlabelled`` that both runs hold."""
-    first, second = table5_values(before, n_labelled), table5_values(after, n_labelled)
+    """Every Table 5 method, env and metric at N = ``n_unlabelled`` that both runs hold, over the seeds
+    both hold: a standard error shrinks with the seeds, so more seeds after would pass for the design."""
+    shared = {row["seed"] for row in before} & {row["seed"] for row in after}
+    first, second = (table5_values([row for row in rows if row["seed"] in shared], n_labelled)
+                     for rows in (before, after))
     spreads = []
     for metric in COMPARED_METRICS:
         for method in TABLE5_METHODS:
@@ -66,7 +69,7 @@ def seed_spreads(before: list[dict[str, Any]], after: list[dict[str, Any]], n_la
                 key = (method, env, n_unlabelled, metric)
                 if key in first and key in second:
                     spreads.append(SeedSpread(method, env, metric, mean_and_standard_error(first[key]),
-                                              mean_and_standard_error(second[key]), (len(first[key]), len(second[key]))))
+                                              mean_and_standard_error(second[key]), len(first[key])))
     return spreads
 
 
@@ -102,17 +105,17 @@ def render(before: list[dict[str, Any]], after: list[dict[str, Any]], params: Pa
     """The comparison as markdown: a table of seed means ± standard errors, then the moved verdicts."""
     n_labelled = params.policies.table5_n_labelled
     lines = [
-        f"Table 5 at N = {n_unlabelled:,} (L = {n_labelled}), mean ± standard error over seeds (their number in the last column).",
+        f"Table 5 at N = {n_unlabelled:,} (L = {n_labelled}), mean ± standard error over the seeds both runs have "
+        "(their number in the last column; the claims' verdicts below read every seed).",
         f"Before: {before_label}. After: {after_label}.",
         "",
-        "| Method | Env | Quantity | Before | After | SE after / before | Seeds before / after |",
+        "| Method | Env | Quantity | Before | After | SE after / before | Seeds |",
         "|---|---|---|---|---|---|---:|",
     ]
     spreads = seed_spreads(before, after, n_labelled, n_unlabelled)
     for spread in spreads:
         lines.append(f"| {METHOD_LABELS[spread.method]} | {spread.env} | {spread.metric.replace('_', ' ')} | "
-                     f"{_cell(spread.before)} | {_cell(spread.after)} | {spread.error_ratio:.2f} | "
-                     f"{spread.seeds[0]} / {spread.seeds[1]} |")
+                     f"{_cell(spread.before)} | {_cell(spread.after)} | {spread.error_ratio:.2f} | {spread.seeds} |")
     if spreads:
         lines += ["", f"Median standard-error ratio (after / before): {median_error_ratio(spreads):.2f}."]
     shared, moved = moved_verdicts(before, after, params)

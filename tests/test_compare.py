@@ -33,9 +33,10 @@ def test_standard_errors_side_by_side():
     assert spread.error_ratio == pytest.approx(2.0)
     assert median_error_ratio([spread]) == pytest.approx(2.0)
     text = render(before, after, PARAMS, "one", "two", 1000)
-    assert "| BC | GoToDoorNew | final return | 0.600 ± 0.058 | 0.600 ± 0.115 | 2.00 | 3 / 3 |" in text
-    more = rows("bc", "GoToDoorNew", "final_return", [0.4, 0.6, 0.8, 0.6])  # SE sqrt((0.08 / 3) / 4)
-    assert "| 0.600 ± 0.058 | 0.600 ± 0.082 | 1.41 | 3 / 4 |" in render(before, more, PARAMS, "one", "two", 1000)
+    assert "| BC | GoToDoorNew | final return | 0.600 ± 0.058 | 0.600 ± 0.115 | 2.00 | 3 |" in text
+    # A fourth seed after (0.6) is left out: over all four the SE would be sqrt((0.08 / 3) / 4) = 0.082.
+    more = rows("bc", "GoToDoorNew", "final_return", [0.4, 0.6, 0.8, 0.6])
+    assert "| 0.600 ± 0.058 | 0.600 ± 0.115 | 2.00 | 3 |" in render(before, more, PARAMS, "one", "two", 1000)
 
 
 def test_only_what_both_runs_hold_and_only_the_chosen_n():

@@ -234,6 +234,9 @@ def test_the_dataset_load_time_is_the_benchmark():
 
 
 SEEDS = yaml.safe_load((REPO_ROOT / "params.yaml").read_text())["seeds"]
+# Table 5 over seeds only (the replicates page compares the seeds both of its runs have).
+SEEDS_TABLE5 = table5_values([row for row in RESULTS if row["seed"] in SEEDS],
+                             yaml.safe_load((REPO_ROOT / "params.yaml").read_text())["policies"]["table5_n_labelled"])
 
 
 def per_seed(values: list[float]) -> str:
@@ -557,7 +560,7 @@ def test_the_replicates_page_after_column_is_results_csv():
     table_rows = re.findall(r"^\| ([^|]+) \| (GoToDoor\w+) \| ([a-z ]+) \| [^|]+ \| ([0-9.]+) ± ([0-9.]+) \|", page, re.MULTILINE)
     assert len(table_rows) == len(TABLE5_METHODS) * len(ENVS) * len(load_script("compare_replicates").COMPARED_METRICS)
     for label, env, quantity, mean, error in table_rows:
-        values = TABLE5[(label_to_method[label], env, HEADLINE_N_UNLABELLED, quantity.replace(" ", "_"))]
+        values = SEEDS_TABLE5[(label_to_method[label], env, HEADLINE_N_UNLABELLED, quantity.replace(" ", "_"))]
         assert (mean, error) == tuple(f"{x:.3f}" for x in mean_and_standard_error(values)), (label, env, quantity)
 
 
