@@ -454,6 +454,18 @@ def test_every_claim_of_tables_md_is_a_table_row_with_an_interval_and_a_verdict(
     assert counted and sum(counted) == len(claim_rows())
 
 
+def test_the_verdict_counts_quoted_are_those_of_tables_md():
+    verdicts = [verdict for _, _, verdict in claim_rows()]
+    counts = {name: sum(verdict == name for verdict in verdicts)
+              for name in ("reproduces", "contradicted", "no difference that matters", "not resolved")}
+    assert sum(counts.values()) == len(verdicts)
+    decided = len(verdicts) - counts["not resolved"]
+    assert (f"Of its {len(verdicts)} claim settings, {decided} are decided after the correction "
+            f"({counts['reproduces']} reproduce, {counts['contradicted']} contradicted, "
+            f"{counts['no difference that matters']} no difference that matters) and {counts['not resolved']} "
+            "are not resolved") in words("reports/tables.md (glance)")
+
+
 def test_the_verdicts_quoted_are_those_of_tables_md():
     # Insight #1 with a fair baseline: no difference that matters at every setting.
     fair = [(where, verdict) for wording, where, verdict in claim_rows() if wording == claims.FAIR_WITH_PRIOR]
