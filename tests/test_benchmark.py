@@ -3,14 +3,13 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import re
 import sys
 
 import pytest
 
-from conftest import REPO_ROOT, make_dvc_repo, run
+from conftest import REPO_ROOT, load_script, make_dvc_repo, run
 from reliability_pipeline import PIPELINE_PARAMS, built_pipeline
 
 pytestmark = pytest.mark.slow
@@ -51,12 +50,9 @@ def test_benchmark_times_a_repro_in_a_fresh_clone(tmp_path):
 
 def test_the_evaluation_breakdown_prompts_as_the_stage_does(tmp_path_factory, monkeypatch):
     """The benchmark's timed evaluation runs the stage's own prompt assignment on a trained model."""
-    spec = importlib.util.spec_from_file_location("benchmark", REPO_ROOT / "scripts" / "benchmark.py")
-    benchmark = importlib.util.module_from_spec(spec)
-    monkeypatch.setitem(sys.modules, "benchmark", benchmark)  # its dataclasses look their module up
-    spec.loader.exec_module(benchmark)
+    benchmark = load_script("benchmark")
     root = built_pipeline(tmp_path_factory)
-    monkeypatch.chdir(root)  # the function works in the clone
+    monkeypatch.chdir(root)  # the function changes into the clone: back to this folder afterwards
     n_unlabelled = PIPELINE_PARAMS["prompt_dtla"]["n_unlabelled"][0]
     seconds = benchmark.evaluation_breakdown(root, n_unlabelled)
     assert set(seconds) == {"checkpoint evaluation (s)", "final evaluation (s)"}
