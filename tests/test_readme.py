@@ -184,9 +184,25 @@ def test_the_stage_shares_quoted_are_the_benchmark():
     stages = BENCHMARK["repro"]["stages"]
     prompt_dtla = [stage for stage in stages if stage["name"].startswith("prompt_dtla")]
     share = sum(stage["wall_s"] for stage in prompt_dtla) / sum(stage["wall_s"] for stage in stages)
-    assert len(prompt_dtla) == 9 and "The nine Prompt-DTLA stages" in text
+    assert len(prompt_dtla) == 11 and "The eleven Prompt-DTLA stages" in text
     assert f"take {100 * share:.0f}% of the stages' sum" in text
-    assert max(stage["peak_rss_mib"] for stage in stages) / 1024 < 2.5 and "no stage exceeds 2.5 GiB" in text
+    assert max(stage["peak_rss_mib"] for stage in stages) / 1024 < 4.5 and "no stage exceeds 4.5 GiB" in text
+    others = [stage for stage in stages if "_claims" not in stage["name"]]
+    assert max(stage["peak_rss_mib"] for stage in others) / 1024 < 2.7 and "no other stage 2.7 GiB" in text
+
+
+def test_the_claims_stages_cost_quoted_is_the_benchmark():
+    text = words("reports/metrics/benchmark.json (claims)", PERFORMANCE)
+    stages = {stage["name"]: stage["wall_s"] / 60 for stage in BENCHMARK["repro"]["stages"]}
+    claims = sum(minutes for name, minutes in stages.items() if "_claims" in name)
+    others = sum(minutes for name, minutes in stages.items() if "_claims" not in name)
+    count = sum("_claims" in name for name in stages)
+    assert (f"In the benchmark the {count} stages took {claims:.1f} of its {BENCHMARK['dvc_repro_wall_s'] / 60:.1f} "
+            f"minutes ({100 * claims / (claims + others):.0f}%), the other {len(stages) - count} stages {others:.1f}") in text
+    experts = json.loads((METRICS / "claims/expert.json").read_text())
+    ppo_runs = sum(1 + len(seed["missed_attempts"]) for seed in experts.values())
+    assert f"`expert_claims` ({stages['expert_claims']:.1f} minutes: {ppo_runs} PPO runs" in text
+    assert f"`prompt_dtla_claims@1000` ({stages['prompt_dtla_claims@1000']:.1f} minutes)" in text
 
 
 def test_the_params_that_docs_pipeline_quotes_are_params_yaml():
