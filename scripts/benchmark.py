@@ -66,6 +66,7 @@ class StageRecord:
 
 @dataclass
 class ReproRecord:
+    targets: list[str] = field(default_factory=list)  # dvc repro's targets (none: the whole DAG)
     wall_s: float = 0.0
     cpu_s: float = 0.0
     peak_rss_mib: float = 0.0  # the whole tree, dvc included
@@ -79,7 +80,7 @@ def _children_cpu(process: psutil.Process) -> float:
 
 def measure_repro(cwd: Path, targets: list[str], env: dict[str, str], log_path: Path) -> ReproRecord:
     """Run ``dvc repro [targets]`` in ``cwd``; time, sample and attribute resources to stages."""
-    record = ReproRecord()
+    record = ReproRecord(targets=list(targets))
     started = time.perf_counter()
     process = subprocess.Popen(["dvc", "repro", "--force", *targets], cwd=cwd, env=env, text=True,
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
@@ -741,7 +742,8 @@ def main() -> None:
                 breakdowns[label] = breakdown_in(code, inputs, env)
             evaluation = evaluation_breakdown(root)
         micro = micro_benchmarks(root)
-        if not args.no_sweep and not args.stages:
+        # The resumed run's targets are its record's: a sweep after a few stages would run the whole DAG.
+        if not args.no_sweep and not repro.targets:
             sweep = measure_sweep(root, env, scratch / "sweep.log")
         finished = True
     finally:
@@ -768,9 +770,10 @@ def main() -> None:
         "evaluation_breakdown_s": evaluation,
         "date": time.strftime("%Y-%m-%d"),
         "params": str(params_file.name if params_file else "params.yaml"),
-        "targets": args.stages,
+        "targets": repro.targets,
         "machine": machine(),
-        "repro": {**asdict(repro), "stages": [asdict(s) for s in repro.stages]},
+        "repro": {**{key: value for key, value in asdict(repro).items() if key != "targets"},  # top level
+                  "stages": [asdict(s) for s in repro.stages]},
         "throughput": micro,
     }
     if sweep:

@@ -4,8 +4,10 @@
 from __future__ import annotations
 
 import json
+import os
 import re
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -17,8 +19,9 @@ pytestmark = pytest.mark.slow
 
 def test_benchmark_times_a_repro_in_a_fresh_clone(tmp_path):
     repo = make_dvc_repo(tmp_path / "repo", PIPELINE_PARAMS)
+    env = {**os.environ, "TMPDIR": str(tmp_path)}  # the kept scratch folder goes with the test's
     output = run([sys.executable, str(REPO_ROOT / "scripts" / "benchmark.py"), "--repo", str(repo), "--keep",
-                  "--stages", "tasks_figure", "decoder"], tmp_path).stdout
+                  "--stages", "tasks_figure", "decoder"], tmp_path, env=env).stdout
     assert "mean busy cores" in output
     assert not (repo / "data").exists()  # the clone ran, not the repository
 
@@ -27,6 +30,7 @@ def test_benchmark_times_a_repro_in_a_fresh_clone(tmp_path):
     names = [stage["name"] for stage in stages]
     assert names[0] == "validate_params"  # DVC's order: every stage depends on it
     assert set(names) == {"validate_params", "tasks_figure", "expert", "dataset", "lam", "decoder@2", "decoder@4"}
+    assert summary["targets"] == ["tasks_figure", "decoder"] and summary["sweep"] is None  # no sweep after targets
     figure = stages[names.index("tasks_figure")]
     assert figure["cmd"] == "python -m dtla.stages.tasks_figure"
     total = summary["dvc_repro_wall_s"]
@@ -41,11 +45,15 @@ def test_benchmark_times_a_repro_in_a_fresh_clone(tmp_path):
 
     # The measurements after the repro, again from the kept scratch folder's record of it.
     scratch = re.search(r"benchmark: kept (\S+)", output).group(1)
+    assert scratch.startswith(str(tmp_path))
     (repo / "reports" / "metrics" / "benchmark.json").unlink()
     run([sys.executable, str(REPO_ROOT / "scripts" / "benchmark.py"), "--repo", str(repo), "--resume", scratch],
-        tmp_path)
+        tmp_path, env=env)
     resumed = json.loads((repo / "reports" / "metrics" / "benchmark.json").read_text())
     assert resumed["repro"] == summary["repro"] and resumed["dvc_repro_wall_s"] == total
+    # Resumed with the recorded targets: still no sweep (which would run the whole DAG).
+    assert resumed["targets"] == summary["targets"] and resumed["sweep"] is None
+    assert not (Path(scratch) / "sweep.log").exists()
 
 
 def test_the_evaluation_breakdown_prompts_as_the_stage_does(tmp_path_factory, monkeypatch):
