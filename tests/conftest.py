@@ -184,8 +184,8 @@ def in_tmp_dir(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
 # build with nothing to do; then the shared pipeline's readers, the longest first; the quick
 # modules, in collection order, fill the gaps at the end.
 MODULES_FIRST = (
-    "test_reliability_determinism", "test_benchmark", "test_dataset", "test_minari", "test_ppo",
-    "test_pipeline", "test_sweep", "test_params_paper", "test_api", "test_params_tracking",
+    "test_reliability_determinism", "test_dataset", "test_minari", "test_ppo",
+    "test_pipeline", "test_sweep", "test_params_paper", "test_benchmark", "test_api", "test_params_tracking",
     "test_reliability_params", "test_reliability_interrupt", "test_reliability_remote", "test_reliability_split",
     "test_exp_show",
     "test_no_prior",
