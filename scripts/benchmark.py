@@ -772,8 +772,7 @@ def main() -> None:
         "params": str(params_file.name if params_file else "params.yaml"),
         "targets": repro.targets,
         "machine": machine(),
-        "repro": {**{key: value for key, value in asdict(repro).items() if key != "targets"},  # top level
-                  "stages": [asdict(s) for s in repro.stages]},
+        "repro": {key: value for key, value in asdict(repro).items() if key != "targets"},  # at the top level
         "throughput": micro,
     }
     if sweep:

@@ -249,7 +249,7 @@ def test_the_dataset_load_time_is_the_benchmark():
     assert f"load in {BENCHMARK['throughput']['dataset_load_s']:.3f} s" in text
 
 
-SEEDS = yaml.safe_load((REPO_ROOT / "params.yaml").read_text())["seeds"]
+SEEDS = PARAMS["seeds"]
 # Table 5 over seeds only (the replicates page compares the seeds both of its runs have).
 SEEDS_TABLE5 = table5_values([row for row in RESULTS if row["seed"] in SEEDS], PARAMS["policies"]["table5_n_labelled"])
 
