@@ -32,8 +32,9 @@ stages:
 
   expert:
     # One PPO expert per seed, side by side (expert.num_workers processes): every seed is a
-    # replicate of the whole pipeline, from its own expert and dataset on.
-    cmd: python -m dtla.stages.expert
+    # replicate of the whole pipeline, from its own expert and dataset on. --replicates all: the
+    # seeds of seeds and of claims.seeds (under data/claims/), the ten replicates of the claims' cells.
+    cmd: python -m dtla.stages.expert --replicates all
     deps:
       - data/params_valid.txt
       - src/dtla/envs
@@ -50,24 +51,32 @@ stages:
       - src/dtla/training/parallel.py
     params:
       - seeds
+      - claims.seeds
       - device
       - env
       - dataset.new_tasks
       - expert
     outs:
       - data/expert
+      - data/claims/expert
       - reports/metrics/expert.json:
+          cache: false
+      - reports/metrics/claims/expert.json:
           cache: false
     plots:
       - reports/expert:                  # each seed's DVCLive curves (reports/expert/seed_<s>)
           cache: false
           x: step
+      - reports/claims/expert:
+          cache: false
+          x: step
 
   dataset:
-    cmd: python -m dtla.stages.dataset
+    cmd: python -m dtla.stages.dataset --replicates all
     deps:
       - data/params_valid.txt
       - data/expert
+      - data/claims/expert
       - src/dtla/envs
       - src/dtla/data
       - src/dtla/models/expert.py
@@ -81,11 +90,15 @@ stages:
       - src/dtla/training/outputs.py
     params:
       - seeds
+      - claims.seeds
       - env
       - dataset
     outs:
       - data/dataset
+      - data/claims/dataset
       - reports/metrics/dataset.json:
+          cache: false
+      - reports/metrics/claims/dataset.json:
           cache: false
 
   minari_export:
@@ -108,10 +121,11 @@ stages:
 
   lam:
     # Every seed's LAM, side by side (lam.num_workers processes).
-    cmd: python -m dtla.stages.lam
+    cmd: python -m dtla.stages.lam --replicates all
     deps:
       - data/params_valid.txt
       - data/dataset
+      - data/claims/dataset
       - src/dtla/models/encoder.py
       - src/dtla/models/inverse_dynamics.py
       - src/dtla/models/lam.py
@@ -130,27 +144,37 @@ stages:
       - src/dtla/envs
     params:
       - seeds
+      - claims.seeds
       - device
       - lam
     outs:
       - data/lam
+      - data/claims/lam
       - reports/metrics/lam:
+          cache: false
+      - reports/metrics/claims/lam:
           cache: false
     plots:
       - reports/lam:
           cache: false
           x: step
+      - reports/claims/lam:
+          cache: false
+          x: step
 
-  # Table 1: one stage per labelled size n, every seed inside (labelled.num_workers at a time).
+  # Table 1: one stage per labelled size n, every seed of seeds and claims.seeds inside, side by side
+  # (labelled.num_workers at a time; each list's files under its root: data/, data/claims/).
   # A stage tracks its own n (in its cmd), not the list: a new n adds stages, reruns none.
   decoder:
     matrix:
       n: ${labelled.n_trajectories}
-    cmd: python -m dtla.stages.decoder --n-labelled ${item.n}
+    cmd: python -m dtla.stages.decoder --n-labelled ${item.n} --replicates all
     deps:
       - data/params_valid.txt
       - data/dataset
+      - data/claims/dataset
       - data/lam
+      - data/claims/lam
       - src/dtla/models/encoder.py
       - src/dtla/models/inverse_dynamics.py
       - src/dtla/models/lam.py
@@ -174,6 +198,7 @@ stages:
       - src/dtla/training/loading.py
     params: &decoder_params
       - seeds
+      - claims.seeds
       - device
       - labelled.validation_fraction
       - labelled.max_steps
@@ -184,16 +209,20 @@ stages:
       - decoder
     outs:
       - data/decoder/n${item.n}
+      - data/claims/decoder/n${item.n}
       - reports/metrics/table1/decoder_n${item.n}:
+          cache: false
+      - reports/metrics/claims/table1/decoder_n${item.n}:
           cache: false
 
   idm:
     matrix:
       n: ${labelled.n_trajectories}
-    cmd: python -m dtla.stages.idm --n-labelled ${item.n}
+    cmd: python -m dtla.stages.idm --n-labelled ${item.n} --replicates all
     deps: &idm_deps
       - data/params_valid.txt
       - data/dataset
+      - data/claims/dataset
       - src/dtla/models/encoder.py
       - src/dtla/models/inverse_dynamics.py
       - src/dtla/models/mlp.py
@@ -211,6 +240,7 @@ stages:
       - src/dtla/envs
     params:
       - seeds
+      - claims.seeds
       - device
       - labelled.validation_fraction
       - labelled.max_steps
@@ -221,16 +251,22 @@ stages:
       - idm
     outs:
       - data/idm/n${item.n}
+      - data/claims/idm/n${item.n}
       - reports/metrics/table1/idm_n${item.n}:
           cache: false
+      - reports/metrics/claims/table1/idm_n${item.n}:
+          cache: false
 
-  # --- the policy half (Tables 3-5, Figure 2): one stage per grid point, every seed inside ---
+  # --- the policy half (Tables 3-5, Figure 2): one stage per grid point, every seed inside; BC, VPT-BC
+  # and the LA policy (Tables 3-4) train seeds and claims.seeds side by side, Prompt-DTLA seeds (its
+  # claim seeds: prompt_dtla_claims below) ---
   control_prompts:
     # Same-room, wrong-target demonstrations for the Prompt-DTLA controls.
-    cmd: python -m dtla.stages.control_prompts
+    cmd: python -m dtla.stages.control_prompts --replicates all
     deps:
       - data/params_valid.txt
       - data/expert
+      - data/claims/expert
       - src/dtla/envs
       - src/dtla/data
       - src/dtla/models/expert.py
@@ -245,20 +281,23 @@ stages:
       - src/dtla/training/checkpoints.py
     params:
       - seeds
+      - claims.seeds
       - env
       - dataset.new_tasks
       - dataset.rollout_batch
       - policies.eval_seed
     outs:
       - data/control_prompts
+      - data/claims/control_prompts
 
   bc:
     matrix:
       n: ${policies.n_unlabelled}
-    cmd: python -m dtla.stages.bc --n-unlabelled ${item.n}
+    cmd: python -m dtla.stages.bc --n-unlabelled ${item.n} --replicates all
     deps:
       - data/params_valid.txt
       - data/dataset
+      - data/claims/dataset
       - src/dtla/envs
       - src/dtla/data
       - src/dtla/models
@@ -276,6 +315,7 @@ stages:
       - src/dtla/config.py
     params:
       - seeds
+      - claims.seeds
       - device
       - env
       - dataset.new_tasks
@@ -288,18 +328,23 @@ stages:
       - policy_mlp
     outs:
       - data/policies/bc_n${item.n}
+      - data/claims/policies/bc_n${item.n}
       - reports/metrics/policies/bc_n${item.n}.json:
+          cache: false
+      - reports/metrics/claims/policies/bc_n${item.n}.json:
           cache: false
 
   vpt_bc:
     matrix:
       l: ${policies.n_labelled}
       n: ${policies.n_unlabelled}
-    cmd: python -m dtla.stages.vpt_bc --n-labelled ${item.l} --n-unlabelled ${item.n}
+    cmd: python -m dtla.stages.vpt_bc --n-labelled ${item.l} --n-unlabelled ${item.n} --replicates all
     deps:
       - data/params_valid.txt
       - data/dataset
+      - data/claims/dataset
       - data/idm/n${item.l}
+      - data/claims/idm/n${item.l}
       - src/dtla/envs
       - src/dtla/data
       - src/dtla/models
@@ -320,6 +365,7 @@ stages:
       - src/dtla/training/loading.py
     params: &mlp_eval_params
       - seeds
+      - claims.seeds
       - device
       - env
       - dataset.new_tasks
@@ -332,18 +378,23 @@ stages:
       - policy_mlp
     outs:
       - data/policies/vpt_bc_l${item.l}_n${item.n}
+      - data/claims/policies/vpt_bc_l${item.l}_n${item.n}
       - reports/metrics/policies/vpt_bc_l${item.l}_n${item.n}.json:
+          cache: false
+      - reports/metrics/claims/policies/vpt_bc_l${item.l}_n${item.n}.json:
           cache: false
 
   la_policy:
     # Trains the latent policy; la_policy_eval@<L>-<N> scores it with the decoder of each L.
     matrix:
       n: ${policies.n_unlabelled}
-    cmd: python -m dtla.stages.la_policy --n-unlabelled ${item.n}
+    cmd: python -m dtla.stages.la_policy --n-unlabelled ${item.n} --replicates all
     deps:
       - data/params_valid.txt
       - data/dataset
+      - data/claims/dataset
       - data/lam
+      - data/claims/lam
       - src/dtla/envs
       - src/dtla/data
       - src/dtla/models
@@ -364,6 +415,7 @@ stages:
       - src/dtla/training/loading.py
     params: &la_policy_params
       - seeds
+      - claims.seeds
       - device
       - env.heldout_tasks           # the augmentation keeps every sample off the held-out tasks
       - env.split_seed
@@ -374,17 +426,21 @@ stages:
       - policy_mlp
     outs:
       - data/policies/la_policy_n${item.n}
+      - data/claims/policies/la_policy_n${item.n}
 
   la_policy_eval:
     matrix:
       l: ${policies.n_labelled}
       n: ${policies.n_unlabelled}
-    cmd: python -m dtla.stages.la_policy_eval --n-labelled ${item.l} --n-unlabelled ${item.n}
+    cmd: python -m dtla.stages.la_policy_eval --n-labelled ${item.l} --n-unlabelled ${item.n} --replicates all
     deps:
       - data/params_valid.txt
       - data/dataset
+      - data/claims/dataset
       - data/policies/la_policy_n${item.n}
+      - data/claims/policies/la_policy_n${item.n}
       - data/decoder/n${item.l}
+      - data/claims/decoder/n${item.l}
       - src/dtla/envs
       - src/dtla/data
       - src/dtla/models
@@ -405,6 +461,7 @@ stages:
       - src/dtla/training/loading.py
     params:
       - seeds
+      - claims.seeds
       - device
       - env
       - dataset.new_tasks
@@ -417,7 +474,10 @@ stages:
       - policy_mlp
     outs:
       - data/policies/la_policy_l${item.l}_n${item.n}
+      - data/claims/policies/la_policy_l${item.l}_n${item.n}
       - reports/metrics/policies/la_policy_l${item.l}_n${item.n}.json:
+          cache: false
+      - reports/metrics/claims/policies/la_policy_l${item.l}_n${item.n}.json:
           cache: false
 
   prompt_dtla:
@@ -709,10 +769,11 @@ stages:
   lam_no_prior:
     matrix:
       k: ${no_prior.lam_num_codes}
-    cmd: python -m dtla.stages.lam --no-prior-codes ${item.k}
+    cmd: python -m dtla.stages.lam --no-prior-codes ${item.k} --replicates all
     deps:
       - data/params_valid.txt
       - data/dataset
+      - data/claims/dataset
       - src/dtla/models/encoder.py
       - src/dtla/models/inverse_dynamics.py
       - src/dtla/models/lam.py
@@ -731,6 +792,7 @@ stages:
       - src/dtla/envs
     params:
       - seeds
+      - claims.seeds
       - device
       - lam.encoder
       - lam.embedding_dim
@@ -749,10 +811,16 @@ stages:
       - lam.num_workers
     outs:
       - data/lam_no_prior/k${item.k}
+      - data/claims/lam_no_prior/k${item.k}
       - reports/metrics/lam_no_prior/k${item.k}:
+          cache: false
+      - reports/metrics/claims/lam_no_prior/k${item.k}:
           cache: false
     plots:
       - reports/lam_no_prior/k${item.k}:
+          cache: false
+          x: step
+      - reports/claims/lam_no_prior/k${item.k}:
           cache: false
           x: step
 
@@ -760,11 +828,13 @@ stages:
     matrix:
       k: ${no_prior.lam_num_codes}
       n: ${labelled.n_trajectories}
-    cmd: python -m dtla.stages.decoder --no-prior-codes ${item.k} --n-labelled ${item.n}
+    cmd: python -m dtla.stages.decoder --no-prior-codes ${item.k} --n-labelled ${item.n} --replicates all
     deps:
       - data/params_valid.txt
       - data/dataset
+      - data/claims/dataset
       - data/lam_no_prior/k${item.k}
+      - data/claims/lam_no_prior/k${item.k}
       - src/dtla/models/encoder.py
       - src/dtla/models/inverse_dynamics.py
       - src/dtla/models/lam.py
@@ -789,16 +859,20 @@ stages:
     params: *decoder_params
     outs:
       - data/decoder_no_prior/k${item.k}/n${item.n}
+      - data/claims/decoder_no_prior/k${item.k}/n${item.n}
       - reports/metrics/table1/decoder_no_prior_k${item.k}_n${item.n}:
+          cache: false
+      - reports/metrics/claims/table1/decoder_no_prior_k${item.k}_n${item.n}:
           cache: false
 
   idm_no_prior:
     matrix:
       n: ${labelled.n_trajectories}
-    cmd: python -m dtla.stages.idm --no-prior --n-labelled ${item.n}
+    cmd: python -m dtla.stages.idm --no-prior --n-labelled ${item.n} --replicates all
     deps: *idm_deps
     params:
       - seeds
+      - claims.seeds
       - device
       - labelled.validation_fraction
       - labelled.max_steps
@@ -813,18 +887,23 @@ stages:
       - idm.learning_rate
     outs:
       - data/idm_no_prior/n${item.n}
+      - data/claims/idm_no_prior/n${item.n}
       - reports/metrics/table1/idm_no_prior_n${item.n}:
+          cache: false
+      - reports/metrics/claims/table1/idm_no_prior_n${item.n}:
           cache: false
 
   vpt_bc_no_prior:
     matrix:
       l: ${policies.n_labelled}
       n: ${policies.n_unlabelled}
-    cmd: python -m dtla.stages.vpt_bc --no-prior --n-labelled ${item.l} --n-unlabelled ${item.n}
+    cmd: python -m dtla.stages.vpt_bc --no-prior --n-labelled ${item.l} --n-unlabelled ${item.n} --replicates all
     deps:
       - data/params_valid.txt
       - data/dataset
+      - data/claims/dataset
       - data/idm_no_prior/n${item.l}
+      - data/claims/idm_no_prior/n${item.l}
       - src/dtla/envs
       - src/dtla/data
       - src/dtla/models
@@ -846,18 +925,23 @@ stages:
     params: *mlp_eval_params
     outs:
       - data/policies/vpt_bc_no_prior_l${item.l}_n${item.n}
+      - data/claims/policies/vpt_bc_no_prior_l${item.l}_n${item.n}
       - reports/metrics/policies/vpt_bc_no_prior_l${item.l}_n${item.n}.json:
+          cache: false
+      - reports/metrics/claims/policies/vpt_bc_no_prior_l${item.l}_n${item.n}.json:
           cache: false
 
   la_policy_no_prior:
     matrix:
       k: ${no_prior.policy_num_codes}
       n: ${policies.n_unlabelled}
-    cmd: python -m dtla.stages.la_policy --no-prior-codes ${item.k} --n-unlabelled ${item.n}
+    cmd: python -m dtla.stages.la_policy --no-prior-codes ${item.k} --n-unlabelled ${item.n} --replicates all
     deps:
       - data/params_valid.txt
       - data/dataset
+      - data/claims/dataset
       - data/lam_no_prior/k${item.k}
+      - data/claims/lam_no_prior/k${item.k}
       - src/dtla/envs
       - src/dtla/data
       - src/dtla/models
@@ -879,18 +963,22 @@ stages:
     params: *la_policy_params
     outs:
       - data/policies/la_policy_no_prior_k${item.k}_n${item.n}
+      - data/claims/policies/la_policy_no_prior_k${item.k}_n${item.n}
 
   la_policy_eval_no_prior:
     matrix:
       k: ${no_prior.policy_num_codes}
       l: ${policies.n_labelled}
       n: ${policies.n_unlabelled}
-    cmd: python -m dtla.stages.la_policy_eval --no-prior-codes ${item.k} --n-labelled ${item.l} --n-unlabelled ${item.n}
+    cmd: python -m dtla.stages.la_policy_eval --no-prior-codes ${item.k} --n-labelled ${item.l} --n-unlabelled ${item.n} --replicates all
     deps:
       - data/params_valid.txt
       - data/dataset
+      - data/claims/dataset
       - data/policies/la_policy_no_prior_k${item.k}_n${item.n}
+      - data/claims/policies/la_policy_no_prior_k${item.k}_n${item.n}
       - data/decoder_no_prior/k${item.k}/n${item.l}
+      - data/claims/decoder_no_prior/k${item.k}/n${item.l}
       - src/dtla/envs
       - src/dtla/data
       - src/dtla/models
@@ -912,7 +1000,10 @@ stages:
     params: *mlp_eval_params
     outs:
       - data/policies/la_policy_no_prior_k${item.k}_l${item.l}_n${item.n}
+      - data/claims/policies/la_policy_no_prior_k${item.k}_l${item.l}_n${item.n}
       - reports/metrics/policies/la_policy_no_prior_k${item.k}_l${item.l}_n${item.n}.json:
+          cache: false
+      - reports/metrics/claims/policies/la_policy_no_prior_k${item.k}_l${item.l}_n${item.n}.json:
           cache: false
 
   prompt_dtla_no_prior:
@@ -964,652 +1055,13 @@ stages:
       - reports/metrics/policies/prompt_dtla_paper_no_prior_k${item.k}_n${item.n}.json:
           cache: false
 
-  # --- the claims' cells over more seeds: claims.seeds, beside seeds (docs/pipeline.md) ---
-  # Each stage is its twin above with --replicates claims: the same module and rules, each seed a full
-  # replicate (its own expert, dataset, LAM, ...), files in the same layout under data/claims,
-  # reports/metrics/claims and reports/claims. Only the cells the report's claims are decided in: the
-  # LAMs (the vanilla one at each K of no_prior.policy_num_codes), the decoders and IDMs at
-  # n = policies.table5_n_labelled, the policies at that L and each N of claims.n_unlabelled (Prompt-DTLA
-  # in our recipe), the shift scores of its models at claims.prompt_shift_n_unlabelled. They track
-  # claims.seeds, never seeds: a claim seed more reruns them and the report, no stage of seeds.
-  expert_claims:
-    cmd: python -m dtla.stages.expert --replicates claims
-    deps:
-      - data/params_valid.txt
-      - src/dtla/envs
-      - src/dtla/models/expert.py
-      - src/dtla/training/ppo.py
-      - src/dtla/training/rollout.py
-      - src/dtla/training/optimisers.py
-      - src/dtla/stages/expert.py
-      - src/dtla/atomic.py
-      - src/dtla/config.py
-      - src/dtla/data
-      - src/dtla/training/checkpoints.py
-      - src/dtla/training/outputs.py
-      - src/dtla/training/parallel.py
-    params:
-      - claims.seeds
-      - device
-      - env
-      - dataset.new_tasks
-      - expert
-    outs:
-      - data/claims/expert
-      - reports/metrics/claims/expert.json:
-          cache: false
-    plots:
-      - reports/claims/expert:
-          cache: false
-          x: step
-
-  dataset_claims:
-    cmd: python -m dtla.stages.dataset --replicates claims
-    deps:
-      - data/params_valid.txt
-      - data/claims/expert
-      - src/dtla/envs
-      - src/dtla/data
-      - src/dtla/models/expert.py
-      - src/dtla/training/rollout.py
-      - src/dtla/stages/dataset.py
-      - src/dtla/atomic.py
-      - src/dtla/config.py
-      - src/dtla/training/checkpoints.py
-      - src/dtla/training/optimisers.py
-      - src/dtla/training/ppo.py
-      - src/dtla/training/outputs.py
-    params:
-      - claims.seeds
-      - env
-      - dataset
-    outs:
-      - data/claims/dataset
-      - reports/metrics/claims/dataset.json:
-          cache: false
-
-  control_prompts_claims:
-    cmd: python -m dtla.stages.control_prompts --replicates claims
-    deps:
-      - data/params_valid.txt
-      - data/claims/expert
-      - src/dtla/envs
-      - src/dtla/data
-      - src/dtla/models/expert.py
-      - src/dtla/training/ppo.py
-      - src/dtla/training/rollout.py
-      - src/dtla/training/evaluation.py
-      - src/dtla/training/optimisers.py
-      - src/dtla/training/outputs.py
-      - src/dtla/stages/control_prompts.py
-      - src/dtla/atomic.py
-      - src/dtla/config.py
-      - src/dtla/training/checkpoints.py
-    params:
-      - claims.seeds
-      - env
-      - dataset.new_tasks
-      - dataset.rollout_batch
-      - policies.eval_seed
-    outs:
-      - data/claims/control_prompts
-
-  lam_claims:
-    cmd: python -m dtla.stages.lam --replicates claims
-    deps:
-      - data/params_valid.txt
-      - data/claims/dataset
-      - src/dtla/models/encoder.py
-      - src/dtla/models/inverse_dynamics.py
-      - src/dtla/models/lam.py
-      - src/dtla/models/mlp.py
-      - src/dtla/models/observation.py
-      - src/dtla/models/quantiser.py
-      - src/dtla/training/lam.py
-      - src/dtla/training/checkpoints.py
-      - src/dtla/training/parallel.py
-      - src/dtla/training/optimisers.py
-      - src/dtla/training/outputs.py
-      - src/dtla/stages/lam.py
-      - src/dtla/atomic.py
-      - src/dtla/config.py
-      - src/dtla/data
-      - src/dtla/envs
-    params:
-      - claims.seeds
-      - device
-      - lam
-    outs:
-      - data/claims/lam
-      - reports/metrics/claims/lam:
-          cache: false
-    plots:
-      - reports/claims/lam:
-          cache: false
-          x: step
-
-  lam_no_prior_claims:
-    matrix:
-      k: ${no_prior.policy_num_codes}
-    cmd: python -m dtla.stages.lam --no-prior-codes ${item.k} --replicates claims
-    deps:
-      - data/params_valid.txt
-      - data/claims/dataset
-      - src/dtla/models/encoder.py
-      - src/dtla/models/inverse_dynamics.py
-      - src/dtla/models/lam.py
-      - src/dtla/models/mlp.py
-      - src/dtla/models/observation.py
-      - src/dtla/models/quantiser.py
-      - src/dtla/training/lam.py
-      - src/dtla/training/checkpoints.py
-      - src/dtla/training/parallel.py
-      - src/dtla/training/optimisers.py
-      - src/dtla/training/outputs.py
-      - src/dtla/stages/lam.py
-      - src/dtla/atomic.py
-      - src/dtla/config.py
-      - src/dtla/data
-      - src/dtla/envs
-    params:
-      - claims.seeds
-      - device
-      - lam.encoder
-      - lam.embedding_dim
-      - lam.hidden_sizes
-      - lam.code_dim
-      - lam.beta
-      - lam.commitment_weight
-      - lam.ema_decay
-      - lam.idm_input
-      - lam.learning_rate
-      - lam.warmup_steps
-      - lam.train_steps
-      - lam.batch_size
-      - lam.max_grad_norm
-      - lam.log_every
-      - lam.num_workers
-    outs:
-      - data/claims/lam_no_prior/k${item.k}
-      - reports/metrics/claims/lam_no_prior/k${item.k}:
-          cache: false
-    plots:
-      - reports/claims/lam_no_prior/k${item.k}:
-          cache: false
-          x: step
-
-  decoder_claims:
-    matrix:
-      n:
-        - ${policies.table5_n_labelled}
-    cmd: python -m dtla.stages.decoder --n-labelled ${item.n} --replicates claims
-    deps:
-      - data/params_valid.txt
-      - data/claims/dataset
-      - data/claims/lam
-      - src/dtla/models/encoder.py
-      - src/dtla/models/inverse_dynamics.py
-      - src/dtla/models/lam.py
-      - src/dtla/models/mlp.py
-      - src/dtla/models/observation.py
-      - src/dtla/models/quantiser.py
-      - src/dtla/training/action_models.py
-      - src/dtla/training/checkpoints.py
-      - src/dtla/training/lam.py
-      - src/dtla/training/parallel.py
-      - src/dtla/training/optimisers.py
-      - src/dtla/training/outputs.py
-      - src/dtla/stages/action_stage.py
-      - src/dtla/stages/decoder.py
-      - src/dtla/atomic.py
-      - src/dtla/config.py
-      - src/dtla/data
-      - src/dtla/envs
-      - src/dtla/models/policy.py
-      - src/dtla/models/transformer.py
-      - src/dtla/training/loading.py
-    params:
-      - claims.seeds
-      - device
-      - labelled.validation_fraction
-      - labelled.max_steps
-      - labelled.eval_every
-      - labelled.patience
-      - labelled.batch_size
-      - labelled.num_workers
-      - decoder
-    outs:
-      - data/claims/decoder/n${item.n}
-      - reports/metrics/claims/table1/decoder_n${item.n}:
-          cache: false
-
-  idm_claims:
-    matrix:
-      n:
-        - ${policies.table5_n_labelled}
-    cmd: python -m dtla.stages.idm --n-labelled ${item.n} --replicates claims
-    deps:
-      - data/params_valid.txt
-      - data/claims/dataset
-      - src/dtla/models/encoder.py
-      - src/dtla/models/inverse_dynamics.py
-      - src/dtla/models/mlp.py
-      - src/dtla/models/observation.py
-      - src/dtla/training/action_models.py
-      - src/dtla/training/checkpoints.py
-      - src/dtla/training/parallel.py
-      - src/dtla/training/optimisers.py
-      - src/dtla/training/outputs.py
-      - src/dtla/stages/action_stage.py
-      - src/dtla/stages/idm.py
-      - src/dtla/atomic.py
-      - src/dtla/config.py
-      - src/dtla/data
-      - src/dtla/envs
-    params:
-      - claims.seeds
-      - device
-      - labelled.validation_fraction
-      - labelled.max_steps
-      - labelled.eval_every
-      - labelled.patience
-      - labelled.batch_size
-      - labelled.num_workers
-      - idm
-    outs:
-      - data/claims/idm/n${item.n}
-      - reports/metrics/claims/table1/idm_n${item.n}:
-          cache: false
-
-  decoder_no_prior_claims:
-    matrix:
-      k: ${no_prior.policy_num_codes}
-      n:
-        - ${policies.table5_n_labelled}
-    cmd: python -m dtla.stages.decoder --no-prior-codes ${item.k} --n-labelled ${item.n} --replicates claims
-    deps:
-      - data/params_valid.txt
-      - data/claims/dataset
-      - data/claims/lam_no_prior/k${item.k}
-      - src/dtla/models/encoder.py
-      - src/dtla/models/inverse_dynamics.py
-      - src/dtla/models/lam.py
-      - src/dtla/models/mlp.py
-      - src/dtla/models/observation.py
-      - src/dtla/models/quantiser.py
-      - src/dtla/training/action_models.py
-      - src/dtla/training/checkpoints.py
-      - src/dtla/training/lam.py
-      - src/dtla/training/parallel.py
-      - src/dtla/training/optimisers.py
-      - src/dtla/training/outputs.py
-      - src/dtla/stages/action_stage.py
-      - src/dtla/stages/decoder.py
-      - src/dtla/atomic.py
-      - src/dtla/config.py
-      - src/dtla/data
-      - src/dtla/envs
-      - src/dtla/models/policy.py
-      - src/dtla/models/transformer.py
-      - src/dtla/training/loading.py
-    params:
-      - claims.seeds
-      - device
-      - labelled.validation_fraction
-      - labelled.max_steps
-      - labelled.eval_every
-      - labelled.patience
-      - labelled.batch_size
-      - labelled.num_workers
-      - decoder
-    outs:
-      - data/claims/decoder_no_prior/k${item.k}/n${item.n}
-      - reports/metrics/claims/table1/decoder_no_prior_k${item.k}_n${item.n}:
-          cache: false
-
-  idm_no_prior_claims:
-    matrix:
-      n:
-        - ${policies.table5_n_labelled}
-    cmd: python -m dtla.stages.idm --no-prior --n-labelled ${item.n} --replicates claims
-    deps:
-      - data/params_valid.txt
-      - data/claims/dataset
-      - src/dtla/models/encoder.py
-      - src/dtla/models/inverse_dynamics.py
-      - src/dtla/models/mlp.py
-      - src/dtla/models/observation.py
-      - src/dtla/training/action_models.py
-      - src/dtla/training/checkpoints.py
-      - src/dtla/training/parallel.py
-      - src/dtla/training/optimisers.py
-      - src/dtla/training/outputs.py
-      - src/dtla/stages/action_stage.py
-      - src/dtla/stages/idm.py
-      - src/dtla/atomic.py
-      - src/dtla/config.py
-      - src/dtla/data
-      - src/dtla/envs
-    params:
-      - claims.seeds
-      - device
-      - labelled.validation_fraction
-      - labelled.max_steps
-      - labelled.eval_every
-      - labelled.patience
-      - labelled.batch_size
-      - labelled.num_workers
-      - idm.encoder
-      - idm.embedding_dim
-      - idm.hidden_sizes
-      - idm.idm_input
-      - idm.learning_rate
-    outs:
-      - data/claims/idm_no_prior/n${item.n}
-      - reports/metrics/claims/table1/idm_no_prior_n${item.n}:
-          cache: false
-
-  bc_claims:
-    matrix:
-      n: ${claims.n_unlabelled}
-    cmd: python -m dtla.stages.bc --n-unlabelled ${item.n} --replicates claims
-    deps:
-      - data/params_valid.txt
-      - data/claims/dataset
-      - src/dtla/envs
-      - src/dtla/data
-      - src/dtla/models
-      - src/dtla/training/augmentation.py
-      - src/dtla/training/checkpoints.py
-      - src/dtla/training/evaluation.py
-      - src/dtla/training/parallel.py
-      - src/dtla/training/policies.py
-      - src/dtla/training/rollout.py
-      - src/dtla/training/optimisers.py
-      - src/dtla/training/outputs.py
-      - src/dtla/stages/policy_stage.py
-      - src/dtla/stages/bc.py
-      - src/dtla/atomic.py
-      - src/dtla/config.py
-    params:
-      - claims.seeds
-      - device
-      - env
-      - dataset.new_tasks
-      - policies.min_trajectories_per_task
-      - policies.eval_checkpoints
-      - policies.eval_episodes
-      - policies.final_eval_episodes
-      - policies.eval_seed
-      - policies.num_workers
-      - policy_mlp
-    outs:
-      - data/claims/policies/bc_n${item.n}
-      - reports/metrics/claims/policies/bc_n${item.n}.json:
-          cache: false
-
-  vpt_bc_claims:
-    matrix:
-      l:
-        - ${policies.table5_n_labelled}
-      n: ${claims.n_unlabelled}
-    cmd: python -m dtla.stages.vpt_bc --n-labelled ${item.l} --n-unlabelled ${item.n} --replicates claims
-    deps:
-      - data/params_valid.txt
-      - data/claims/dataset
-      - data/claims/idm/n${item.l}
-      - src/dtla/envs
-      - src/dtla/data
-      - src/dtla/models
-      - src/dtla/training/action_models.py
-      - src/dtla/training/augmentation.py
-      - src/dtla/training/checkpoints.py
-      - src/dtla/training/evaluation.py
-      - src/dtla/training/lam.py
-      - src/dtla/training/parallel.py
-      - src/dtla/training/policies.py
-      - src/dtla/training/rollout.py
-      - src/dtla/training/optimisers.py
-      - src/dtla/training/outputs.py
-      - src/dtla/stages/policy_stage.py
-      - src/dtla/stages/vpt_bc.py
-      - src/dtla/atomic.py
-      - src/dtla/config.py
-      - src/dtla/training/loading.py
-    params:
-      - claims.seeds
-      - device
-      - env
-      - dataset.new_tasks
-      - policies.min_trajectories_per_task
-      - policies.eval_checkpoints
-      - policies.eval_episodes
-      - policies.final_eval_episodes
-      - policies.eval_seed
-      - policies.num_workers
-      - policy_mlp
-    outs:
-      - data/claims/policies/vpt_bc_l${item.l}_n${item.n}
-      - reports/metrics/claims/policies/vpt_bc_l${item.l}_n${item.n}.json:
-          cache: false
-
-  vpt_bc_no_prior_claims:
-    matrix:
-      l:
-        - ${policies.table5_n_labelled}
-      n: ${claims.n_unlabelled}
-    cmd: python -m dtla.stages.vpt_bc --no-prior --n-labelled ${item.l} --n-unlabelled ${item.n} --replicates claims
-    deps:
-      - data/params_valid.txt
-      - data/claims/dataset
-      - data/claims/idm_no_prior/n${item.l}
-      - src/dtla/envs
-      - src/dtla/data
-      - src/dtla/models
-      - src/dtla/training/action_models.py
-      - src/dtla/training/augmentation.py
-      - src/dtla/training/checkpoints.py
-      - src/dtla/training/evaluation.py
-      - src/dtla/training/lam.py
-      - src/dtla/training/parallel.py
-      - src/dtla/training/policies.py
-      - src/dtla/training/rollout.py
-      - src/dtla/training/optimisers.py
-      - src/dtla/training/outputs.py
-      - src/dtla/stages/policy_stage.py
-      - src/dtla/stages/vpt_bc.py
-      - src/dtla/atomic.py
-      - src/dtla/config.py
-      - src/dtla/training/loading.py
-    params:
-      - claims.seeds
-      - device
-      - env
-      - dataset.new_tasks
-      - policies.min_trajectories_per_task
-      - policies.eval_checkpoints
-      - policies.eval_episodes
-      - policies.final_eval_episodes
-      - policies.eval_seed
-      - policies.num_workers
-      - policy_mlp
-    outs:
-      - data/claims/policies/vpt_bc_no_prior_l${item.l}_n${item.n}
-      - reports/metrics/claims/policies/vpt_bc_no_prior_l${item.l}_n${item.n}.json:
-          cache: false
-
-  la_policy_claims:
-    matrix:
-      n: ${claims.n_unlabelled}
-    cmd: python -m dtla.stages.la_policy --n-unlabelled ${item.n} --replicates claims
-    deps:
-      - data/params_valid.txt
-      - data/claims/dataset
-      - data/claims/lam
-      - src/dtla/envs
-      - src/dtla/data
-      - src/dtla/models
-      - src/dtla/training/action_models.py
-      - src/dtla/training/augmentation.py
-      - src/dtla/training/checkpoints.py
-      - src/dtla/training/evaluation.py
-      - src/dtla/training/lam.py
-      - src/dtla/training/parallel.py
-      - src/dtla/training/policies.py
-      - src/dtla/training/optimisers.py
-      - src/dtla/training/outputs.py
-      - src/dtla/stages/policy_stage.py
-      - src/dtla/stages/la_policy.py
-      - src/dtla/atomic.py
-      - src/dtla/config.py
-      - src/dtla/training/rollout.py
-      - src/dtla/training/loading.py
-    params:
-      - claims.seeds
-      - device
-      - env.heldout_tasks           # the augmentation keeps every sample off the held-out tasks
-      - env.split_seed
-      - decoder.latent
-      - policies.min_trajectories_per_task
-      - policies.eval_checkpoints
-      - policies.num_workers
-      - policy_mlp
-    outs:
-      - data/claims/policies/la_policy_n${item.n}
-
-  la_policy_eval_claims:
-    matrix:
-      l:
-        - ${policies.table5_n_labelled}
-      n: ${claims.n_unlabelled}
-    cmd: python -m dtla.stages.la_policy_eval --n-labelled ${item.l} --n-unlabelled ${item.n} --replicates claims
-    deps:
-      - data/params_valid.txt
-      - data/claims/dataset
-      - data/claims/policies/la_policy_n${item.n}
-      - data/claims/decoder/n${item.l}
-      - src/dtla/envs
-      - src/dtla/data
-      - src/dtla/models
-      - src/dtla/training/checkpoints.py
-      - src/dtla/training/evaluation.py
-      - src/dtla/training/parallel.py
-      - src/dtla/training/policies.py
-      - src/dtla/training/rollout.py
-      - src/dtla/training/optimisers.py
-      - src/dtla/training/outputs.py
-      - src/dtla/stages/policy_stage.py
-      - src/dtla/stages/la_policy_eval.py
-      - src/dtla/atomic.py
-      - src/dtla/config.py
-      - src/dtla/training/action_models.py
-      - src/dtla/training/augmentation.py
-      - src/dtla/training/lam.py
-      - src/dtla/training/loading.py
-    params:
-      - claims.seeds
-      - device
-      - env
-      - dataset.new_tasks
-      - policies.min_trajectories_per_task
-      - policies.eval_checkpoints
-      - policies.eval_episodes
-      - policies.final_eval_episodes
-      - policies.eval_seed
-      - policies.num_workers
-      - policy_mlp
-    outs:
-      - data/claims/policies/la_policy_l${item.l}_n${item.n}
-      - reports/metrics/claims/policies/la_policy_l${item.l}_n${item.n}.json:
-          cache: false
-
-  la_policy_no_prior_claims:
-    matrix:
-      k: ${no_prior.policy_num_codes}
-      n: ${claims.n_unlabelled}
-    cmd: python -m dtla.stages.la_policy --no-prior-codes ${item.k} --n-unlabelled ${item.n} --replicates claims
-    deps:
-      - data/params_valid.txt
-      - data/claims/dataset
-      - data/claims/lam_no_prior/k${item.k}
-      - src/dtla/envs
-      - src/dtla/data
-      - src/dtla/models
-      - src/dtla/training/action_models.py
-      - src/dtla/training/augmentation.py
-      - src/dtla/training/checkpoints.py
-      - src/dtla/training/evaluation.py
-      - src/dtla/training/lam.py
-      - src/dtla/training/parallel.py
-      - src/dtla/training/policies.py
-      - src/dtla/training/optimisers.py
-      - src/dtla/training/outputs.py
-      - src/dtla/stages/policy_stage.py
-      - src/dtla/stages/la_policy.py
-      - src/dtla/atomic.py
-      - src/dtla/config.py
-      - src/dtla/training/rollout.py
-      - src/dtla/training/loading.py
-    params:
-      - claims.seeds
-      - device
-      - env.heldout_tasks           # the augmentation keeps every sample off the held-out tasks
-      - env.split_seed
-      - decoder.latent
-      - policies.min_trajectories_per_task
-      - policies.eval_checkpoints
-      - policies.num_workers
-      - policy_mlp
-    outs:
-      - data/claims/policies/la_policy_no_prior_k${item.k}_n${item.n}
-
-  la_policy_eval_no_prior_claims:
-    matrix:
-      k: ${no_prior.policy_num_codes}
-      l:
-        - ${policies.table5_n_labelled}
-      n: ${claims.n_unlabelled}
-    cmd: python -m dtla.stages.la_policy_eval --no-prior-codes ${item.k} --n-labelled ${item.l} --n-unlabelled ${item.n} --replicates claims
-    deps:
-      - data/params_valid.txt
-      - data/claims/dataset
-      - data/claims/policies/la_policy_no_prior_k${item.k}_n${item.n}
-      - data/claims/decoder_no_prior/k${item.k}/n${item.l}
-      - src/dtla/envs
-      - src/dtla/data
-      - src/dtla/models
-      - src/dtla/training/checkpoints.py
-      - src/dtla/training/evaluation.py
-      - src/dtla/training/parallel.py
-      - src/dtla/training/policies.py
-      - src/dtla/training/rollout.py
-      - src/dtla/training/optimisers.py
-      - src/dtla/training/outputs.py
-      - src/dtla/stages/policy_stage.py
-      - src/dtla/stages/la_policy_eval.py
-      - src/dtla/atomic.py
-      - src/dtla/config.py
-      - src/dtla/training/action_models.py
-      - src/dtla/training/augmentation.py
-      - src/dtla/training/lam.py
-      - src/dtla/training/loading.py
-    params:
-      - claims.seeds
-      - device
-      - env
-      - dataset.new_tasks
-      - policies.min_trajectories_per_task
-      - policies.eval_checkpoints
-      - policies.eval_episodes
-      - policies.final_eval_episodes
-      - policies.eval_seed
-      - policies.num_workers
-      - policy_mlp
-    outs:
-      - data/claims/policies/la_policy_no_prior_k${item.k}_l${item.l}_n${item.n}
-      - reports/metrics/claims/policies/la_policy_no_prior_k${item.k}_l${item.l}_n${item.n}.json:
-          cache: false
-
+  # --- Prompt-DTLA's claim cells over more seeds: claims.seeds, beside seeds (docs/pipeline.md) ---
+  # Every stage above that a Table 1, 3 or 4 claim reads, and the expert, data and LAMs under them,
+  # trains both seed lists side by side (--replicates all). Prompt-DTLA trains seeds at every N, and
+  # claims.seeds at the claims' N only (claims.n_unlabelled; the shift scores of those models at
+  # claims.prompt_shift_n_unlabelled): each stage here is its twin above with --replicates claims,
+  # the same module and rules, files in the same layout under data/claims and reports/metrics/claims.
+  # They track claims.seeds, never seeds, so a claim seed more reruns no Prompt-DTLA stage of seeds.
   prompt_dtla_claims:
     matrix:
       n: ${claims.n_unlabelled}

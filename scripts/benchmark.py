@@ -228,10 +228,11 @@ def training_steps(stage: StageRecord, params, root: Path) -> int | None:
     """Gradient updates a stage ran (env steps for the expert), from its metrics or params."""
     from dtla.training import outputs as out
 
-    # A no-prior twin runs its stage's code; a claims twin too, on the seeds of claims.seeds.
+    # A no-prior twin runs its stage's code; a claims twin too, on the seeds of claims.seeds, and a
+    # stage of both lists on both.
     group = stage.name.split("@")[0].removesuffix("_claims").removesuffix("_no_prior")
-    replicates = out.CLAIMS if "--replicates claims" in stage.cmd else out.BASE
-    seeds = replicates.seeds(params)
+    replicates = re.search(r"--replicates (\w+)", stage.cmd)
+    seeds = out.replicates_from(argparse.Namespace(replicates=replicates.group(1) if replicates else "seeds")).seeds(params)
     n_unlabelled = re.search(r"--n-unlabelled (\d+)", stage.cmd)
     codes = re.search(r"--no-prior-codes (\d+)", stage.cmd)
     variant = out.no_prior(int(codes.group(1))) if codes else out.no_prior() if "--no-prior" in stage.cmd else out.DEFAULT

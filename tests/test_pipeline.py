@@ -5,8 +5,9 @@ The shared tiny pipeline (tests/reliability_pipeline.py) gets a second L on the 
 (L in {2, 4}) and `dvc repro report` builds only the new stages and the report (each stage tracks
 only its own grid point); a second N (8) must leave every built stage up to date too (`dvc status`
 names only the new N's stages, the report and the params gate); then which stages a params change
-would rerun (`dvc status` and the DAG); the claims' seeds (`claims.seeds`, stages `<stage>_claims`)
-in every cell the claims are decided in, and a claim seed more reruns only those and the report.
+would rerun (`dvc status` and the DAG); the claims' seeds (`claims.seeds`: every Table 1, 3 and 4
+stage trains them beside `seeds`, Prompt-DTLA's claim cells in stages `<stage>_claims`) in every cell
+the claims are decided in, and a claim seed more reruns only the stages that train them and the report.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from dtla.data.subsets import policy_subset
 from dtla.data.trajectories import TrajectoryStore
 
 from conftest import dag_edges, deep_update, downstream, run, stages_run, tiny_params
-from reliability_pipeline import PIPELINE_PARAMS, built_pipeline, copy_repo
+from reliability_pipeline import PIPELINE_PARAMS, built_pipeline, copy_repo, file_hashes
 
 pytestmark = pytest.mark.slow
 
@@ -145,9 +146,9 @@ def test_repro_through_report_fills_tables_3_to_5(built):
 
 
 def test_the_claims_cells_hold_the_claim_seeds_too(built):
-    """results.csv: every cell the claims are decided in (Table 1 at n = table5_n_labelled = 4, the
-    policies at L = 4 and N = 16, Prompt-DTLA in our recipe) over seeds 0 and 3; every other cell
-    (n = 2, L = 2, the paper's and turned recipe, Prompt-DTLA without the prior) over seed 0 alone."""
+    """results.csv: every cell the claims are decided in (Table 1 at every n, the policies of Tables
+    3-4 and BC at every L and N, Prompt-DTLA in our recipe at claims.n_unlabelled) over seeds 0 and 3;
+    every other cell (the paper's and turned recipe, Prompt-DTLA without the prior) over seed 0 alone."""
     seeds = defaultdict(set)
     with open(built / "reports" / "results.csv") as handle:
         for row in csv.DictReader(handle):
@@ -155,15 +156,15 @@ def test_the_claims_cells_hold_the_claim_seeds_too(built):
     both, alone = {0, CLAIM_SEED}, {0}
     k = f"no_prior_k{NO_PRIOR_K}"
     expected = {
-        ("lam_decoder", "", "4", "48"): both, ("lam_decoder", "", "2", "48"): alone,
-        ("lam_decoder", k, "4", "48"): both, ("lam_decoder", k, "2", "48"): alone,
-        ("vpt_idm", "", "4", ""): both, ("vpt_idm", "", "2", ""): alone,
-        ("vpt_idm", "no_prior", "4", ""): both, ("vpt_idm", "no_prior", "2", ""): alone,
+        ("lam_decoder", "", "4", "48"): both, ("lam_decoder", "", "2", "48"): both,
+        ("lam_decoder", k, "4", "48"): both, ("lam_decoder", k, "2", "48"): both,
+        ("vpt_idm", "", "4", ""): both, ("vpt_idm", "", "2", ""): both,
+        ("vpt_idm", "no_prior", "4", ""): both, ("vpt_idm", "no_prior", "2", ""): both,
         ("bc", "", "", "16"): both,
-        ("vpt_bc", "", "4", "16"): both, ("vpt_bc", "", "2", "16"): alone,
-        ("vpt_bc", "no_prior", "4", "16"): both, ("vpt_bc", "no_prior", "2", "16"): alone,
-        ("la_policy", "", "4", "16"): both, ("la_policy", "", "2", "16"): alone,
-        ("la_policy", k, "4", "16"): both, ("la_policy", k, "2", "16"): alone,
+        ("vpt_bc", "", "4", "16"): both, ("vpt_bc", "", "2", "16"): both,
+        ("vpt_bc", "no_prior", "4", "16"): both, ("vpt_bc", "no_prior", "2", "16"): both,
+        ("la_policy", "", "4", "16"): both, ("la_policy", "", "2", "16"): both,
+        ("la_policy", k, "4", "16"): both, ("la_policy", k, "2", "16"): both,
         ("prompt_dtla", "", "4", "16"): both, ("prompt_dtla_paper", "", "4", "16"): alone,
         ("prompt_dtla", k, "4", "16"): alone, ("prompt_dtla_paper", k, "4", "16"): alone,
     }
@@ -173,6 +174,10 @@ def test_the_claims_cells_hold_the_claim_seeds_too(built):
     assert set(json.loads((claims / "prompt_shift/prompt_dtla_n16.json").read_text())["seeds"]) == {str(CLAIM_SEED)}
     assert (built / "data/claims/expert" / f"seed_{CLAIM_SEED}" / "model.pt").is_file()
     assert (claims / "lam" / f"seed_{CLAIM_SEED}.json").is_file()
+    # A stage of both lists writes each list's seeds under its own root, and only those.
+    assert set(json.loads((claims / "policies/vpt_bc_l2_n16.json").read_text())["seeds"]) == {str(CLAIM_SEED)}
+    assert set(json.loads((built / "reports/metrics/policies/vpt_bc_l2_n16.json").read_text())["seeds"]) == {"0"}
+    assert sorted(path.name for path in (built / "data/claims/decoder/n2").iterdir()) == [f"seed_{CLAIM_SEED}.pt"]
     # The shift study reads both files of our recipe's model: two seeds in its rows, one in the others'.
     tables = (built / "reports" / "tables.md").read_text()
     shift = tables.split("## Distribution shift")[1]
@@ -182,15 +187,33 @@ def test_the_claims_cells_hold_the_claim_seeds_too(built):
 
 
 def test_a_claim_seed_more_reruns_only_the_claims_stages_and_the_report(built):
-    """claims.seeds is tracked by the claims' stages alone: a seed more reruns every one of them and
-    the report, and no stage of seeds (nor the figures, which show seed 0)."""
+    """claims.seeds is tracked by the stages that train it alone: a seed more reruns every Table 1, 3
+    and 4 cell (and the expert, data and LAMs under them), Prompt-DTLA's claim cells and the report,
+    and no Prompt-DTLA stage of seeds alone (nor the figures, which show seed 0, nor the Minari export)."""
     stages = set(run(["dvc", "stage", "list", "--name-only"], built).stdout.split())
-    claims = {name for name in stages if name.split("@")[0].endswith("_claims")}
-    assert len(claims) == 18 and f"prompt_dtla_claims@16" in claims and f"decoder_claims@{TABLE5_L}" in claims
+    commands = yaml.safe_load((built / "dvc.yaml").read_text())["stages"]
+    claims = {name for name in stages if "--replicates" in commands[name.split("@")[0]]["cmd"]}
+    assert {"expert", "lam", "decoder@2", "idm_no_prior@4", "vpt_bc@2-16", "la_policy_eval@4-16",
+            "prompt_dtla_claims@16", "prompt_shift_claims@16"} <= claims
+    assert not claims & {"prompt_dtla@16", "prompt_dtla_paper@16", "prompt_shift@16", "minari_export", "rollout_figure"}
     with changed_params(built, {"claims": {"seeds": [CLAIM_SEED, CLAIM_SEED + 1]}}):
-        assert would_run(built) == claims | {"report"}
         status = set(json.loads(run(["dvc", "status", "--json"], built).stdout)) - {GATE}
         assert status == claims | {"report"}, sorted(status ^ (claims | {"report"}))
+
+
+def test_a_claim_seed_more_leaves_the_seeds_files_and_their_prompt_dtla_as_they_were(built, tmp_path):
+    """The DAG puts the Prompt-DTLA stages of seeds below the LAM, which trains both lists: rerun
+    with a claim seed more, the LAM rewrites the seeds' files byte for byte (under data/, apart from
+    the claims' data/claims/), so DVC finds those stages' deps unchanged and leaves them."""
+    repo = copy_repo(built, tmp_path / "repo")
+    seeds_files = file_hashes(repo, "data/expert", "data/dataset", "data/lam")
+    with changed_params(repo, {"claims": {"seeds": [CLAIM_SEED, CLAIM_SEED + 1]}}):
+        ran = stages_run(run(["dvc", "repro", "lam"], repo).stdout)
+        assert ran == {GATE, "expert", "dataset", "lam"}, sorted(ran)
+        assert file_hashes(repo, "data/expert", "data/dataset", "data/lam") == seeds_files
+        assert (repo / "data/claims/lam" / f"seed_{CLAIM_SEED + 1}" / "model.pt").is_file()
+        status = json.loads(run(["dvc", "status", "--json", "prompt_dtla@16", "prompt_dtla_paper@16"], repo).stdout)
+        assert status == {}, status
 
 
 def test_the_la_policy_keeps_each_checkpoint_as_it_was(built):
@@ -224,22 +247,20 @@ def test_lam_param_change_reruns_the_lam_and_downstream_only(built):
     with changed_param(built, "lam", "num_codes", codes // 2):
         # The vanilla LAMs take their K from no_prior.lam_num_codes, not from lam.num_codes.
         assert would_run(built) == {"lam", "decoder@2", "decoder@4", "la_policy@16",
-                                    "la_policy_eval@2-16", "la_policy_eval@4-16", "report",
-                                    "lam_claims", "decoder_claims@4", "la_policy_claims@16",
-                                    "la_policy_eval_claims@4-16"} | PROMPT_DTLA - {
+                                    "la_policy_eval@2-16", "la_policy_eval@4-16", "report"} | PROMPT_DTLA - {
                                     f"prompt_dtla_no_prior@{NO_PRIOR_K}-16", f"prompt_dtla_paper_no_prior@{NO_PRIOR_K}-16"}
 
 
 def test_an_expert_or_dataset_param_reruns_every_seeds_replicate(built):
     """Every model of every seed reads its seed's expert's data: a change of either reruns all."""
     report_dag = {stage for edge in _EDGES.setdefault(built, dag_edges(built, "report")) for stage in edge} - {GATE}
-    assert {"expert", "dataset", "lam", "control_prompts", "expert_claims", "lam_claims"} <= report_dag
+    assert {"expert", "dataset", "lam", "control_prompts", "prompt_dtla_claims@16"} <= report_dag
     with changed_param(built, "expert", "entropy_coef", 0.02):
         assert would_run(built) == report_dag
     # The wrong-prompt controls are played by the expert on the evaluation's own episodes
     # (policies.eval_seed), so the dataset's seed leaves them; every model of every seed reruns.
     with changed_param(built, "dataset", "seed", 1):
-        assert would_run(built) == report_dag - {"expert", "control_prompts", "expert_claims", "control_prompts_claims"}
+        assert would_run(built) == report_dag - {"expert", "control_prompts"}
 
 
 def test_prompt_dtla_param_reruns_only_prompt_dtla_and_the_report(built):
@@ -253,19 +274,13 @@ def test_decoder_param_change_reruns_no_lam(built):
         k = NO_PRIOR_K
         assert would_run(built) == {"decoder@2", "decoder@4", f"decoder_no_prior@{k}-2", f"decoder_no_prior@{k}-4",
                                     "la_policy_eval@2-16", "la_policy_eval@4-16", f"la_policy_eval_no_prior@{k}-2-16",
-                                    f"la_policy_eval_no_prior@{k}-4-16", "report", "decoder_claims@4",
-                                    f"decoder_no_prior_claims@{k}-4", "la_policy_eval_claims@4-16",
-                                    f"la_policy_eval_no_prior_claims@{k}-4-16"} | PROMPT_DTLA
+                                    f"la_policy_eval_no_prior@{k}-4-16", "report"} | PROMPT_DTLA
 
 
 def test_table5_labelled_size_reruns_only_what_reads_it(built):
-    # The claims' decoders, IDMs and policies are at Table 5's L: its new stages (L = 2) replace them.
-    k = NO_PRIOR_K
-    claims_at_2 = {"decoder_claims@2", "idm_claims@2", f"decoder_no_prior_claims@{k}-2", "idm_no_prior_claims@2",
-                   "vpt_bc_claims@2-16", "vpt_bc_no_prior_claims@2-16", "la_policy_eval_claims@2-16",
-                   f"la_policy_eval_no_prior_claims@{k}-2-16"}
+    # Every L of Tables 1, 3 and 4 holds both seed lists: only Prompt-DTLA (its decoder's L) reruns.
     with changed_param(built, "policies", "table5_n_labelled", 2):
-        assert would_run(built) == PROMPT_DTLA | claims_at_2 | {"report"}
+        assert would_run(built) == PROMPT_DTLA | {"report"}
 
 
 def test_a_new_n_leaves_every_built_stage_up_to_date(built):

@@ -54,7 +54,8 @@ BAD_PARAMS: list[tuple[str, dict[str, Any], list[str]]] = [
      ["policies.num_workers = True", "or an integer in 1..64"]),
     ("expert-workers-float", {"expert": {"num_workers": 2.0}},
      ["expert.num_workers = 2.0", "or an integer in 1..64"]),
-    ("claims-seeds-empty", {"claims": {"seeds": []}}, ["claims.seeds = []", "at least 1 item"]),
+    ("claims-seed-negative", {"claims": {"seeds": [3, -1]}},
+     ["claims.seeds.1 = -1", "greater than or equal to 0"]),
     ("claims-seed-repeated", {"claims": {"seeds": [3, 3]}}, ["claims.seeds = [3, 3] must not repeat a value"]),
     ("claims-seed-in-seeds", {"claims": {"seeds": [0, 3]}},
      ["claims.seeds = [0, 3] repeats seeds [0] of seeds = [0]", "allowed: seeds not in seeds"]),
@@ -305,7 +306,7 @@ STAGE_CASES = ["lam-num-codes-zero", "lam-code-dim-zero", "expert-learning-rate-
                "wrong-type", "unknown-device", "prompt-dtla-without-a-baseline-n", "shift-episodes-zero",
                "shift-n-not-trained", "turn-probability-above-one", "expert-bar-above-one",
                # The claims' stages (one group each) meet the new keys' cases and the rest.
-               "claims-seeds-empty", "claims-seed-repeated", "claims-seed-in-seeds", "claims-n-not-in-grid",
+               "claims-seed-negative", "claims-seed-repeated", "claims-seed-in-seeds", "claims-n-not-in-grid",
                "claims-shift-n-untrained", "expert-workers-zero", "lam-workers-word", "labelled-workers-too-many",
                "policies-workers-bool", "expert-workers-float", "expert-bar-negative", "lam-num-codes-float",
                "lam-num-codes-string", "lam-num-codes-bool", "lam-unknown-key", "no-prior-without-a-lam",

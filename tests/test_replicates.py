@@ -1,5 +1,6 @@
-"""The two seed lists: ``seeds`` over the whole grid, ``claims.seeds`` in the claims' cells, and
-``num_workers: auto``. Paths, the report's list of files and the worker counts, against values
+"""The two seed lists: ``seeds`` over the whole grid, ``claims.seeds`` in the claims' cells (every
+Table 1, 3 and 4 stage trains both side by side; Prompt-DTLA's claim cells have their own stages),
+and ``num_workers: auto``. Paths, the report's list of files and the worker counts, against values
 worked out by hand; the pipeline end to end is tests/test_pipeline.py's."""
 
 from __future__ import annotations
@@ -68,20 +69,41 @@ def test_the_report_lists_every_seed_of_every_cell():
     params = Params()
     policy_files = out.policy_metrics_files(params)
     claims_files = [path for path in policy_files if path.parts[2] == "claims"]
-    # At N = 50 and 1,000: BC, VPT-BC with and without the prior, the LA policy with the prior and
-    # at K = 60, Prompt-DTLA: 6 stages x 2 N, each file every claim seed's rows.
-    assert len(claims_files) == 12
-    assert Path("reports/metrics/claims/policies/vpt_bc_no_prior_l20_n1000.json") in claims_files
+    # Every cell of Tables 3-4 and BC: BC at 4 N, VPT-BC with and without the prior at 2 L x 4 N, the
+    # LA policy with the prior and at K = 60 at 2 L x 4 N (4 + 16 + 16 = 36), and Prompt-DTLA at
+    # N = 50 and 1,000: 38 files, each every claim seed's rows.
+    assert len(claims_files) == 4 + 2 * 8 + 2 * 8 + 2
+    assert Path("reports/metrics/claims/policies/vpt_bc_no_prior_l10_n100.json") in claims_files
     assert Path("reports/metrics/claims/policies/prompt_dtla_n50.json") in claims_files
+    assert Path("reports/metrics/claims/policies/prompt_dtla_n100.json") not in claims_files
     assert len(policy_files) - len(claims_files) == len(out.policy_grid(params))
     table1 = out.table1_metrics_files(params)
     claims_table1 = [path for path in table1 if path.parts[2] == "claims"]
-    # Decoder, IDM, the K = 60 decoder and the plain IDM at n = 20, each of 7 seeds; seeds 0-2 at every n.
-    assert len(claims_table1) == 4 * 7
+    # Decoder, IDM, the decoders of the K = 60 and K = 6 LAMs and the plain IDM at every n of 5:
+    # seeds 0-2 and seeds 3-9 alike.
+    assert len(claims_table1) == (2 + 2 + 1) * 7 * 5
     assert len(table1) - len(claims_table1) == (2 + 2 + 1) * 3 * 5
     assert {path.name for path in claims_table1} == {f"seed_{s}.json" for s in range(3, 10)}
-    assert {path.parent.name for path in claims_table1} == {"decoder_n20", "idm_n20", "decoder_no_prior_k60_n20",
-                                                          "idm_no_prior_n20"}
+    assert {path.parent.name for path in claims_table1} == {
+        f"{kind}_n{n}" for n in (10, 15, 20, 50, 75)
+        for kind in ("decoder", "idm", "decoder_no_prior_k60", "decoder_no_prior_k6", "idm_no_prior")}
+
+
+def test_a_stage_of_both_lists_trains_every_seed_and_writes_each_under_its_root():
+    params = Params()
+    assert out.ALL.seeds(params) == list(range(10)) and out.SEEDS.seeds(params) == [0, 1, 2]
+    stage = out.replicate_params(params, out.ALL)
+    assert stage.seeds == list(range(10)) and stage.claims.seeds == params.claims.seeds
+    layouts = out.ALL.layouts(stage)
+    assert [layouts[s] for s in range(10)] == [out.BASE] * 3 + [out.CLAIMS] * 7
+    assert out.CLAIMS_ONLY.layouts(out.replicate_params(params, out.CLAIMS_ONLY)) == {s: out.CLAIMS for s in range(3, 10)}
+    groups = out.by_list(out.ALL, layouts, [9, 0, 4, 2], int)
+    assert groups == [(out.BASE, [0, 2]), (out.CLAIMS, [9, 4])]
+    # No claim seeds: a stage of both lists trains seeds and writes an empty claims list.
+    quick = parse_params(tiny_params({"claims": {"seeds": []}}))
+    assert out.ALL.seeds(quick) == quick.seeds
+    assert out.by_list(out.ALL, out.ALL.layouts(quick), quick.seeds, int) == [(out.BASE, quick.seeds), (out.CLAIMS, [])]
+    assert out.ALL.stage_suffix() == "" and out.CLAIMS_ONLY.stage_suffix() == "_claims"
 
 
 @pytest.mark.parametrize("override, expected", [
@@ -116,14 +138,49 @@ def test_every_claims_stage_is_its_twin_with_the_claims_seeds():
     above, field by field, but for ``--replicates claims``, the paths and seed list of the claims and
     its matrix (the claims' cells only), so that a dependency added to one is never missing from the
     other."""
-    import yaml
-
-    stages = yaml.safe_load((Path(__file__).resolve().parents[1] / "dvc.yaml").read_text())["stages"]
+    stages = _dvc_stages()
     twins = [name for name in stages if name.endswith("_claims")]
-    assert len(twins) == 18  # 26 stages once their matrices are expanded
+    assert sorted(twins) == ["prompt_dtla_claims", "prompt_shift_claims"]  # Prompt-DTLA's claim cells
     for name in twins:
         base, claims = stages[name.removesuffix("_claims")], stages[name]
         assert claims["cmd"] == base["cmd"] + " --replicates claims", name
         for field in ("deps", "params", "outs", "plots", "metrics"):
             assert claims.get(field) == _as_claims(base.get(field)), (name, field)
         assert set(claims) - {"matrix"} == set(base) - {"matrix"}, name
+
+
+# The stages that train both seed lists side by side: every Table 1, 3 and 4 cell, and what they read.
+BOTH_LISTS = {"expert", "dataset", "control_prompts", "lam", "lam_no_prior", "decoder", "idm", "decoder_no_prior",
+              "idm_no_prior", "bc", "vpt_bc", "vpt_bc_no_prior", "la_policy", "la_policy_eval", "la_policy_no_prior",
+              "la_policy_eval_no_prior"}
+
+
+def _dvc_stages() -> dict:
+    import yaml
+
+    return yaml.safe_load((Path(__file__).resolve().parents[1] / "dvc.yaml").read_text())["stages"]
+
+
+def _paths(field) -> list[str]:
+    return [next(iter(item)) if isinstance(item, dict) else item for item in field or []]
+
+
+def test_a_stage_of_both_lists_tracks_both_and_has_each_lists_files():
+    """``--replicates all``: the stage lists ``seeds`` and ``claims.seeds``, and every file of ``data/``
+    it reads or writes, and every ``reports/`` out, beside its ``claims/`` twin (the claim seeds' files
+    under their own root); no other stage names the claims' list or its files but the claims' own."""
+    stages = _dvc_stages()
+    both = {name for name, stage in stages.items() if stage["cmd"].endswith(" --replicates all")}
+    assert both == BOTH_LISTS
+    for name, stage in stages.items():
+        claims_paths = [path for field in ("deps", "outs", "plots") for path in _paths(stage.get(field))
+                        if "/claims/" in path or path.startswith("data/claims")]
+        if name in both:
+            assert {"seeds", "claims.seeds"} <= set(stage["params"]), name
+            for field in ("deps", "outs", "plots"):
+                paths = [p for p in _paths(stage.get(field)) if p != "data/params_valid.txt"
+                         and p.startswith(("data/", "reports/"))]
+                own = [p for p in paths if _as_claims(p) != p and "claims/" not in p]
+                assert sorted(set(paths) - set(own)) == sorted(_as_claims(own)), (name, field)
+        elif not name.endswith("_claims"):
+            assert "claims.seeds" not in stage.get("params", []) and not claims_paths, name

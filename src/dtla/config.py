@@ -369,23 +369,22 @@ class PromptShiftConfig(Section):
 class ClaimsConfig(Section):
     """Where and how the report decides its claims.
 
-    Where: more replicates in the claims' cells: the stages ``*_claims`` train the seeds
-    here, each a full replicate as every seed of ``seeds`` is (its own expert, dataset, LAM, ...; the
-    seeds of ``config.replicate_seed``), at the claims' cells only: the expert, dataset, control
-    prompts and LAMs (with the prior and the vanilla LAM of each K of ``no_prior.policy_num_codes``),
-    the decoders and VPT IDMs at n = ``policies.table5_n_labelled``, and the policies of Tables 3-5
-    at L = ``policies.table5_n_labelled`` and each N here (Prompt-DTLA in our recipe). Every other
-    cell of the grid stays over ``seeds``. docs/pipeline.md.
+    Where: more replicates in the claims' cells: the seeds here, each a full replicate as every seed
+    of ``seeds`` is (its own expert, dataset, LAM, ...; the seeds of ``config.replicate_seed``), in
+    every cell of Tables 1, 3 and 4 (the stages that train them train both lists side by side, with
+    the expert, dataset, control prompts and LAMs under them) and in Prompt-DTLA's cells at each N
+    here, our recipe (the stages ``prompt_dtla_claims@N``). Every other Prompt-DTLA cell stays over
+    ``seeds``. An empty list trains ``seeds`` alone everywhere (a quick look: README). docs/pipeline.md.
 
     How: the verdict's statistics (src/dtla/report/statistics.py, docs/statistics.md):
     the family-wise error rate, the power and cap of the seeds-needed calculation, and each claim
     family's smallest difference that matters, fixed before the results are seen."""
 
-    # Disjoint from seeds: a seed is one replicate, trained by one stage.
+    # Disjoint from seeds: a seed is one replicate, trained once.
     # Ten replicates in those cells with seeds, the number Colas et al. (2018)'s pilot estimate
     # asks for (docs/statistics.md); their cost on a 2-core CPU: docs/performance.md.
-    seeds: Annotated[list[Seed], Field(min_length=1)] = [3, 4, 5, 6, 7, 8, 9]
-    # The N of the claims' policy stages: the smallest and largest N of policies.n_unlabelled,
+    seeds: list[Seed] = [3, 4, 5, 6, 7, 8, 9]
+    # The N of Prompt-DTLA's claim cells: the smallest and largest N of policies.n_unlabelled,
     # where the claims compare methods and their scaling (src/dtla/report/families.py).
     n_unlabelled: list[Annotated[int, Field(ge=2)]] = [50, 1000]
     # The N of prompt_dtla whose distribution-shift scores (stage prompt_shift) the claim seeds join.

@@ -7,9 +7,9 @@ the same rule, and score it on every transition of the held-out prompt files of 
 Each stage is one n and fits every seed (``labelled.num_workers`` at a time); it writes
 ``data/<kind>/n<n>/seed_<s>.pt`` and ``reports/metrics/table1/<kind>_n<n>/seed_<s>.json``; the
 no-prior twins (``decoder_no_prior@<K>-<n>``, ``idm_no_prior@<n>``) write the paths of their
-:class:`~dtla.training.outputs.Variant`. ``--replicates claims`` (``decoder_claims@<n>``,
-``idm_claims@<n>`` and their no-prior twins, n = ``policies.table5_n_labelled``): the seeds of
-``claims.seeds`` on their own data, the same layout under ``data/claims`` and ``reports/metrics/claims``.
+:class:`~dtla.training.outputs.Variant`. ``--replicates all`` (every Table 1 stage of the DAG): the seeds of ``claims.seeds`` too, side by
+side with those of ``seeds``, each on its own data, in the same layout under ``data/claims`` and
+``reports/metrics/claims``.
 """
 
 from __future__ import annotations
@@ -35,22 +35,20 @@ from dtla.training.parallel import map_jobs
 METHODS = {"decoder": "lam_decoder", "idm": "vpt_idm"}
 
 
-def parse_grid_point(description: str, on: str) -> tuple[Params, int, out.Variant, out.Replicates]:
+def parse_grid_point(description: str, on: str) -> tuple[Params, int, out.Variant, out.SeedLists]:
     """``--n-labelled``, the variant (``on``: see :func:`outputs.add_variant_argument`) and the seed
-    list (``--replicates``; ``params.seeds`` is the list's) from the command line, checked against
-    params.yaml (the claims: n = ``policies.table5_n_labelled``, K of ``no_prior.policy_num_codes``)."""
+    lists (``--replicates``; ``params.seeds`` is every seed they hold) from the command line, checked
+    against params.yaml (n of ``labelled.n_trajectories``, K of ``no_prior.lam_num_codes``)."""
     parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--n-labelled", type=int, required=True)
     out.add_variant_argument(parser, on)
     out.add_replicates_argument(parser)
     args = parser.parse_args()
-    replicates = out.replicates_from(args)
-    params = out.replicate_params(load_params(), replicates)
-    out.check_in_grid("n-labelled", args.n_labelled, out.grid_for(
-        replicates, lambda: params.labelled.n_trajectories, lambda: [params.policies.table5_n_labelled]))
-    variant = out.variant_from(args, lambda: out.grid_for(replicates, lambda: params.no_prior.lam_num_codes,
-                                                          lambda: params.no_prior.policy_num_codes))
-    return params, args.n_labelled, variant, replicates
+    lists = out.replicates_from(args)
+    params = out.replicate_params(load_params(), lists)
+    out.check_in_grid("n-labelled", args.n_labelled, params.labelled.n_trajectories)
+    variant = out.variant_from(args, lambda: params.no_prior.lam_num_codes)
+    return params, args.n_labelled, variant, lists
 
 
 def load_table1_data(
@@ -118,24 +116,25 @@ def score(
 
 
 def run_table1_stage(kind: str, params: Params, n_labelled: int, variant: out.Variant,
-                     job: Callable[[int], SeedModel], replicates: out.Replicates = out.BASE) -> None:
+                     job: Callable[[int], SeedModel], lists: out.SeedLists = out.SEEDS) -> None:
     """Fit every seed's model side by side (``labelled.num_workers``); write the models and the
-    metrics, each folder atomically."""
+    metrics of each seed list under its root, each folder atomically."""
     started = time.perf_counter()
     # CUDA cannot be used in forked workers: on a GPU the seeds run one after another.
     workers = 1 if resolve_device(params.device) == "cuda" else params.labelled.num_workers
     results = map_jobs(job, params.seeds, workers)
-    with atomic_dir(out.action_model_dir(kind, n_labelled, variant, replicates)) as folder:
-        for result in results:
-            save_checkpoint(folder / out.action_model(kind, result.seed, n_labelled, variant).name, kind,
-                            result.model_config, result.state_dict)
-    with atomic_dir(out.table1_metrics_dir(kind, n_labelled, variant, replicates)) as folder:
-        for result in results:
-            write_json(folder / out.table1_metrics(kind, result.seed, n_labelled, variant).name, result.metrics)
+    for replicates, kept in out.by_list(lists, lists.layouts(params), results, lambda result: result.seed):
+        with atomic_dir(out.action_model_dir(kind, n_labelled, variant, replicates)) as folder:
+            for result in kept:
+                save_checkpoint(folder / out.action_model(kind, result.seed, n_labelled, variant).name, kind,
+                                result.model_config, result.state_dict)
+        with atomic_dir(out.table1_metrics_dir(kind, n_labelled, variant, replicates)) as folder:
+            for result in kept:
+                write_json(folder / out.table1_metrics(kind, result.seed, n_labelled, variant).name, result.metrics)
     for result in results:
         m = result.metrics
         summary = ", ".join(f"{env} {value:.4f}" for env, value in m["accuracy"].items())
         print(f"{kind}{variant.suffix()}@{n_labelled} seed {result.seed}: {m['train_transitions']} + {m['validation_transitions']} "
               f"labelled transitions, best step {m['best_step']}/{m['steps_run']}, held-out accuracy {summary}")
-    print(f"{kind}{variant.suffix()}@{n_labelled}: {time.perf_counter() - started:.0f} s, {len(results)} seeds "
-          f"-> {out.action_model_dir(kind, n_labelled, variant, replicates)}")
+    print(f"{kind}{variant.suffix()}@{n_labelled}: {time.perf_counter() - started:.0f} s, {len(results)} seeds -> "
+          + ", ".join(str(out.action_model_dir(kind, n_labelled, variant, each)) for each in lists.lists))

@@ -1,8 +1,8 @@
 """Stage ``bc@<N>``: behaviour cloning on the true actions of N trajectories (Table 5, Figure 2).
 
 The only method that sees the subset's actions: the MLP of :mod:`dtla.models.policy` learns
-o_t -> a_t by cross-entropy; evaluated by rollouts as in paper A.2. ``--replicates claims``
-(``bc_claims@<N>``): the seeds of ``claims.seeds`` at the claims' N.
+o_t -> a_t by cross-entropy; evaluated by rollouts as in paper A.2. ``--replicates all``
+(every ``bc@<N>`` of the DAG): the seeds of ``claims.seeds`` too, beside those of ``seeds``.
 """
 
 from __future__ import annotations

@@ -11,8 +11,8 @@ not start where it starts (:func:`dtla.training.evaluation.away_from_start`, the
 
 One file per env and seed (``data/control_prompts/seed_<s>/<env>.npz``), each played by that
 seed's own expert: the wrong tasks and start states are the same for every seed (seeded by
-``policies.eval_seed``, like the evaluation's episodes), the demonstrations are the replicate's. ``--replicates claims`` (stage ``control_prompts_claims``):
-the seeds of ``claims.seeds``, by their experts, into ``data/claims/control_prompts``.
+``policies.eval_seed``, like the evaluation's episodes), the demonstrations are the replicate's. ``--replicates all`` (the DAG's ``control_prompts``):
+the seeds of ``claims.seeds`` too, by their experts, into ``data/claims/control_prompts``.
 """
 
 from __future__ import annotations
@@ -22,13 +22,13 @@ import argparse
 import numpy as np
 
 from dtla.atomic import atomic_dir
-from dtla.config import load_params
+from dtla.config import Params, load_params
 from dtla.data.trajectories import TrajectoryStore
 from dtla.envs import ENV_NAMES, Task, all_tasks
 from dtla.training import outputs as out
 from dtla.stages import run_stage
 from dtla.training.evaluation import heldout_tasks, start_poses
-from dtla.training.ppo import load_expert_policy
+from dtla.training.ppo import ExpertPolicy, load_expert_policy
 from dtla.training.rollout import EpisodeSpec, run_episodes
 
 CONTROL_STREAM = 3
@@ -61,10 +61,17 @@ def distinct_start_resets(task: Task, n: int, rng: np.random.Generator) -> list[
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     out.add_replicates_argument(parser)
-    replicates = out.replicates_from(parser.parse_args())
-    params = out.replicate_params(load_params(), replicates)
+    lists = out.replicates_from(parser.parse_args())
+    params = out.replicate_params(load_params(), lists)
+    layouts = lists.layouts(params)
     # Every seed's expert, read before any work (a missing one stops the stage first).
-    experts = {seed: load_expert_policy(out.expert_model(seed, replicates)) for seed in params.seeds}
+    experts = {seed: load_expert_policy(out.expert_model(seed, layouts[seed])) for seed in params.seeds}
+    for replicates, seeds in out.by_list(lists, layouts, params.seeds, int):
+        write_controls(params, {seed: experts[seed] for seed in seeds}, replicates)
+
+
+def write_controls(params: Params, experts: dict[int, ExpertPolicy], replicates: out.Replicates) -> None:
+    """Each expert's same-room wrong-target demonstrations, into its seed list's folder (atomically)."""
     eval_seed = params.policies.eval_seed
     with atomic_dir(out.control_prompts_dir(replicates)) as folder:
         for env in ENV_NAMES:

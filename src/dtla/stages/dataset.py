@@ -12,7 +12,7 @@ For every seed s of ``seeds``, by ``data/expert/seed_<s>/model.pt`` and with the
 
 The held-out tasks are the same for every seed (``env.split_seed``). The format is documented
 in :mod:`dtla.data.trajectories`; a summary per seed goes to ``reports/metrics/dataset.json``.
-``--replicates claims`` (stage ``dataset_claims``): the seeds of ``claims.seeds``, by their experts
+``--replicates all`` (the DAG's ``dataset``): the seeds of ``claims.seeds`` too, by their experts
 (``data/claims/expert``), into ``data/claims/dataset`` and ``reports/metrics/claims/dataset.json``.
 """
 
@@ -83,22 +83,25 @@ def write_replicate(seed: int, expert: ExpertPolicy, config: DatasetConfig, env:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     out.add_replicates_argument(parser)
-    replicates = out.replicates_from(parser.parse_args())
-    params = out.replicate_params(load_params(), replicates)
+    lists = out.replicates_from(parser.parse_args())
+    params = out.replicate_params(load_params(), lists)
+    layouts = lists.layouts(params)
     config, env = params.dataset, params.env
     # Fails clearly, before any work, if one seed's expert is absent.
-    experts = {seed: load_expert_policy(out.expert_model(seed, replicates)) for seed in params.seeds}
+    experts = {seed: load_expert_policy(out.expert_model(seed, layouts[seed])) for seed in params.seeds}
     torch.set_num_threads(1)
     started = time.perf_counter()
-    summary: dict[str, dict[str, dict[str, float | int]]] = {}
-    # Every seed's files appear in data/dataset together, or not at all (an interrupted run leaves none).
-    with atomic_dir(out.datasets_dir(replicates)) as folder:
-        for seed, expert in experts.items():
-            (folder / out.dataset_dir(seed, replicates).relative_to(out.datasets_dir(replicates))).mkdir(parents=True)
-            summary[f"seed_{seed}"] = write_replicate(seed, expert, config, env, folder, replicates)
-    write_json(out.dataset_metrics(replicates), summary)
+    summaries: dict[int, dict[str, dict[str, float | int]]] = {}
+    # Every seed's files of a list appear in its data/[claims/]dataset together, or not at all (an
+    # interrupted run leaves none).
+    for replicates, seeds in out.by_list(lists, layouts, params.seeds, int):
+        with atomic_dir(out.datasets_dir(replicates)) as folder:
+            for seed in seeds:
+                (folder / out.dataset_dir(seed, replicates).relative_to(out.datasets_dir(replicates))).mkdir(parents=True)
+                summaries[seed] = write_replicate(seed, experts[seed], config, env, folder, replicates)
+        write_json(out.dataset_metrics(replicates), {f"seed_{seed}": summaries[seed] for seed in seeds})
     for seed in params.seeds:
-        train = summary[f"seed_{seed}"]["train"]
+        train = summaries[seed]["train"]
         print(
             f"dataset seed {seed}: {train['trajectories']} trajectories on {train['tasks']} tasks, "
             f"mean length {train['mean_length']:.2f}, mean return {train['mean_return']:.3f} "

@@ -7,7 +7,7 @@ both envs (Table 1); also records which true actions each latent code stands for
 which of those codes no labelled training transition carries (``codes_without_labels``: the
 decoder's action for them is a guess; docs/deviations.md).
 ``--no-prior-codes K`` (stage ``decoder_no_prior@<K>-<n>``): the same on the vanilla LAM of K codes.
-``--replicates claims`` (``decoder_claims@<n>``, ``decoder_no_prior_claims@<K>-<n>``): the seeds of ``claims.seeds``.
+``--replicates all`` (both stages in the DAG): the seeds of ``claims.seeds`` too, beside those of ``seeds``.
 """
 
 from __future__ import annotations
@@ -25,13 +25,14 @@ from dtla.training.loading import label, load_lam
 
 @run_stage
 def main() -> None:
-    params, n_labelled, variant, replicates = parse_grid_point(__doc__.splitlines()[0], on="lam")
+    params, n_labelled, variant, lists = parse_grid_point(__doc__.splitlines()[0], on="lam")
+    layouts = lists.layouts(params)
     config, labelled = params.decoder, params.labelled
     resolve_device(params.device)  # validated; the decoder is small enough for the CPU
 
     def job(seed: int) -> SeedModel:
-        lam = load_lam(seed, variant, replicates)
-        train, validation, tests, n_dataset = load_table1_data(n_labelled, labelled, seed, replicates)
+        lam = load_lam(seed, variant, layouts[seed])
+        train, validation, tests, n_dataset = load_table1_data(n_labelled, labelled, seed, layouts[seed])
         train_z, train_codes = label(lam, train, config.latent)
         validation_z, _ = label(lam, validation, config.latent)
         test_inputs, code_counts, unlabelled = {}, {}, {}
@@ -49,7 +50,7 @@ def main() -> None:
                      test_inputs, tests, len(train), len(validation), n_unlabelled=n_dataset,
                      extra={"code_action_counts": code_counts, "codes_without_labels": unlabelled})
 
-    run_table1_stage("decoder", params, n_labelled, variant, job, replicates)
+    run_table1_stage("decoder", params, n_labelled, variant, job, lists)
 
 
 if __name__ == "__main__":

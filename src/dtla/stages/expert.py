@@ -17,8 +17,9 @@ its seed would inherit its mistakes (the last attempt's training curves, logged 
 ``reports/expert/seed_<s>/`` as PPO runs, stay to show why). Otherwise it writes
 ``data/expert/seed_<s>/model.pt`` and ``reports/metrics/expert.json`` (one entry per seed, with the
 scores of the attempts that missed, ``missed_attempts``).
-``--replicates claims`` (stage ``expert_claims``): the seeds of ``claims.seeds``, into ``data/claims/expert``,
-``reports/metrics/claims/expert.json`` and ``reports/claims/expert``.
+``--replicates all`` (the DAG's ``expert``): the seeds of ``claims.seeds`` too, side by side with
+those of ``seeds``, into ``data/claims/expert``, ``reports/metrics/claims/expert.json`` and
+``reports/claims/expert``.
 """
 
 from __future__ import annotations
@@ -117,8 +118,9 @@ def shortfalls(seed: int, metrics: dict[str, dict], config: ExpertConfig) -> lis
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     out.add_replicates_argument(parser)
-    replicates = out.replicates_from(parser.parse_args())
-    params = out.replicate_params(load_params(), replicates)
+    lists = out.replicates_from(parser.parse_args())
+    params = out.replicate_params(load_params(), lists)
+    layouts = lists.layouts(params)
     config = params.expert
     device = resolve_device(params.device)
 
@@ -126,7 +128,7 @@ def main() -> None:
         ppo_seed = attempt_seed(config.seed, seed, number)
         # DVCLive writes the curves as PPO runs; the folder is the stage's (DVC cleared it), and
         # a retry's Live starts it afresh, so it holds the kept attempt's curves.
-        with Live(dir=str(out.expert_live_dir(seed, replicates)), dvcyaml=None, save_dvc_exp=False, report=None) as live:
+        with Live(dir=str(out.expert_live_dir(seed, layouts[seed])), dvcyaml=None, save_dvc_exp=False, report=None) as live:
             def log(update: PPOUpdateLog) -> None:
                 live.step = update.step
                 for name, value in update.values.items():
@@ -154,14 +156,16 @@ def main() -> None:
                              + ". No expert is written; allowed: an expert at or above both bars (train longer "
                              "with expert.total_env_steps, allow more attempts, or lower the bar)")
 
-    with atomic_dir(out.expert_models_dir(replicates)) as folder:
-        for result in results:
-            path = folder / out.expert_model(result.seed, replicates).relative_to(out.expert_models_dir(replicates))
-            path.parent.mkdir(parents=True)
-            save_checkpoint(path, kind="expert", config={"hidden_sizes": list(config.hidden_sizes)},
-                            state_dict=result.state_dict)
-    write_json(out.expert_metrics(replicates), {
-        f"seed_{r.seed}": {"ppo_seed": r.ppo_seed, **r.metrics, "missed_attempts": r.missed_attempts} for r in results})
+    for replicates, kept in out.by_list(lists, layouts, results, lambda result: result.seed):
+        with atomic_dir(out.expert_models_dir(replicates)) as folder:
+            for result in kept:
+                path = folder / out.expert_model(result.seed, replicates).relative_to(out.expert_models_dir(replicates))
+                path.parent.mkdir(parents=True)
+                save_checkpoint(path, kind="expert", config={"hidden_sizes": list(config.hidden_sizes)},
+                                state_dict=result.state_dict)
+        write_json(out.expert_metrics(replicates), {
+            f"seed_{r.seed}": {"ppo_seed": r.ppo_seed, **r.metrics, "missed_attempts": r.missed_attempts} for r in kept})
+        out.expert_live_dir(0, replicates).parent.mkdir(parents=True, exist_ok=True)  # an out, even of no seed
     for result in results:
         summary = ", ".join(f"{name}: success {m['success_rate']:.3f}, {m['fraction_of_optimal']:.3f} of optimal"
                             for name, m in result.metrics.items())

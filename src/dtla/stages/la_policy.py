@@ -7,8 +7,9 @@ not depend on L, so one is trained per seed, and its ``policies.eval_checkpoints
 checkpoints are kept (``data/policies/la_policy_n<N>/seed_<s>_checkpoints.pt``): stage
 ``la_policy_eval@<L>-<N>`` scores them with the decoder of L. Training apart from the
 evaluation per L, each stage depends on exactly the models it loads. ``--no-prior-codes K``
-(stage ``la_policy_no_prior@<K>-<N>``): the same on the vanilla LAM of K codes. ``--replicates claims``
-(``la_policy[_no_prior]_claims@...``): the seeds of ``claims.seeds`` at the claims' N.
+(stage ``la_policy_no_prior@<K>-<N>``): the same on the vanilla LAM of K codes. ``--replicates all``
+(both stages in the DAG): the seeds of ``claims.seeds`` too, beside those of ``seeds``, each list's
+checkpoints under its root.
 """
 
 from __future__ import annotations
@@ -34,19 +35,20 @@ from dtla.training.policies import train_policy_mlp
 @run_stage
 def main() -> None:
     params, n_unlabelled, _, variant, args = parse_grid_point(__doc__.splitlines()[0], labelled=False, on="lam")
-    replicates = out.replicates_from(args)
-    out.check_in_grid("n-unlabelled", n_unlabelled, out.grid_for(replicates, lambda: params.policies.n_unlabelled,
+    lists = out.replicates_from(args)
+    out.check_in_grid("n-unlabelled", n_unlabelled, out.grid_for(lists, lambda: params.policies.n_unlabelled,
                                                                   lambda: params.claims.n_unlabelled))
+    layouts = lists.layouts(params)
     config = params.policy_mlp
     steps = checkpoint_steps(config.steps_for(n_unlabelled), params.policies.eval_checkpoints)
-    stores = train_stores(params, replicates)
+    stores = train_stores(params, layouts)
     started = time.perf_counter()
 
     def job(seed: int) -> dict[str, dict[str, torch.Tensor]]:
         data = load_subset(stores[seed], params, seed, n_unlabelled)
         transitions = TransitionSet(torch.from_numpy(data.observations), torch.from_numpy(data.next_observations),
                                     torch.zeros(len(data.observations), dtype=torch.long))
-        latents, _ = label(load_lam(seed, variant, replicates), transitions, params.decoder.latent)
+        latents, _ = label(load_lam(seed, variant, layouts[seed]), transitions, params.decoder.latent)
         kept: dict[str, dict[str, torch.Tensor]] = {}
 
         def keep(step: int, model: torch.nn.Module) -> None:
@@ -57,13 +59,15 @@ def main() -> None:
                          resolve_device(params.device))
         return kept
 
-    results = map_jobs(job, params.seeds, policy_workers(params))
-    with atomic_dir(out.la_policy_checkpoints(n_unlabelled, 0, variant, replicates).parent) as folder:
-        for seed, kept in zip(params.seeds, results):
-            save_checkpoint(folder / out.la_policy_checkpoints(n_unlabelled, seed, variant).name, "la_policy_checkpoints",
-                            config.model_dump(), kept)
+    results = dict(zip(params.seeds, map_jobs(job, params.seeds, policy_workers(params))))
+    for replicates, seeds in out.by_list(lists, layouts, params.seeds, int):
+        with atomic_dir(out.la_policy_checkpoints(n_unlabelled, 0, variant, replicates).parent) as folder:
+            for seed in seeds:
+                save_checkpoint(folder / out.la_policy_checkpoints(n_unlabelled, seed, variant).name,
+                                "la_policy_checkpoints", config.model_dump(), results[seed])
     print(f"la_policy{variant.suffix()}@{n_unlabelled}: {time.perf_counter() - started:.0f} s, {len(results)} seeds x "
-          f"{len(steps)} checkpoints -> {out.la_policy_checkpoints(n_unlabelled, 0, variant, replicates).parent}")
+          f"{len(steps)} checkpoints -> " + ", ".join(
+              str(out.la_policy_checkpoints(n_unlabelled, 0, variant, each).parent) for each in lists.lists))
 
 
 if __name__ == "__main__":

@@ -5,7 +5,7 @@ of ``decoder@<L>`` (its latent snapped to the nearest code, then decoded to an a
 on the evaluation protocol of every policy (paper A.2). Writes the grid point's results as
 every policy stage does (``data/policies/la_policy_l<L>_n<N>``: the final models).
 ``--no-prior-codes K`` (stage ``la_policy_eval_no_prior@<K>-<L>-<N>``): the vanilla LAM's policy and decoders.
-``--replicates claims`` (``la_policy_eval[_no_prior]_claims@...``): the seeds of ``claims.seeds``.
+``--replicates all`` (both stages in the DAG): the seeds of ``claims.seeds`` too, beside those of ``seeds``.
 """
 
 from __future__ import annotations
@@ -27,9 +27,9 @@ def main() -> None:
 
     def job(seed: int) -> SeedResult:
         data = load_subset(stage.stores[seed], stage.params, seed, stage.n_unlabelled)
-        kept = load_checkpoint(out.la_policy_checkpoints(stage.n_unlabelled, seed, stage.variant, stage.replicates),
+        kept = load_checkpoint(out.la_policy_checkpoints(stage.n_unlabelled, seed, stage.variant, stage.layouts[seed]),
                                "la_policy_checkpoints")
-        decoder = load_decoder(seed, stage.n_labelled, stage.variant, stage.replicates)
+        decoder = load_decoder(seed, stage.n_labelled, stage.variant, stage.layouts[seed])
         evaluator = Evaluator(stage.plan, lambda model, env, specs, prompt: MLPPolicy(model, decoder))
         for step in stage.plan.checkpoint_steps:
             state = kept["state_dict"][str(step)]

@@ -9,8 +9,8 @@ of the seed's own ``data/dataset/seed_<seed>/train.npz`` and writes
 ``--no-prior-codes K`` (stage ``lam_no_prior@<K>``) trains the vanilla LAM instead: ``lam`` with
 ``invariant_idm: false`` (the IDM sees the whole frame, flatten head: LAPO's network) and K codes,
 into ``data/lam_no_prior/k<K>``, ``reports/lam_no_prior/k<K>`` and ``reports/metrics/lam_no_prior/k<K>``.
-``--replicates claims`` (stages ``lam_claims``, ``lam_no_prior_claims@<K>``, K of ``no_prior.policy_num_codes``):
-the seeds of ``claims.seeds``, the same layout under ``data/claims``, ``reports/claims`` and ``reports/metrics/claims``.
+``--replicates all`` (the DAG's ``lam`` and ``lam_no_prior@<K>``): the seeds of ``claims.seeds`` too, side by
+side with those of ``seeds``, in the same layout under ``data/claims``, ``reports/claims`` and ``reports/metrics/claims``.
 """
 
 from __future__ import annotations
@@ -47,22 +47,22 @@ def main() -> None:
     out.add_variant_argument(parser, on="lam")
     out.add_replicates_argument(parser)
     args = parser.parse_args()
-    replicates = out.replicates_from(args)
-    params = out.replicate_params(load_params(), replicates)
-    variant = out.variant_from(args, lambda: out.grid_for(replicates, lambda: params.no_prior.lam_num_codes,
-                                                          lambda: params.no_prior.policy_num_codes))
+    lists = out.replicates_from(args)
+    params = out.replicate_params(load_params(), lists)
+    layouts = lists.layouts(params)
+    variant = out.variant_from(args, lambda: params.no_prior.lam_num_codes)
     config = params.lam
     if not variant.prior:
         config = config.model_copy(update={"invariant_idm": False, "num_codes": variant.num_codes})
     device = resolve_device(params.device)
     # The unlabelled view only: the LAM's data path holds no actions. Each seed its own replicate's.
-    stores = {seed: out.train_store(seed, replicates).observations_only() for seed in params.seeds}
+    stores = {seed: out.train_store(seed, layouts[seed]).observations_only() for seed in params.seeds}
 
     def job(seed: int) -> SeedLAM:
         started = time.perf_counter()
         data = stores[seed]
         # DVCLive writes its curves as it goes; the folder is the stage's (DVC cleared it).
-        with Live(dir=str(out.lam_live_dir(seed, variant, replicates)), dvcyaml=None, save_dvc_exp=False, report=None) as live:
+        with Live(dir=str(out.lam_live_dir(seed, variant, layouts[seed])), dvcyaml=None, save_dvc_exp=False, report=None) as live:
             def log(row: dict[str, float]) -> None:
                 live.step = int(row["step"])
                 for key in CURVE_KEYS:
@@ -79,21 +79,23 @@ def main() -> None:
 
     # CUDA cannot be used in forked workers: on a GPU the seeds run one after another.
     results = map_jobs(job, params.seeds, 1 if device == "cuda" else config.num_workers)
-    models = out.lam_models_dir(variant, replicates)
-    with atomic_dir(models) as folder:
-        for result in results:
-            path = folder / out.lam_model(result.seed, variant, replicates).relative_to(models)
-            path.parent.mkdir(parents=True)
-            save_checkpoint(path, "lam", config.model_dump(), result.state_dict)
-    with atomic_dir(out.lam_metrics_dir(variant, replicates)) as folder:
-        for result in results:
-            write_json(folder / out.lam_metrics(result.seed, variant, replicates).name, result.metrics)
+    for replicates, kept in out.by_list(lists, layouts, results, lambda result: result.seed):
+        models = out.lam_models_dir(variant, replicates)
+        with atomic_dir(models) as folder:
+            for result in kept:
+                path = folder / out.lam_model(result.seed, variant, replicates).relative_to(models)
+                path.parent.mkdir(parents=True)
+                save_checkpoint(path, "lam", config.model_dump(), result.state_dict)
+        with atomic_dir(out.lam_metrics_dir(variant, replicates)) as folder:
+            for result in kept:
+                write_json(folder / out.lam_metrics(result.seed, variant, replicates).name, result.metrics)
+        out.lam_live_dir(0, variant, replicates).parent.mkdir(parents=True, exist_ok=True)  # an out, even of no seed
     for result in results:
         final = result.metrics["final"]
         print(
             f"lam{variant.suffix()} seed {result.seed}: {result.seconds:.0f} s, {config.train_steps} steps on "
             f"{result.metrics['transitions']} transitions, reconstruction loss {final['reconstruction_loss']:.4f}, "
-            f"perplexity {final['perplexity']:.2f}, {final['codes_in_use']} codes in use -> {out.lam_model(result.seed, variant, replicates)}"
+            f"perplexity {final['perplexity']:.2f}, {final['codes_in_use']} codes in use -> {out.lam_model(result.seed, variant, layouts[result.seed])}"
         )
 
 

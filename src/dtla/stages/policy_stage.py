@@ -5,9 +5,10 @@ Each policy stage is one grid point (method, N[, L]) of Tables 3-5 and trains ev
 (``policies.num_workers`` at a time). It writes ``data/policies/<name>/seed_<s>.pt`` (the
 final checkpoint) and ``reports/metrics/policies/<name>.json``: the subsets, each seed's
 evaluation curve and summary, and the tidy ``"results"`` rows of ``reports/results.csv``.
-``--replicates claims`` (the stages ``<stage>_claims``): the seeds of ``claims.seeds`` at the claims'
-cells (N of ``claims.n_unlabelled``, L = ``policies.table5_n_labelled``), the same layout under
-``data/claims`` and ``reports/metrics/claims``.
+``--replicates all`` (every BC, VPT-BC and LA-policy stage of the DAG: Tables 3-4's cells) trains
+the seeds of ``claims.seeds`` too, side by side with those of ``seeds``; ``--replicates claims`` (the
+stages ``prompt_dtla_claims@<N>``) those alone. A list's files take the same layout under
+``data/claims`` and ``reports/metrics/claims`` (one metrics file per grid point and list).
 """
 
 from __future__ import annotations
@@ -37,8 +38,8 @@ def parse_grid_point(description: str, labelled: bool, on: str | None = None,
                      ) -> tuple[Params, int, int | None, out.Variant, argparse.Namespace]:
     """``--n-unlabelled`` (and ``--n-labelled``, and the no-prior switch of a stage built ``on``
     the LAM or the IDM, see :func:`outputs.add_variant_argument`) from the command line; a no-prior
-    K is checked against ``no_prior.policy_num_codes``; ``--replicates`` picks the seed list
-    (``params.seeds`` is the list's: :func:`outputs.replicate_params`; ``outputs.replicates_from(args)``)."""
+    K is checked against ``no_prior.policy_num_codes``; ``--replicates`` picks the seed lists
+    (``params.seeds`` is every seed they hold: :func:`outputs.replicate_params`; ``outputs.replicates_from(args)``)."""
     parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--n-unlabelled", type=int, required=True)
     if labelled:
@@ -66,17 +67,19 @@ class MLPStage:
     stores: dict[int, TrajectoryStore]  # each seed's own training trajectories (its replicate)
     device: str
     plan: EvaluationPlan
-    replicates: out.Replicates = out.BASE
+    lists: out.SeedLists = out.SEEDS
+    layouts: dict[int, out.Replicates] = field(default_factory=dict)  # seed -> the list holding its files
 
     @staticmethod
     def from_command_line(description: str, labelled: bool, on: str | None = None) -> MLPStage:
         params, n_unlabelled, n_labelled, variant, args = parse_grid_point(description, labelled, on)
-        replicates = out.replicates_from(args)
-        check_grid(params, n_unlabelled, out.grid_for(replicates, lambda: params.policies.n_unlabelled,
-                                                      lambda: params.claims.n_unlabelled), n_labelled, replicates)
-        return MLPStage(params, n_unlabelled, n_labelled, variant, train_stores(params, replicates),
+        lists = out.replicates_from(args)
+        check_grid(params, n_unlabelled, out.grid_for(lists, lambda: params.policies.n_unlabelled,
+                                                      lambda: params.claims.n_unlabelled), n_labelled, lists)
+        layouts = lists.layouts(params)
+        return MLPStage(params, n_unlabelled, n_labelled, variant, train_stores(params, layouts),
                         resolve_device(params.device), evaluation_plan(params, params.policy_mlp.steps_for(n_unlabelled)),
-                        replicates)
+                        lists, layouts)
 
     def train(self, data: SubsetData, targets: torch.Tensor, seed: int,
               on_checkpoint: Callable[[int, torch.nn.Module], None]) -> torch.nn.Module:
@@ -90,17 +93,17 @@ class MLPStage:
                           evaluations, extra or {})
 
     def run(self, stage: str, job: Callable[[int], SeedResult]) -> None:
-        run_policy_stage(stage, self.params, self.n_unlabelled, self.n_labelled, job, self.variant, self.replicates)
+        run_policy_stage(stage, self.params, self.n_unlabelled, self.n_labelled, job, self.variant, self.lists)
 
 
 def check_grid(params: Params, n_unlabelled: int, allowed_n: list[int], n_labelled: int | None = None,
-               replicates: out.Replicates = out.BASE) -> None:
+               lists: out.SeedLists = out.SEEDS) -> None:
     """The grid point against params.yaml: N in ``allowed_n``; L in ``policies.n_labelled`` (the
-    claims: ``policies.table5_n_labelled``)."""
+    claims' own stages: ``policies.table5_n_labelled``)."""
     out.check_in_grid("n-unlabelled", n_unlabelled, allowed_n)
     if n_labelled is not None:
         out.check_in_grid("n-labelled", n_labelled, out.grid_for(
-            replicates, lambda: params.policies.n_labelled, lambda: [params.policies.table5_n_labelled]))
+            lists, lambda: params.policies.n_labelled, lambda: [params.policies.table5_n_labelled]))
 
 
 @dataclass
@@ -156,31 +159,34 @@ def result_rows(stage: str, n_unlabelled: int, result: SeedResult, variant: out.
 
 def run_policy_stage(
     stage: str, params: Params, n_unlabelled: int, n_labelled: int | None, job: Callable[[int], SeedResult],
-    variant: out.Variant = out.DEFAULT, replicates: out.Replicates = out.BASE,
+    variant: out.Variant = out.DEFAULT, lists: out.SeedLists = out.SEEDS,
 ) -> None:
-    """Run ``job`` for every seed side by side; write the models and the metrics atomically."""
+    """Run ``job`` for every seed side by side; write each seed list's models and metrics under its
+    root, atomically."""
     started = time.perf_counter()
     results = map_jobs(job, params.seeds, policy_workers(params))
-    model_dir = out.policy_model(stage, n_unlabelled, n_labelled, 0, variant, replicates).parent
-    with atomic_dir(model_dir) as folder:
-        for result in results:
-            save_checkpoint(folder / f"seed_{result.seed}.pt", result.model_kind, result.model_config, result.state_dict)
+    for replicates, kept in out.by_list(lists, lists.layouts(params), results, lambda result: result.seed):
+        model_dir = out.policy_model(stage, n_unlabelled, n_labelled, 0, variant, replicates).parent
+        with atomic_dir(model_dir) as folder:
+            for result in kept:
+                save_checkpoint(folder / f"seed_{result.seed}.pt", result.model_kind, result.model_config,
+                                result.state_dict)
+        write_json(out.policy_metrics(stage, n_unlabelled, n_labelled, variant, replicates), {
+            "stage": stage,
+            "variant": variant.name,
+            "n_unlabelled": n_unlabelled,
+            "n_labelled": n_labelled,
+            "seeds": {str(r.seed): {"subset": r.subset, "evaluations": {str(k): v for k, v in r.evaluations.items()},
+                                    **r.extra} for r in kept},
+            "results": [row for result in kept for row in result_rows(stage, n_unlabelled, result, variant)],
+        })
     rows = [row for result in results for row in result_rows(stage, n_unlabelled, result, variant)]
-    write_json(out.policy_metrics(stage, n_unlabelled, n_labelled, variant, replicates), {
-        "stage": stage,
-        "variant": variant.name,
-        "n_unlabelled": n_unlabelled,
-        "n_labelled": n_labelled,
-        "seeds": {str(r.seed): {"subset": r.subset, "evaluations": {str(k): v for k, v in r.evaluations.items()},
-                                **r.extra} for r in results},
-        "results": rows,
-    })
     finals = {}
     for row in rows:
         if row["metric"] == "final_return":
             finals.setdefault((row["env"], row["n_labelled"]), []).append(row["value"])
     summary = ", ".join(f"{env}{'' if l is None else f' L={l}'} {np.mean(v):.3f}" for (env, l), v in finals.items())
-    print(f"{out.policy_stage_name(stage, n_unlabelled, n_labelled, variant)}{replicates.stage_suffix()}: "
+    print(f"{out.policy_stage_name(stage, n_unlabelled, n_labelled, variant)}{lists.stage_suffix()}: "
           f"{time.perf_counter() - started:.0f} s, "
           f"{len(results)} seeds; final return (mean over seeds) {summary}")
 
@@ -196,6 +202,7 @@ def cpu_state(model: torch.nn.Module) -> dict[str, torch.Tensor]:
     return {name: tensor.detach().cpu() for name, tensor in model.state_dict().items()}
 
 
-def train_stores(params: Params, replicates: out.Replicates = out.BASE) -> dict[int, TrajectoryStore]:
-    """Every seed's training trajectories, read before any seed trains (a missing file stops the stage first)."""
-    return {seed: out.train_store(seed, replicates) for seed in params.seeds}
+def train_stores(params: Params, layouts: dict[int, out.Replicates]) -> dict[int, TrajectoryStore]:
+    """Every seed's training trajectories (``layouts``: seed -> its list), read before any seed
+    trains (a missing file stops the stage first)."""
+    return {seed: out.train_store(seed, layouts[seed]) for seed in params.seeds}

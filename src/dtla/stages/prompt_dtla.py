@@ -75,16 +75,16 @@ def main() -> None:
         __doc__.splitlines()[0], labelled=False, on="lam",
         extra=lambda parser: parser.add_argument("--recipe", choices=RECIPES, default="ours"))
     stage = RECIPES[args.recipe]
-    replicates = out.replicates_from(args)
-    if replicates.name and (args.recipe != "ours" or not variant.prior):
-        raise ParamsError("--replicates claims trains our recipe on the default LAM only (the claims' cells); "
+    lists = out.replicates_from(args)
+    if out.CLAIMS in lists.lists and (args.recipe != "ours" or not variant.prior):
+        raise ParamsError("--replicates claims or all trains our recipe on the default LAM only (the claims' cells); "
                           "allowed: no --recipe, no --no-prior-codes")
     if not variant.prior:
         if args.recipe == "turned":
             raise ParamsError("--recipe turned runs on the default LAM only; allowed: no --no-prior-codes")
         allowed = params.no_prior.prompt_dtla_n_unlabelled
     elif args.recipe == "ours":
-        allowed = out.grid_for(replicates, lambda: params.prompt_dtla.n_unlabelled, lambda: params.claims.n_unlabelled)
+        allowed = out.grid_for(lists, lambda: params.prompt_dtla.n_unlabelled, lambda: params.claims.n_unlabelled)
     elif args.recipe == "paper":
         allowed = params.prompt_dtla.paper_recipe_n_unlabelled
     else:
@@ -100,9 +100,10 @@ def main() -> None:
     n_labelled, latent_kind = params.policies.table5_n_labelled, params.decoder.latent
     device = resolve_device(params.device)
     # Each replicate's data, prompts and controls (by its own expert); read before any seed trains.
-    stores = {seed: train_store(seed, replicates) for seed in params.seeds}
-    prompt_stores = {seed: {env: prompt_store(env, seed, replicates) for env in ENV_NAMES} for seed in params.seeds}
-    control_stores = {seed: {env: control_store(env, seed, replicates) for env in ENV_NAMES} for seed in params.seeds}
+    layouts = lists.layouts(params)
+    stores = {seed: train_store(seed, layouts[seed]) for seed in params.seeds}
+    prompt_stores = {seed: {env: prompt_store(env, seed, layouts[seed]) for env in ENV_NAMES} for seed in params.seeds}
+    control_stores = {seed: {env: control_store(env, seed, layouts[seed]) for env in ENV_NAMES} for seed in params.seeds}
     steps = config.steps_for(n_unlabelled)
     plan = evaluation_plan(params, steps)
     eval_seed = params.policies.eval_seed
@@ -110,13 +111,13 @@ def main() -> None:
 
     def job(seed: int) -> SeedResult:
         data = load_subset(stores[seed], params, seed, n_unlabelled)
-        lam = load_lam(seed, variant, replicates)
+        lam = load_lam(seed, variant, layouts[seed])
         train_segments = segments(data.store, label_store(lam, data.store, latent_kind))
         _, inverse = np.unique(data.store.task_index, return_inverse=True)
         labelled = LabelledTrajectories(train_segments, [np.flatnonzero(inverse == k) for k in range(inverse.max() + 1)])
         pools = {kind: {env: (segments(s, label_store(lam, s, latent_kind)), s) for env, s in by_env[seed].items()}
                  for kind, by_env in (("right", prompt_stores), ("wrong", control_stores))}
-        decoder = load_decoder(seed, n_labelled, variant, replicates)
+        decoder = load_decoder(seed, n_labelled, variant, layouts[seed])
 
         def make_policy(model, env: str, specs: list[EpisodeSpec], kind: str) -> PromptDTLAPolicy:
             prompts = [None] * len(specs) if kind == "none" else assign_prompts(env, specs, *pools[kind][env], eval_seed)
@@ -138,7 +139,7 @@ def main() -> None:
         return SeedResult(seed, stage, {**model_config.__dict__, "train_steps": steps}, cpu_state(model),
                           data.summary(), {n_labelled: summary})
 
-    run_policy_stage(stage, params, n_unlabelled, None, job, variant, replicates)
+    run_policy_stage(stage, params, n_unlabelled, None, job, variant, lists)
 
 
 if __name__ == "__main__":

@@ -155,17 +155,20 @@ def main() -> None:
     parser.add_argument("--recipe", choices=tuple(RECIPES), default="ours")
     out.add_replicates_argument(parser)
     args = parser.parse_args()
-    replicates = out.replicates_from(args)
-    params = out.replicate_params(load_params(), replicates)
+    lists = out.replicates_from(args)
+    params = out.replicate_params(load_params(), lists)
     stage = RECIPES[args.recipe]
-    out.check_in_grid("n-unlabelled", args.n_unlabelled, out.shift_n_unlabelled_of(params, stage, replicates))
+    for each in lists.lists:
+        out.check_in_grid("n-unlabelled", args.n_unlabelled, out.shift_n_unlabelled_of(params, stage, each))
+    layouts = lists.layouts(params)
     started = time.perf_counter()
-    results = map_jobs(lambda seed: seed_scores(params, stage, args.n_unlabelled, seed, replicates), params.seeds,
+    results = map_jobs(lambda seed: seed_scores(params, stage, args.n_unlabelled, seed, layouts[seed]), params.seeds,
                        policy_workers(params))
-    seeds = {str(seed): result for seed, result in zip(params.seeds, results)}
-    write_json(out.shift_metrics(stage, args.n_unlabelled, replicates),
-               {"stage": stage, "n_unlabelled": args.n_unlabelled, "episodes": params.prompt_shift.episodes,
-                "conditions": list(CONDITIONS), "seeds": seeds})
+    by_seed = dict(zip(params.seeds, results))
+    for replicates, seeds in out.by_list(lists, layouts, params.seeds, int):
+        write_json(out.shift_metrics(stage, args.n_unlabelled, replicates),
+                   {"stage": stage, "n_unlabelled": args.n_unlabelled, "episodes": params.prompt_shift.episodes,
+                    "conditions": list(CONDITIONS), "seeds": {str(seed): by_seed[seed] for seed in seeds}})
     means = ", ".join(f"{env} " + " ".join(f"{c} {np.mean([s[env][c].get('return', np.nan) for s in results]):.3f}"
                                            for c in CONDITIONS) for env in ENV_NAMES)
     print(f"prompt_shift {out.policy_stage_name(stage, args.n_unlabelled)}: {time.perf_counter() - started:.0f} s, "

@@ -21,7 +21,7 @@ What a partial run leaves out, per kind:
   :class:`~dtla.report.results.ResultsError` naming the file: it is a defect of the stage that
   wrote it, and reading past it would drop its numbers without a word.
 Every file is read for each seed of ``seeds`` and of ``claims.seeds`` that trains it (the
-claims' seeds in the stages ``<stage>_claims``, at the claims' cells:
+claims' seeds in every cell of Tables 1, 3 and 4 and Prompt-DTLA's claim cells:
 :func:`dtla.training.outputs.table1_metrics_files`, :func:`~dtla.training.outputs.policy_metrics_files`),
 so a cell holds every seed it has and each results.csv row names its seed; the two per-seed
 figures show the seeds of ``seeds``.
@@ -89,9 +89,9 @@ def expected_metrics_files(params: Params) -> list[Path]:
 
 
 def lam_metrics_files(params: Params) -> list[Path]:
-    """Each LAM's metrics file: every variant each seed list trains, every seed of the list."""
+    """Each LAM's metrics file: every variant, every seed of both lists."""
     return [out.lam_metrics(seed, variant, each) for each in out.REPLICATES
-            for variant in out.lam_variants(params, each) for seed in each.seeds(params)]
+            for variant in out.lam_variants(params) for seed in each.seeds(params)]
 
 
 def _shift_files(params: Params) -> list[tuple[tuple[str, int], out.Replicates]]:
@@ -127,14 +127,12 @@ def _by_seed(params: Params, path_of: Callable[[int, out.Replicates], Path], key
 def code_counts_by_seed(params: Params, variant: out.Variant = out.DEFAULT,
                         replicates: Sequence[out.Replicates] = out.REPLICATES) -> dict[int, dict[str, dict[str, list[int]]]]:
     """Each seed's code x action counts per env, from its decoder with the fewest labels (same LAM;
-    the counts are of the LAM's codes on the held-out transitions, whatever the decoder's n). A seed
-    list that trains no decoder on ``variant``'s LAM has none."""
+    the counts are of the LAM's codes on the held-out transitions, whatever the decoder's n)."""
     def path_of(seed: int, each: out.Replicates) -> Path:
-        n = min(out.table1_sizes(params, each))
-        return out.table1_metrics("decoder", seed, n, variant, each)
+        return out.table1_metrics("decoder", seed, min(out.table1_sizes(params)), variant, each)
 
-    trained = [each for each in replicates if variant in out.lam_variants(params, each)]
-    return {seed: metrics["code_action_counts"] for seed, metrics in _by_seed(params, path_of, "code_action_counts", trained).items()}
+    return {seed: metrics["code_action_counts"]
+            for seed, metrics in _by_seed(params, path_of, "code_action_counts", replicates).items()}
 
 
 def lam_statistics(params: Params) -> dict[str, dict[str, list[float]]]:
@@ -143,8 +141,7 @@ def lam_statistics(params: Params) -> dict[str, dict[str, list[float]]]:
     statistics = {}
     for variant in lam_variants(params):
         stats: dict[str, list[float]] = defaultdict(list)
-        trained = [each for each in out.REPLICATES if variant in out.lam_variants(params, each)]
-        for metrics in _by_seed(params, lambda seed, each: out.lam_metrics(seed, variant, each), "final", trained).values():
+        for metrics in _by_seed(params, lambda seed, each: out.lam_metrics(seed, variant, each), "final").values():
             for key in ("codes_in_use", "reconstruction_loss"):
                 stats[key].append(metrics["final"][key])
         for counts in code_counts_by_seed(params, variant).values():

@@ -4,8 +4,8 @@ The seed's VPT IDM trained on L labelled trajectories (stage ``idm@<seed>-<L>``)
 N unlabelled trajectories with actions; then BC on those labels, with the same MLP and
 recipe as ``bc``. Also records how many of the IDM's labels are right (the subset's true
 actions are used for nothing else). ``--no-prior`` (stage ``vpt_bc_no_prior@<L>-<N>``): on the
-plain VPT IDM's labels (``idm_no_prior@<L>``). ``--replicates claims`` (``vpt_bc[_no_prior]_claims@<L>-<N>``):
-the seeds of ``claims.seeds`` at the claims' cells.
+plain VPT IDM's labels (``idm_no_prior@<L>``). ``--replicates all`` (both stages in the DAG):
+the seeds of ``claims.seeds`` too, beside those of ``seeds``.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ def main() -> None:
 
     def job(seed: int) -> SeedResult:
         data = load_subset(stage.stores[seed], stage.params, seed, stage.n_unlabelled)
-        idm = load_idm(seed, stage.n_labelled, stage.variant, stage.replicates)
+        idm = load_idm(seed, stage.n_labelled, stage.variant, stage.layouts[seed])
         labels = predict(idm, [torch.from_numpy(data.observations), torch.from_numpy(data.next_observations)])
         label_accuracy = float((labels.numpy() == data.store.actions).mean())
         evaluator = Evaluator(stage.plan, lambda model, env, specs, prompt: MLPPolicy(model))

@@ -5,9 +5,10 @@ Model files go under ``data/`` (DVC-cached); small metrics under ``reports/metri
 (committed). Every seed of ``seeds`` is a replicate of the whole pipeline: its own expert
 (``data/expert/seed_<s>``), its own dataset (``data/dataset/seed_<s>``) and control prompts
 (``data/control_prompts/seed_<s>``), and every model of that seed reads that seed's data. The
-seeds of ``claims.seeds`` are replicates too, trained by the stages ``<stage>_claims`` in the
-cells the report's claims are decided in, and their files take the same layout under
-``data/claims/``, ``reports/metrics/claims/`` and ``reports/claims/`` (:class:`Replicates`). The
+seeds of ``claims.seeds`` are replicates too, in the cells the report's claims are decided in
+(every cell of Tables 1, 3 and 4, whose stages train both lists side by side, and Prompt-DTLA's
+claim cells, the stages ``<stage>_claims``: :class:`SeedLists`), and their files take the same
+layout under ``data/claims/``, ``reports/metrics/claims/`` and ``reports/claims/`` (:class:`Replicates`). The
 report derives the exact files of the current grid from ``params.yaml``
 (:func:`policy_metrics_files`, :func:`table1_metrics_files`: both seed lists), never from what a
 folder happens to hold. No stage writes
@@ -28,11 +29,13 @@ from dtla.data.trajectories import TrajectoryStore
 # --- Which seed list: the whole grid's, or the claims' -----------------------------------------
 @dataclass(frozen=True)
 class Replicates:
-    """A seed list and where its stages write: ``seeds`` (``name`` "", every cell of the grid, under
-    ``data/``, ``reports/metrics/`` and ``reports/``) or ``claims.seeds`` (``name`` "claims", the
-    stages ``<stage>_claims`` in the claims' cells only, the same layout under ``data/claims/``,
-    ``reports/metrics/claims/`` and ``reports/claims/``). A replicate's seed derivation
-    (:func:`dtla.config.replicate_seed`) is the same in both: a seed's models do not depend on its list."""
+    """A seed list and where its seeds' files go: ``seeds`` (``name`` "", under ``data/``,
+    ``reports/metrics/`` and ``reports/``) or ``claims.seeds`` (``name`` "claims", the same layout
+    under ``data/claims/``, ``reports/metrics/claims/`` and ``reports/claims/``). A stage trains one
+    list or both (:class:`SeedLists`); a seed's files go under its own list's root whichever stage
+    trains it, so a stage that trains ``seeds`` alone depends on no file of ``claims.seeds``. A
+    replicate's seed derivation (:func:`dtla.config.replicate_seed`) is the same in both: a seed's
+    models do not depend on its list."""
 
     name: str = ""
 
@@ -53,41 +56,82 @@ class Replicates:
         """The root of DVCLive's curves (``reports/expert``, ``reports/claims/expert``)."""
         return Paths.reports / self.name if self.name else Paths.reports
 
-    def stage_suffix(self) -> str:
-        """``""`` or ``"_claims"``: a stage's name in dvc.yaml is ``<stage><suffix>``."""
-        return f"_{self.name}" if self.name else ""
-
 
 BASE = Replicates()
 CLAIMS = Replicates("claims")
 REPLICATES = (BASE, CLAIMS)
 
 
+@dataclass(frozen=True)
+class SeedLists:
+    """The seed lists one stage trains, every seed of them side by side in one pool of workers:
+    ``seeds`` alone (``--replicates seeds``: the cells outside the claims), ``claims.seeds`` alone
+    (``--replicates claims``: the stages ``<stage>_claims``, the claims' Prompt-DTLA cells beside
+    their ``seeds`` stage), or both (``--replicates all``: the ten replicates of every cell a Table
+    1, 3 or 4 claim reads, and the expert, data and LAMs under them). A stage lists in dvc.yaml the
+    params of the lists it trains, and writes each list's files under that list's root."""
+
+    lists: tuple[Replicates, ...]
+
+    def seeds(self, params: Params) -> list[int]:
+        """Every seed the stage trains: its lists' seeds, in order."""
+        return [seed for each in self.lists for seed in each.seeds(params)]
+
+    def layouts(self, params: Params) -> dict[int, Replicates]:
+        """Seed -> the list whose root holds its files, for every seed the stage trains (``params``:
+        the stage's, :func:`replicate_params`, whose ``seeds`` are those seeds)."""
+        if len(self.lists) == 1:
+            return {seed: self.lists[0] for seed in params.seeds}
+        claims = set(params.claims.seeds)
+        return {seed: CLAIMS if seed in claims else BASE for seed in params.seeds}
+
+    def stage_suffix(self) -> str:
+        """``"_claims"`` for the claims' own stages, else ``""``: a stage's name is ``<stage><suffix>``."""
+        return "_claims" if self.lists == (CLAIMS,) else ""
+
+    @property
+    def claims_only(self) -> bool:
+        return self.lists == (CLAIMS,)
+
+
+SEEDS = SeedLists((BASE,))
+CLAIMS_ONLY = SeedLists((CLAIMS,))
+ALL = SeedLists((BASE, CLAIMS))
+_SEED_LISTS = {"seeds": SEEDS, "claims": CLAIMS_ONLY, "all": ALL}
+
+
 def add_replicates_argument(parser: argparse.ArgumentParser) -> None:
-    """``--replicates claims``: the stage's ``_claims`` twin, which trains ``claims.seeds`` at the claims' cells."""
-    parser.add_argument("--replicates", choices=("seeds", "claims"), default="seeds",
-                        help="the seed list to train: seeds (every cell of the grid, the default) or claims.seeds "
-                             "(the cells the report's claims are decided in; files under data/claims/ and "
-                             "reports/metrics/claims/)")
+    """``--replicates seeds|claims|all``: the seed lists the stage trains (:class:`SeedLists`)."""
+    parser.add_argument("--replicates", choices=tuple(_SEED_LISTS), default="seeds",
+                        help="the seed lists to train: seeds (the default), claims (claims.seeds: the claims' "
+                             "Prompt-DTLA cells, files under data/claims/ and reports/metrics/claims/) or all "
+                             "(both, side by side: the ten replicates of a Table 1, 3 or 4 cell)")
 
 
-def replicates_from(args: argparse.Namespace) -> Replicates:
-    return CLAIMS if getattr(args, "replicates", "seeds") == "claims" else BASE
+def replicates_from(args: argparse.Namespace) -> SeedLists:
+    return _SEED_LISTS[getattr(args, "replicates", "seeds")]
 
 
-def replicate_params(params: Params, replicates: Replicates) -> Params:
-    """``params`` whose ``seeds`` is the list the stage trains: ``claims.seeds`` for a claims stage
-    (which reads no other seed list), so that every ``params.seeds`` of its code means its own seeds."""
-    if replicates == BASE:
+def replicate_params(params: Params, lists: SeedLists) -> Params:
+    """``params`` whose ``seeds`` is every seed the stage trains (:meth:`SeedLists.seeds`), so that
+    every ``params.seeds`` of its code means its own seeds; ``claims.seeds`` keeps its value."""
+    if lists == SEEDS:
         return params
-    return params.model_copy(update={"seeds": replicates.seeds(params)})
+    return params.model_copy(update={"seeds": lists.seeds(params)})
 
 
-def grid_for(replicates: Replicates, grid: Callable[[], list[int]], claims: Callable[[], list[int]]) -> list[int]:
-    """The values a stage's command-line grid value may take: ``grid()`` (its list in params.yaml) for
-    ``seeds``, ``claims()`` (the claims' cells) for ``claims.seeds``; the other list is never read,
-    so that a stage tracks only its own."""
-    return claims() if replicates.name else grid()
+def by_list(lists: SeedLists, layouts: dict[int, Replicates], items: list, seed_of: Callable[[object], int]
+            ) -> list[tuple[Replicates, list]]:
+    """``items`` (each of one seed: ``seed_of(item)``) grouped by the list that holds its seed, in
+    ``lists``' order: each group is written under its list's root."""
+    return [(each, [item for item in items if layouts[seed_of(item)] == each]) for each in lists.lists]
+
+
+def grid_for(lists: SeedLists, grid: Callable[[], list[int]], claims: Callable[[], list[int]]) -> list[int]:
+    """The values a stage's command-line grid value may take: ``grid()`` (its list in params.yaml),
+    or ``claims()`` (the claims' cells) for the stages ``<stage>_claims``; the other list is never
+    read, so that a stage tracks only its own."""
+    return claims() if lists.claims_only else grid()
 
 
 # --- The expert and its data: one replicate per seed -----------------------------------------
@@ -232,17 +276,16 @@ def lam_metrics(seed: int, variant: Variant = DEFAULT, replicates: Replicates = 
     return lam_metrics_dir(variant, replicates) / f"seed_{seed}.json"
 
 
-def lam_variants(params: Params, replicates: Replicates = BASE) -> list[Variant]:
-    """The LAMs a seed list trains: with the prior, then the vanilla LAM at each K of
-    ``no_prior.lam_num_codes`` (the claims: of ``no_prior.policy_num_codes``, under the policies)."""
-    codes = params.no_prior.policy_num_codes if replicates.name else params.no_prior.lam_num_codes
-    return [DEFAULT] + [no_prior(k) for k in codes]
+def lam_variants(params: Params) -> list[Variant]:
+    """The LAMs every seed of both lists trains (Table 1 reads each): with the prior, then the
+    vanilla LAM at each K of ``no_prior.lam_num_codes``."""
+    return [DEFAULT] + [no_prior(k) for k in params.no_prior.lam_num_codes]
 
 
 def action_model_dir(kind: str, n_labelled: int, variant: Variant = DEFAULT, replicates: Replicates = BASE) -> Path:
     """The output folder of stage ``<kind>@<n>`` (``kind``: ``decoder`` or ``idm``): every seed's
     model; ``data/decoder_no_prior/k<K>/n<n>``, ``data/idm_no_prior/n<n>`` without the prior; under
-    ``data/claims`` for the ``_claims`` stages."""
+    ``data/claims`` for the seeds of ``claims.seeds``."""
     if kind == "decoder":
         _lam_variant(variant)
     elif variant.num_codes is not None:
@@ -266,25 +309,24 @@ def table1_metrics(kind: str, seed: int, n_labelled: int, variant: Variant = DEF
     return table1_metrics_dir(kind, n_labelled, variant, replicates) / f"seed_{seed}.json"
 
 
-def table1_models(params: Params, replicates: Replicates = BASE) -> list[tuple[str, Variant]]:
-    """(kind, variant) of every action model of Table 1 a seed list trains: the default decoder and
-    IDM, the decoder of each vanilla LAM (:func:`lam_variants`) and the plain IDM."""
+def table1_models(params: Params) -> list[tuple[str, Variant]]:
+    """(kind, variant) of every action model of Table 1, each trained by both seed lists: the default
+    decoder and IDM, the decoder of each vanilla LAM (:func:`lam_variants`) and the plain IDM."""
     return ([("decoder", DEFAULT), ("idm", DEFAULT)]
-            + [("decoder", variant) for variant in lam_variants(params, replicates)[1:]] + [("idm", no_prior())])
+            + [("decoder", variant) for variant in lam_variants(params)[1:]] + [("idm", no_prior())])
 
 
-def table1_sizes(params: Params, replicates: Replicates = BASE) -> list[int]:
-    """The labelled sizes n of a seed list's decoders and IDMs: ``labelled.n_trajectories``; the
-    claims: ``policies.table5_n_labelled`` alone (the L of the policies they decide)."""
-    return [params.policies.table5_n_labelled] if replicates.name else params.labelled.n_trajectories
+def table1_sizes(params: Params) -> list[int]:
+    """The labelled sizes n of the decoders and IDMs (both seed lists): ``labelled.n_trajectories``."""
+    return params.labelled.n_trajectories
 
 
 def table1_metrics_files(params: Params) -> list[Path]:
-    """Every decoder's and IDM's metrics file of the current DAG, each seed's own: ``seeds`` at every
-    n, then ``claims.seeds`` at theirs."""
+    """Every decoder's and IDM's metrics file of the current DAG, each seed's own: ``seeds``, then
+    ``claims.seeds`` (each under its list's root), at every n."""
     return [table1_metrics(kind, seed, n, variant, replicates) for replicates in REPLICATES
-            for kind, variant in table1_models(params, replicates)
-            for seed in replicates.seeds(params) for n in table1_sizes(params, replicates)]
+            for kind, variant in table1_models(params)
+            for seed in replicates.seeds(params) for n in table1_sizes(params)]
 
 
 def check_in_grid(name: str, value: int, allowed: list[int]) -> None:
@@ -370,9 +412,8 @@ def control_prompts(env_name: str, seed: int, replicates: Replicates = BASE) -> 
 
 
 def policy_grid(params: Params, replicates: Replicates = BASE) -> list[tuple[str, int, int | None, Variant]]:
-    """(stage, N, L, variant) of every policy stage of the current DAG (``dvc.yaml``'s matrices) of a
-    seed list: for ``claims.seeds``, the stages ``<stage>_claims`` at ``claims.n_unlabelled`` and
-    L = ``policies.table5_n_labelled`` (Prompt-DTLA in our recipe only)."""
+    """(stage, N, L, variant) of every policy grid point of the current DAG (``dvc.yaml``'s matrices)
+    that a seed list's seeds are trained at: for ``claims.seeds``, :func:`claims_policy_grid`."""
     if replicates.name:
         return claims_policy_grid(params)
     pol, prior = params.policies, params.no_prior
@@ -389,19 +430,21 @@ def policy_grid(params: Params, replicates: Replicates = BASE) -> list[tuple[str
     return grid
 
 
+# The policy stages of Tables 3-4 (and BC, Table 5's baseline): every cell trains both seed lists.
+TEN_REPLICATE_POLICIES = ("bc", "vpt_bc", "la_policy")
+
+
 def claims_policy_grid(params: Params) -> list[tuple[str, int, int | None, Variant]]:
-    """(stage, N, L, variant) of the policy stages ``<stage>_claims``: the claims' cells."""
-    ns, l, prior = params.claims.n_unlabelled, params.policies.table5_n_labelled, params.no_prior
-    grid: list[tuple[str, int, int | None, Variant]] = [("bc", n, None, DEFAULT) for n in ns]
-    grid += [("vpt_bc", n, l, variant) for variant in (DEFAULT, no_prior()) for n in ns]
-    grid += [("la_policy", n, l, variant) for variant in (DEFAULT, *(no_prior(k) for k in prior.policy_num_codes))
-             for n in ns]
-    return grid + [("prompt_dtla", n, None, DEFAULT) for n in ns]
+    """(stage, N, L, variant) of the policy grid points that ``claims.seeds`` is trained at: every
+    cell of BC, VPT-BC and the LA policy, with and without the prior (their stages train both lists),
+    then Prompt-DTLA in our recipe at each N of ``claims.n_unlabelled`` (the stages ``prompt_dtla_claims@N``)."""
+    return ([key for key in policy_grid(params) if key[0] in TEN_REPLICATE_POLICIES]
+            + [("prompt_dtla", n, None, DEFAULT) for n in params.claims.n_unlabelled])
 
 
 def policy_metrics_files(params: Params) -> list[Path]:
-    """The metrics file of every policy stage of the current DAG: the grid over ``seeds``, then the
-    claims' cells over ``claims.seeds`` (one file per stage, each seed's rows inside)."""
+    """The metrics file of every policy grid point of each seed list: the grid over ``seeds``, then
+    the claims' cells over ``claims.seeds`` (one file per grid point and list, each seed's rows inside)."""
     return [policy_metrics(stage, n, l, variant, replicates) for replicates in REPLICATES
             for stage, n, l, variant in policy_grid(params, replicates)]
 
