@@ -7,7 +7,7 @@ seeds:                    # one run of each learned stage per seed (paper: three
 - 1
 - 2
 claims:                   # where the report's claims are decided (more replicates: docs/pipeline.md) and how (docs/statistics.md)
-  seeds:                  # trained by the stages <stage>_claims, beside seeds: 10 seeds in those cells
+  seeds:                  # trained beside seeds in every Table 1, 3, 4 cell and Prompt-DTLA's here: 10 seeds
   - 3                     # (the whole DAG's cost with them: docs/performance.md)
   - 4
   - 5

@@ -143,7 +143,7 @@ DATASET_METRICS = Paths.metrics / "dataset.json"
 
 
 def expert_models_dir(replicates: Replicates = BASE) -> Path:
-    """Stage ``expert``'s output folder (``data/expert``; ``expert_claims``: ``data/claims/expert``)."""
+    """Stage ``expert``'s output folder of a seed list (``data/expert``; ``claims.seeds``: ``data/claims/expert``)."""
     return replicates.data() / "expert"
 
 
@@ -162,7 +162,7 @@ def expert_live_dir(seed: int, replicates: Replicates = BASE) -> Path:
 
 
 def datasets_dir(replicates: Replicates = BASE) -> Path:
-    """Stage ``dataset``'s output folder (``data/dataset``; ``dataset_claims``: ``data/claims/dataset``)."""
+    """Stage ``dataset``'s output folder of a seed list (``data/dataset``; ``claims.seeds``: ``data/claims/dataset``)."""
     return replicates.data() / DATASETS.name
 
 
@@ -253,7 +253,7 @@ def _lam_variant(variant: Variant) -> Variant:
 
 
 def lam_models_dir(variant: Variant = DEFAULT, replicates: Replicates = BASE) -> Path:
-    """Stage ``lam``'s output folder (``data/lam``), or ``lam_no_prior@<K>``'s (``data/lam_no_prior/k<K>``);
+    under ``data/claims`` for the seeds of ``claims.seeds``."""
     under ``data/claims`` for ``lam_claims`` and ``lam_no_prior_claims@<K>``."""
     return _lam_variant(variant).folder("lam", replicates.data())
 
@@ -402,7 +402,7 @@ def la_policy_checkpoints(n_unlabelled: int, seed: int, variant: Variant = DEFAU
 
 
 def control_prompts_dir(replicates: Replicates = BASE) -> Path:
-    """Stage ``control_prompts``'s output folder (``control_prompts_claims``: ``data/claims/control_prompts``)."""
+    """Stage ``control_prompts``'s output folder of a seed list (``claims.seeds``: ``data/claims/control_prompts``)."""
     return replicates.data() / CONTROL_PROMPTS.name
 
 
