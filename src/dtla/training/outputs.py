@@ -253,8 +253,8 @@ def _lam_variant(variant: Variant) -> Variant:
 
 
 def lam_models_dir(variant: Variant = DEFAULT, replicates: Replicates = BASE) -> Path:
+    """Stage ``lam``'s output folder (``data/lam``), or ``lam_no_prior@<K>``'s (``data/lam_no_prior/k<K>``);
     under ``data/claims`` for the seeds of ``claims.seeds``."""
-    under ``data/claims`` for ``lam_claims`` and ``lam_no_prior_claims@<K>``."""
     return _lam_variant(variant).folder("lam", replicates.data())
 
 
