@@ -170,7 +170,7 @@ def main() -> None:
                    {"stage": stage, "n_unlabelled": args.n_unlabelled, "episodes": params.prompt_shift.episodes,
                     "conditions": list(CONDITIONS), "seeds": {str(seed): by_seed[seed] for seed in seeds}})
     means = ", ".join(f"{env} " + " ".join(f"{c} {np.mean([s[env][c].get('return', np.nan) for s in results]):.3f}"
-                                           for c in CONDITIONS) for env in ENV_NAMES)
+                                           for c in CONDITIONS) for env in ENV_NAMES) if results else "-"
     print(f"prompt_shift {out.policy_stage_name(stage, args.n_unlabelled)}: {time.perf_counter() - started:.0f} s, "
           f"{len(results)} seeds; return (mean over seeds) {means}")
 
