@@ -122,9 +122,7 @@ def run_table1_stage(kind: str, params: Params, n_labelled: int, variant: out.Va
     """Fit every seed's model side by side (``labelled.num_workers``); write the models and the
     metrics, each folder atomically."""
     started = time.perf_counter()
-    # CUDA cannot be used in forked workers: on a GPU the seeds run one after another.
-    workers = 1 if resolve_device(params.device) == "cuda" else params.labelled.num_workers
-    results = map_jobs(job, params.seeds, workers)
+    results = map_jobs(job, params.seeds, params.labelled.num_workers, resolve_device(params.device))
     with atomic_dir(out.action_model_dir(kind, n_labelled, variant, replicates)) as folder:
         for result in results:
             save_checkpoint(folder / out.action_model(kind, result.seed, n_labelled, variant).name, kind,

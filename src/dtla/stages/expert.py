@@ -145,8 +145,7 @@ def main() -> None:
         result.seconds = time.perf_counter() - started
         return result
 
-    # CUDA cannot be used in forked workers: on a GPU the seeds run one after another.
-    results: list[SeedExpert] = map_jobs(job, params.seeds, 1 if device == "cuda" else config.num_workers)
+    results: list[SeedExpert] = map_jobs(job, params.seeds, config.num_workers, device)
     misses = [miss for result in results for miss in shortfalls(result.seed, result.metrics, config)]
     if misses:
         raise ExpertBelowBar(f"expert below the bar on {config.eval_episodes} held-out episodes per env after "

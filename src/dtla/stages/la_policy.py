@@ -57,7 +57,7 @@ def main() -> None:
                          resolve_device(params.device))
         return kept
 
-    results = map_jobs(job, params.seeds, policy_workers(params))
+    results = map_jobs(job, params.seeds, *policy_workers(params))
     with atomic_dir(out.la_policy_checkpoints(n_unlabelled, 0, variant, replicates).parent) as folder:
         for seed, kept in zip(params.seeds, results):
             save_checkpoint(folder / out.la_policy_checkpoints(n_unlabelled, seed, variant).name, "la_policy_checkpoints",

@@ -77,8 +77,7 @@ def main() -> None:
             "curves": [{key: row[key] for key in ("step", *CURVE_KEYS)} for row in history.rows],
         }, time.perf_counter() - started)
 
-    # CUDA cannot be used in forked workers: on a GPU the seeds run one after another.
-    results = map_jobs(job, params.seeds, 1 if device == "cuda" else config.num_workers)
+    results = map_jobs(job, params.seeds, config.num_workers, device)
     models = out.lam_models_dir(variant, replicates)
     with atomic_dir(models) as folder:
         for result in results:

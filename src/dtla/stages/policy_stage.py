@@ -160,7 +160,7 @@ def run_policy_stage(
 ) -> None:
     """Run ``job`` for every seed side by side; write the models and the metrics atomically."""
     started = time.perf_counter()
-    results = map_jobs(job, params.seeds, policy_workers(params))
+    results = map_jobs(job, params.seeds, *policy_workers(params))
     model_dir = out.policy_model(stage, n_unlabelled, n_labelled, 0, variant, replicates).parent
     with atomic_dir(model_dir) as folder:
         for result in results:
@@ -185,10 +185,10 @@ def run_policy_stage(
           f"{len(results)} seeds; final return (mean over seeds) {summary}")
 
 
-def policy_workers(params: Params) -> int:
-    """Processes for a grid point's seeds. CUDA cannot be used in forked workers: on a GPU the
-    seeds run one after another."""
-    return 1 if resolve_device(params.device) == "cuda" else params.policies.num_workers
+def policy_workers(params: Params) -> tuple[int | str, str]:
+    """The processes for a grid point's seeds and the device they train on: ``map_jobs``'s
+    ``workers`` and ``device`` (spawned processes on CUDA)."""
+    return params.policies.num_workers, resolve_device(params.device)
 
 
 def cpu_state(model: torch.nn.Module) -> dict[str, torch.Tensor]:

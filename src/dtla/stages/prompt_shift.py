@@ -161,7 +161,7 @@ def main() -> None:
     out.check_in_grid("n-unlabelled", args.n_unlabelled, out.shift_n_unlabelled_of(params, stage, replicates))
     started = time.perf_counter()
     results = map_jobs(lambda seed: seed_scores(params, stage, args.n_unlabelled, seed, replicates), params.seeds,
-                       policy_workers(params))
+                       *policy_workers(params))
     seeds = {str(seed): result for seed, result in zip(params.seeds, results)}
     write_json(out.shift_metrics(stage, args.n_unlabelled, replicates),
                {"stage": stage, "n_unlabelled": args.n_unlabelled, "episodes": params.prompt_shift.episodes,

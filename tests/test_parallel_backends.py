@@ -1,0 +1,101 @@
+"""Where a stage's jobs run (``dtla.training.parallel``): forked processes on a CPU, spawned ones
+where the jobs use CUDA, or submitit jobs (SLURM, or its local executor here), all giving the
+results of one process running the jobs in order."""
+
+from __future__ import annotations
+
+import sys
+
+import cloudpickle
+import pytest
+import torch
+
+from conftest import deep_update, make_dvc_repo, real_interpreter_env, run
+from dtla.config import ParamsError
+from dtla.training import parallel
+from reliability_pipeline import PIPELINE_PARAMS
+
+# A stage's jobs are defined in its ``__main__``, which cloudpickle sends by value; the jobs here
+# are this test module's, which the cluster's job process could not import by name.
+cloudpickle.register_pickle_by_value(sys.modules[__name__])
+
+
+def noisy_sum(seed: int, scale: torch.Tensor) -> tuple[float, int]:
+    torch.manual_seed(seed)
+    return float((torch.randn(8) * scale).sum()), torch.get_num_threads()
+
+
+def closure_jobs():
+    """A stage's kind of job: a closure over data the parent loaded (spawn must pickle it)."""
+    scale = torch.tensor([3.0])
+
+    def job(seed: int) -> tuple[float, int]:
+        return noisy_sum(seed, scale)
+
+    return job, [noisy_sum(seed, scale)[0] for seed in (0, 1, 2)]
+
+
+def test_cuda_jobs_start_spawned_and_cpu_jobs_forked():
+    assert parallel.start_method("cuda") == "spawn" and parallel.start_method("cpu") == "fork"
+
+
+def test_spawned_workers_give_the_in_order_results_with_one_thread_each():
+    job, expected = closure_jobs()
+    # device="cuda" only picks the start method: these jobs never touch a GPU, so this runs anywhere.
+    results = parallel.map_jobs(job, [0, 1, 2], 3, device="cuda")
+    assert [value for value, _ in results] == expected
+    assert [threads for _, threads in results] == [1, 1, 1]
+
+
+def test_submitit_s_local_executor_runs_the_jobs_and_names_the_one_that_failed(tmp_path, monkeypatch):
+    monkeypatch.setenv("DTLA_PARALLEL", "submitit")
+    monkeypatch.setenv("DTLA_SUBMITIT_CLUSTER", "local")
+    monkeypatch.setenv("DTLA_SUBMITIT_FOLDER", str(tmp_path / "jobs"))
+    job, expected = closure_jobs()
+    results = parallel.map_jobs(job, [0, 1], "auto")
+    assert results == [(expected[0], 1), (expected[1], 1)]  # in job order, one thread each
+
+    def fails_on_seed_1(seed: int) -> int:
+        if seed == 1:
+            raise ValueError("no data for seed 1")
+        return seed
+
+    with pytest.raises(parallel.JobsFailed, match=r"^1 of 1 jobs failed: job 1 \(submitit .*\): ValueError: no data for seed 1$"):
+        parallel.map_jobs(fails_on_seed_1, [1], "auto")
+    assert any((tmp_path / "jobs").iterdir())  # the logs, where the message points
+
+
+@pytest.mark.parametrize("variable, value, allowed", [
+    ("DTLA_PARALLEL", "ray", "allowed: local, submitit"),
+    ("DTLA_SUBMITIT_CLUSTER", "pbs", "allowed: slurm, local"),
+    ("DTLA_SUBMITIT_PARAMETERS", "partition=cpu", "is not JSON"),
+    ("DTLA_SUBMITIT_PARAMETERS", "[1]", "allowed: a JSON object"),
+])
+def test_a_bad_backend_setting_is_refused_naming_the_variable(variable, value, allowed):
+    with pytest.raises(ParamsError, match=rf"^{variable} = .*{allowed}"):
+        parallel.backend_from_environment({variable: value})
+
+
+def test_the_backend_settings_are_read_from_the_environment():
+    backend = parallel.backend_from_environment({
+        "DTLA_PARALLEL": "submitit", "DTLA_SUBMITIT_CLUSTER": "slurm", "DTLA_SUBMITIT_FOLDER": "/shared/jobs",
+        "DTLA_SUBMITIT_PARAMETERS": '{"slurm_partition": "cpu", "timeout_min": 30}'})
+    assert backend == parallel.Backend("submitit", "slurm", parallel.Path("/shared/jobs"),
+                                       {"slurm_partition": "cpu", "timeout_min": 30})
+    assert parallel.backend_from_environment({}) == parallel.Backend()
+
+
+@pytest.mark.cuda
+@pytest.mark.slow
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_the_tiny_pipeline_trains_two_seeds_side_by_side_on_cuda(tmp_path):
+    params = deep_update(PIPELINE_PARAMS, {
+        "device": "cuda", "seeds": [0, 1],
+        **{section: {"num_workers": 2} for section in ("expert", "lam", "labelled", "policies")}})
+    root = make_dvc_repo(tmp_path / "repo", params)
+    env = {**real_interpreter_env(), "PYTHONPATH": str(root / "src")}
+    run(["dvc", "repro"], root, env=env)
+    for seed in (0, 1):
+        assert (root / "data" / "lam" / "models" / f"seed_{seed}.pt").is_file() or any(
+            (root / "data").rglob(f"seed_{seed}.pt"))
+    assert (root / "reports" / "tables.md").is_file()
