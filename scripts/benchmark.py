@@ -37,6 +37,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # scripts/benchmarking, also when imported by path
 
 from benchmarking.machine import machine  # noqa: E402
+from benchmarking.projection import committed_projection, markdown  # noqa: E402
 from benchmarking.render import render, rounded  # noqa: E402
 from benchmarking.repro import (JOB_TIMES_ENV, REPRO_RECORD, attribute_job_times, load_repro,  # noqa: E402
                                 measure_repro, training_steps)
@@ -65,12 +66,18 @@ def main() -> None:
     parser.add_argument("--resume", type=Path, metavar="SCRATCH",
                         help="the measurements after the repro only, in the scratch folder SCRATCH of a run "
                              "that finished its dvc repro (its repro.json) but not the rest")
+    parser.add_argument("--project", action="store_true",
+                        help="only print the wall-clock on 2-32 cores projected from the repository's committed "
+                             "benchmark (scripts/benchmarking/projection.py; docs/performance.md quotes it)")
     parser.add_argument("--breakdown", type=Path, help=argparse.SUPPRESS)  # internal: time one code version
     args = parser.parse_args()
     if args.breakdown:  # run in a subprocess, with that code version on PYTHONPATH
         print(json.dumps(update_breakdown(args.breakdown)))
         return None
     repo = args.repo.resolve()
+    if args.project:
+        print("\n".join(markdown(committed_projection(repo))))
+        return None
     out_dir = (args.output_dir or repo / "reports").resolve()
     if args.sweep_in:
         return sweep_only(args.sweep_in.resolve(), out_dir)

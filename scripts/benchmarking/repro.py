@@ -42,6 +42,7 @@ class StageRecord:
     steps_per_s: float | None = None  # training_steps / wall_s: start-up and evaluation included
     jobs_s: float | None = None  # wall-clock of the stage's map of seed jobs (training, evaluation), if it has one
     outside_jobs_s: float | None = None  # wall_s - jobs_s: imports, loading, writing and DVC
+    jobs: int | None = None  # the seed jobs of that map
 
 
 @dataclass
@@ -179,6 +180,7 @@ def attribute_job_times(record: ReproRecord, path: Path) -> None:
         stage = next((s for s in record.stages if s.started <= began <= s.started + s.wall_s), None)
         if stage is not None:
             stage.jobs_s = (stage.jobs_s or 0.0) + entry["seconds"]
+            stage.jobs = (stage.jobs or 0) + entry["jobs"]
     for stage in record.stages:
         if stage.jobs_s is not None:
             stage.outside_jobs_s = max(0.0, stage.wall_s - stage.jobs_s)
