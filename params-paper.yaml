@@ -99,7 +99,7 @@ lam:                      # latent action model (paper section 3, Table 2; docs/
   batch_size: 128
   max_grad_norm: 2.0      # LAPO
   log_every: 20
-  num_workers: 1           # one process (one GPU)
+  num_workers: auto        # seeds side by side (spawned processes on a GPU; docs/performance.md)
 
 labelled:                 # Table 1's labelled subsets and the rule decoder and IDM share
   n_trajectories:
@@ -113,7 +113,7 @@ labelled:                 # Table 1's labelled subsets and the rule decoder and 
   eval_every: 50
   patience: 200          # = max_steps / eval_every: all 10k updates run, the best checkpoint is kept
   batch_size: 128
-  num_workers: 1           # one process (one GPU)
+  num_workers: auto        # seeds side by side (spawned processes on a GPU; docs/performance.md)
 
 decoder:                  # action decoder p(a | z) (Table 2)
   hidden_sizes:
@@ -157,7 +157,7 @@ policies:                 # shared by BC, VPT-BC, LA policy and Prompt-DTLA (Tab
   eval_episodes: 50
   final_eval_episodes: 500   # the final checkpoint, per env: the numbers the README quotes
   eval_seed: 0
-  num_workers: 1          # one process per grid point (one GPU)
+  num_workers: auto       # seeds side by side (spawned processes on a GPU; docs/performance.md)
   figure_n_unlabelled: 1000   # the Prompt-DTLA of reports/figures/rollout_new.png
 
 policy_mlp:               # BC, VPT-BC and LA policy share this recipe (docs/deviations.md)

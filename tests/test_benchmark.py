@@ -39,9 +39,16 @@ def test_benchmark_times_a_repro_in_a_fresh_clone(tmp_path):
     assert figure["peak_rss_mib"] > 50  # python, numpy and matplotlib
     assert 0 < summary["mean_busy_cores"] <= summary["machine"]["cpu_cores"]
     assert summary["throughput"]["env_steps_per_s"] > 100
+    assert set(summary["machine"]["isa_flags"]) == {"avx2", "avx512f", "avx512_bf16", "amx"}
+    # The time outside a stage's seed jobs, from the job times its process noted (one seed: one job).
+    decoder = stages[names.index("decoder@2")]
+    assert decoder["jobs"] == 1 and 0 < decoder["jobs_s"] < decoder["wall_s"]
+    assert decoder["outside_jobs_s"] == pytest.approx(decoder["wall_s"] - decoder["jobs_s"], abs=1e-3)
+    assert figure["jobs_s"] is None and figure["outside_jobs_s"] is None  # no seed jobs: nothing to subtract
 
     markdown = (repo / "reports" / "benchmarks.md").read_text()
     assert f"dvc repro wall-clock: {total:.1f} s" in markdown and "| `tasks_figure` |" in markdown
+    assert f"| `decoder@2` | {decoder['wall_s']:.1f} | {decoder['outside_jobs_s']:.1f} |" in markdown
 
     # The measurements after the repro, again from the kept scratch folder's record of it.
     scratch = re.search(r"benchmark: kept (\S+)", output).group(1)
@@ -58,7 +65,7 @@ def test_benchmark_times_a_repro_in_a_fresh_clone(tmp_path):
 
 def test_the_evaluation_breakdown_prompts_as_the_stage_does(tmp_path_factory, monkeypatch):
     """The benchmark's timed evaluation runs the stage's own prompt assignment on a trained model."""
-    benchmark = load_script("benchmark")
+    benchmark = load_script("benchmark")  # the CLI, which hands on scripts/benchmarking/update.py's function
     root = built_pipeline(tmp_path_factory)
     monkeypatch.chdir(root)  # the function changes into the clone: back to this folder afterwards
     n_unlabelled = PIPELINE_PARAMS["prompt_dtla"]["n_unlabelled"][0]

@@ -4,6 +4,8 @@ results of one process running the jobs in order."""
 
 from __future__ import annotations
 
+import hashlib
+import shutil
 import sys
 
 import cloudpickle
@@ -12,8 +14,9 @@ import torch
 
 from conftest import deep_update, make_dvc_repo, real_interpreter_env, run
 from dtla.config import ParamsError
+from dtla.training import outputs as out
 from dtla.training import parallel
-from reliability_pipeline import PIPELINE_PARAMS
+from reliability_pipeline import PIPELINE_PARAMS, built_pipeline, copy_repo, file_hashes, output_hashes
 
 # A stage's jobs are defined in its ``__main__``, which cloudpickle sends by value; the jobs here
 # are this test module's, which the cluster's job process could not import by name.
@@ -65,6 +68,31 @@ def test_submitit_s_local_executor_runs_the_jobs_and_names_the_one_that_failed(t
     assert any((tmp_path / "jobs").iterdir())  # the logs, where the message points
 
 
+def out_hashes(root, outs) -> dict[str, str]:
+    """md5 of every file of ``outs`` (files or folders) under ``root``."""
+    hashes = {}
+    for name in outs:
+        path = root / name
+        hashes.update(file_hashes(root, name) if path.is_dir() else {name: hashlib.md5(path.read_bytes()).hexdigest()})
+    return hashes
+
+
+@pytest.mark.slow
+def test_a_stage_run_on_submitit_writes_the_outputs_of_its_local_run(tmp_path_factory, tmp_path):
+    """The tiny pipeline's ``decoder@2`` once more, its seed a submitit job (the local executor):
+    it waits for the job and writes the same bytes as the local run did."""
+    built = built_pipeline(tmp_path_factory)
+    root = copy_repo(built, tmp_path / "repo")
+    outs = list(output_hashes(root, {"decoder@2"}))
+    for name in outs:
+        shutil.rmtree(root / name) if (root / name).is_dir() else (root / name).unlink()
+    env = {**real_interpreter_env(), "PYTHONPATH": str(root / "src"), "DTLA_PARALLEL": "submitit",
+           "DTLA_SUBMITIT_CLUSTER": "local", "DTLA_SUBMITIT_FOLDER": str(tmp_path / "jobs")}
+    run([sys.executable, "-m", "dtla.stages.decoder", "--n-labelled", "2"], root, env=env)
+    assert len(list((tmp_path / "jobs").iterdir())) == 1  # one seed, one submitit job
+    assert out_hashes(root, outs) == out_hashes(built, outs)
+
+
 @pytest.mark.parametrize("variable, value, allowed", [
     ("DTLA_PARALLEL", "ray", "allowed: local, submitit"),
     ("DTLA_SUBMITIT_CLUSTER", "pbs", "allowed: slurm, local"),
@@ -95,7 +123,6 @@ def test_the_tiny_pipeline_trains_two_seeds_side_by_side_on_cuda(tmp_path):
     root = make_dvc_repo(tmp_path / "repo", params)
     env = {**real_interpreter_env(), "PYTHONPATH": str(root / "src")}
     run(["dvc", "repro"], root, env=env)
-    for seed in (0, 1):
-        assert (root / "data" / "lam" / "models" / f"seed_{seed}.pt").is_file() or any(
-            (root / "data").rglob(f"seed_{seed}.pt"))
+    for seed in (0, 1):  # every seed's expert and LAM, trained side by side on the GPU
+        assert (root / out.expert_model(seed)).is_file() and (root / out.lam_model(seed)).is_file()
     assert (root / "reports" / "tables.md").is_file()

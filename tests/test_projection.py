@@ -15,7 +15,7 @@ sys.path.insert(0, str(REPO_ROOT / "scripts"))
 from benchmarking import projection as pj  # noqa: E402
 
 BENCHMARK = json.loads((REPO_ROOT / "reports" / "metrics" / "benchmark.json").read_text())
-PERFORMANCE = (REPO_ROOT / "docs" / "performance.md").read_text()
+DOCUMENTS = ("docs/performance.md", "README.md")  # each quotes the table under the marker
 
 
 @pytest.mark.parametrize("jobs, workers, cores, wall", [
@@ -65,7 +65,9 @@ def test_the_projection_of_the_committed_run_on_its_two_cores_is_within_15_perce
     assert abs(projected - measured) <= 0.15 * measured, (projected, measured)
 
 
-def test_the_projection_table_in_performance_md_is_the_code_s():
+@pytest.mark.parametrize("document", DOCUMENTS)
+def test_the_projection_table_quoted_is_the_code_s(document):
     table = "\n".join(pj.markdown(pj.committed_projection(REPO_ROOT)))
-    block = re.search(r"<!-- from reports/metrics/benchmark.json \(projection\) -->\n(.*?)\n\n", PERFORMANCE, re.S)
-    assert block is not None and table in block.group(1)
+    text = (REPO_ROOT / document).read_text()
+    block = re.search(r"<!-- from reports/metrics/benchmark.json \(projection\) -->\n(.*?)\n\n", text, re.S)
+    assert block is not None and block.group(1) == table
