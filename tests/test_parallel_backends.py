@@ -38,6 +38,11 @@ def closure_jobs():
     return job, [noisy_sum(seed, scale)[0] for seed in (0, 1, 2)]
 
 
+def job_folders(folder) -> int:
+    """The submitit jobs that ran with ``folder`` as their folder (one named by its job id each)."""
+    return sum(path.name.isdigit() for path in folder.iterdir())
+
+
 def test_cuda_jobs_start_spawned_and_cpu_jobs_forked():
     assert parallel.start_method("cuda") == "spawn" and parallel.start_method("cpu") == "fork"
 
@@ -54,18 +59,21 @@ def test_submitit_s_local_executor_runs_the_jobs_and_names_the_one_that_failed(t
     monkeypatch.setenv("DTLA_PARALLEL", "submitit")
     monkeypatch.setenv("DTLA_SUBMITIT_CLUSTER", "local")
     monkeypatch.setenv("DTLA_SUBMITIT_FOLDER", str(tmp_path / "jobs"))
-    job, expected = closure_jobs()
-    results = parallel.map_jobs(job, [0, 1], "auto")
-    assert results == [(expected[0], 1), (expected[1], 1)]  # in job order, one thread each
+    scale = torch.tensor([3.0])
+    ran = tmp_path / "ran"
+    ran.mkdir()
 
-    def fails_on_seed_1(seed: int) -> int:
+    def fails_on_seed_1(seed: int) -> float:
+        (ran / str(seed)).write_text(str(torch.get_num_threads()))  # the shared file system, as on a cluster
         if seed == 1:
             raise ValueError("no data for seed 1")
-        return seed
+        return noisy_sum(seed, scale)[0]
 
-    with pytest.raises(parallel.JobsFailed, match=r"^1 of 1 jobs failed: job 1 \(submitit .*\): ValueError: no data for seed 1$"):
-        parallel.map_jobs(fails_on_seed_1, [1], "auto")
-    assert any((tmp_path / "jobs").iterdir())  # the logs, where the message points
+    # Seed 0's job succeeds, seed 1's fails: the map waits for both and names only seed 1's.
+    with pytest.raises(parallel.JobsFailed, match=r"^1 of 2 jobs failed: job 1 \(submitit .*\): ValueError: no data for seed 1$"):
+        parallel.map_jobs(fails_on_seed_1, [0, 1], "auto")
+    assert {path.name: path.read_text() for path in ran.iterdir()} == {"0": "1", "1": "1"}  # one thread each
+    assert job_folders(tmp_path / "jobs") == 2  # a log folder per job, where the message points
 
 
 def out_hashes(root, outs) -> dict[str, str]:
@@ -89,7 +97,7 @@ def test_a_stage_run_on_submitit_writes_the_outputs_of_its_local_run(tmp_path_fa
     env = {**real_interpreter_env(), "PYTHONPATH": str(root / "src"), "DTLA_PARALLEL": "submitit",
            "DTLA_SUBMITIT_CLUSTER": "local", "DTLA_SUBMITIT_FOLDER": str(tmp_path / "jobs")}
     run([sys.executable, "-m", "dtla.stages.decoder", "--n-labelled", "2"], root, env=env)
-    assert len(list((tmp_path / "jobs").iterdir())) == 1  # one seed, one submitit job
+    assert job_folders(tmp_path / "jobs") == 1  # one seed, one submitit job
     assert out_hashes(root, outs) == out_hashes(built, outs)
 
 

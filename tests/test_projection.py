@@ -71,3 +71,16 @@ def test_the_projection_table_quoted_is_the_code_s(document):
     text = (REPO_ROOT / document).read_text()
     block = re.search(r"<!-- from reports/metrics/benchmark.json \(projection\) -->\n(.*?)\n\n", text, re.S)
     assert block is not None and block.group(1) == table
+
+
+def test_the_start_up_numbers_quoted_are_the_benchmark_s():
+    text = (REPO_ROOT / "docs" / "performance.md").read_text()
+    block = re.search(r"<!-- from reports/metrics/benchmark.json \(start-up\) -->\n(.*?)\n\n", text, re.S).group(1)
+    repro = BENCHMARK["repro"]
+    stages_cpu = sum(stage["cpu_s"] for stage in repro["stages"])
+    own = repro["cpu_s"] - stages_cpu
+    trivial = repro["stages"][0]
+    words = " ".join(block.split())
+    assert f"Of the committed benchmark's {repro['cpu_s']:.1f} CPU-s, the {len(repro['stages'])} stages' processes used " \
+           f"{stages_cpu:.1f}; the other {own:.1f} ({own / len(repro['stages']):.1f} s a stage)" in words
+    assert f"`{trivial['name']}`, took {trivial['wall_s']:.1f} s of wall-clock for {trivial['cpu_s']:.2f} s" in words

@@ -16,7 +16,7 @@ What is measured and what is assumed:
   seeds evenly, except the experts', split by each seed's PPO runs (a seed that missed its bar
   retried; ``missed_attempts`` in the expert metrics). One thread per job, as ``auto`` trains.
 - The serial part: where the run recorded the stage's time outside its jobs (``outside_jobs_s``),
-  that; else the wall-clock of the run's smallest stage (``validate_params``: a Python start-up,
+  that (its CPU: that time less DVC's own CPU per stage, which the stage's CPU time leaves out); else the wall-clock of the run's smallest stage (``validate_params``: a Python start-up,
   ``load_params`` and DVC's bookkeeping) with that stage's CPU time as its CPU.
 - The run's time outside its stages (DVC's start, reading the DAG) is added as measured.
 - Not modelled: memory bandwidth and caches shared by more processes, and a faster clock on a
@@ -67,10 +67,13 @@ def stage_work(repro: Mapping, seeds_of: Callable[[str], int],
     expert stage (None: even shares)."""
     stages = repro["stages"]
     trivial = next(s for s in stages if s["name"] == TRIVIAL_STAGE)
+    # DVC's own CPU a stage (the tree's less its stages' processes'): part of the time outside a
+    # stage's jobs, but not of the stage's CPU time.
+    dvc_cpu = (repro["cpu_s"] - sum(s["cpu_s"] for s in stages)) / len(stages) if "cpu_s" in repro else 0.0
     work = []
     for stage in stages:
         if stage.get("outside_jobs_s") is not None:
-            serial_wall = serial_cpu = stage["outside_jobs_s"]
+            serial_wall, serial_cpu = stage["outside_jobs_s"], max(stage["outside_jobs_s"] - dvc_cpu, 0.0)
         else:
             serial_wall, serial_cpu = trivial["wall_s"], trivial["cpu_s"]
         if module_of(stage["cmd"]) not in JOB_STAGES:

@@ -45,7 +45,7 @@ AUTO_MIN_WORKERS = 3
 def resolve_workers(setting: int | str, n_jobs: int, cores: int | None = None) -> int:
     """The processes that run a stage's ``n_jobs`` seeds: ``setting`` itself, or for ``auto`` at
     least min(n_jobs, max(cores, AUTO_MIN_WORKERS)): every seed at once where the machine has a core
-    for each (a 16-core workstation trains 10 seeds at once), and on a small machine as many as
+    for each (a stage's seven claim seeds at once on seven cores or more), and on a small machine as many as
     measured best (three on two cores, see AUTO_MIN_WORKERS); then one more while a short last round
     would hand its jobs a spare thread (:func:`threads_per_job`): two-thread convolutions are not
     bit-for-bit repeatable (docs/guarantees.md), so under ``auto`` every seed trains on one thread and
