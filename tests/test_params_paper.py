@@ -35,9 +35,6 @@ PAPER_VALUES: dict[str, Any] = {
     "prompt_dtla.steps_per_trajectory": 1000.0,
     "policies.eval_checkpoints": 20,  # A.2: 20 evaluations ...
     "policies.eval_episodes": 50,  # ... of 50 rollouts
-    "policies.num_workers": "auto",  # the seeds side by side, on CPU cores or one GPU
-    "lam.num_workers": "auto",
-    "labelled.num_workers": "auto",
     "policy_mlp.augmentation.colour_permutation": False,  # the paper trains without augmentation
     "policy_mlp.augmentation.rotation": False,
     "prompt_dtla.augmentation.colour_permutation": False,
