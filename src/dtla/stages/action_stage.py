@@ -120,9 +120,7 @@ def run_table1_stage(kind: str, params: Params, n_labelled: int, variant: out.Va
     """Fit every seed's model side by side (``labelled.num_workers``); write the models and the
     metrics of each seed list under its root, each folder atomically."""
     started = time.perf_counter()
-    # CUDA cannot be used in forked workers: on a GPU the seeds run one after another.
-    workers = 1 if resolve_device(params.device) == "cuda" else params.labelled.num_workers
-    results = map_jobs(job, params.seeds, workers)
+    results = map_jobs(job, params.seeds, params.labelled.num_workers, resolve_device(params.device))
     for replicates, kept in out.by_list(lists, lists.layouts(params), results, lambda result: result.seed):
         with atomic_dir(out.action_model_dir(kind, n_labelled, variant, replicates)) as folder:
             for result in kept:

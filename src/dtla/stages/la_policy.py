@@ -59,7 +59,7 @@ def main() -> None:
                          resolve_device(params.device))
         return kept
 
-    results = dict(zip(params.seeds, map_jobs(job, params.seeds, policy_workers(params))))
+    results = dict(zip(params.seeds, map_jobs(job, params.seeds, *policy_workers(params))))
     for replicates, seeds in out.by_list(lists, layouts, params.seeds, int):
         with atomic_dir(out.la_policy_checkpoints(n_unlabelled, 0, variant, replicates).parent) as folder:
             for seed in seeds:

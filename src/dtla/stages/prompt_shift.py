@@ -163,7 +163,7 @@ def main() -> None:
     layouts = lists.layouts(params)
     started = time.perf_counter()
     results = map_jobs(lambda seed: seed_scores(params, stage, args.n_unlabelled, seed, layouts[seed]), params.seeds,
-                       policy_workers(params))
+                       *policy_workers(params))
     by_seed = dict(zip(params.seeds, results))
     for replicates, seeds in out.by_list(lists, layouts, params.seeds, int):
         write_json(out.shift_metrics(stage, args.n_unlabelled, replicates),
