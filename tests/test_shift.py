@@ -51,13 +51,13 @@ def pool() -> PromptPool:
 
 @pytest.mark.parametrize("condition, expected", [
     ("same_room", {1}), ("turned", {0, 1}), ("same_wall", {2}), ("other_wall", {3, 6}),
-    ("cue_conflict", {9, 10, 11, 12})])
+    ("cue_conflict", {9, 10, 11, 12}), ("no_cue", {3, 6})])
 def test_each_condition_chooses_only_its_prompts(condition, expected):
     episodes = 120
     choice = choose_prompts(condition, [EPISODE] * episodes, np.array([POSE] * episodes), pool(),
                             np.random.default_rng(0), TRAINING)
     assert set(choice.index.tolist()) == expected  # every fitting prompt drawn, no other
-    walls = {1: 0, 2: 0, 3: 1, 6: 3, 9: 2, 10: 3, 11: 3, 12: 3}
+    walls = {1: 0, 2: 0, 3: 1, 6: 3, 9: 2, 10: 3, 11: 3, 12: 3}  # (f) no_cue: (c)'s prompts
     # The room's door of the prompt's target colour: red (top) for (a)-(d); (e): 9, 12 green (right),
     # 10, 11 blue (bottom).
     colour_door = {9: 1, 12: 1, 10: 2, 11: 2}

@@ -5,8 +5,9 @@ The paper's future work (question 3) asks how Prompt-DTLA generalises under dist
 Every seed's final model of the stage (``--recipe``: ours, the paper's, the turned recipe) plays
 ``prompt_shift.episodes`` episodes per env under each condition of :mod:`dtla.training.shift`
 ((a) same room, (b) other room same wall, (c) other room other wall, (d) its own task turned,
-(e) cue conflict: the prompt's target colour names another door than the ball, and no prompt),
-the same start states for every model, seed and condition. Prompts are drawn from the held-out
+(e) cue conflict: the prompt's target colour names another door than the ball, (f) no cue: the
+ball names no door and only the prompt's colour names the target, no prompt, and (f)'s episodes
+without their prompt), the same start states for every model, seed and condition. Prompts are drawn from the held-out
 tasks' demonstrations by the seed's own expert (``outputs.prompt_store``; (e) on GoToDoorNew from
 GoToDoorRandom's), labelled by the seed's LAM; the decoder is that of Prompt-DTLA's own stage.
 GoToDoorRandom's episodes are of the held-out tasks that (d) can prompt (a turn of the room is
@@ -41,7 +42,8 @@ from dtla.training.parallel import map_jobs
 from dtla.training.prompt_dtla import PromptDTLAPolicy
 from dtla.training.rollout import EpisodeSpec, cycled_specs, run_episodes, score_episodes
 from dtla.training.shift import (
-    CONDITIONS, NO_DOOR, PromptPool, choose_prompts, destination, destination_shares, turn_store, turnable_tasks,
+    CONDITIONS, NO_DOOR, NO_PROMPT_TWIN, WITHOUT_CUE, PromptPool, choose_prompts, destination, destination_shares,
+    turn_store, turnable_tasks, without_cue,
 )
 
 # Seed streams of the shift episodes and of each condition's prompt choice.
@@ -65,17 +67,21 @@ def play_condition(policy_for: Callable[[TrajectoryStore | None, int], PromptDTL
                    training_tasks: frozenset[Task], max_steps: int) -> ConditionEpisodes:
     """Each episode's prompt chosen under ``condition`` from ``store`` and shown (turned for
     ``turned``; none for ``no_prompt``) to the policy ``policy_for(prompts, episodes)`` builds; the
-    episodes played."""
+    episodes played. (f) and its twin play in rooms without a cue (:func:`without_cue`); the twin
+    (``NO_PROMPT_TWIN``, given its prompted condition's ``rng`` draw) keeps the episodes and prompt
+    doors of its prompted condition and shows no prompt."""
     if condition == "no_prompt":
         none = np.full(len(specs), NO_DOOR)
         episodes = run_episodes(policy_for(None, len(specs)), specs, batch_size=len(specs), max_steps=max_steps)
         return ConditionEpisodes(list(specs), None, none, none, none, episodes)
-    choice = choose_prompts(condition, [s.task for s in specs], start_poses(specs), PromptPool.of(store), rng,
-                            training_tasks)
+    if condition in WITHOUT_CUE:
+        specs = without_cue(specs)
+    choice = choose_prompts(NO_PROMPT_TWIN.get(condition, condition), [s.task for s in specs], start_poses(specs),
+                            PromptPool.of(store), rng, training_tasks)
     kept = np.flatnonzero(choice.index >= 0)  # all but in a pool too small to hold every condition
     if len(kept) == 0:
         return ConditionEpisodes([], None, kept, kept, kept, [])
-    shown = store.select(choice.index[kept])
+    shown = None if condition in NO_PROMPT_TWIN else store.select(choice.index[kept])
     if condition == "turned":
         shown = turn_store(shown, choice.quarter_turns[kept])
     played = [specs[i] for i in kept]
@@ -123,8 +129,9 @@ def shift_specs(params: Params, env: str) -> list[EpisodeSpec]:
 
 
 def prompt_rng(params: Params, env: str, condition: str) -> np.random.Generator:
+    """A condition's prompt draw; a no-prompt twin's is its prompted condition's, the same draw."""
     return np.random.default_rng([PROMPT_STREAM, params.prompt_shift.seed, ENV_NAMES.index(env),
-                                  CONDITIONS.index(condition)])
+                                  CONDITIONS.index(NO_PROMPT_TWIN.get(condition, condition))])
 
 
 def training_tasks(params: Params) -> frozenset[Task]:
@@ -132,8 +139,9 @@ def training_tasks(params: Params) -> frozenset[Task]:
 
 
 def condition_store(env: str, condition: str, seed: int, replicates: out.Replicates = out.BASE) -> TrajectoryStore:
-    """The demonstrations a condition draws from: the env's held-out tasks; for (e) on GoToDoorNew,
-    whose targets are all pink (no other colour to name), GoToDoorRandom's."""
+    """The demonstrations a condition draws from: the env's held-out tasks (for (f) on GoToDoorNew:
+    GoToDoorNew's, the pink door elsewhere); for (e) on GoToDoorNew, whose targets are all pink (no
+    other colour to name), GoToDoorRandom's."""
     return out.prompt_store("GoToDoorRandom" if condition == "cue_conflict" else env, seed, replicates)
 
 

@@ -18,7 +18,16 @@ apart. These conditions can (every prompt an expert demonstration of a held-out 
   room whose target colour is not the ball's but is a door of the episode's room, and whose
   target door stands at a third position (neither the ball's door nor that door). GoToDoorNew's
   targets are all pink, so its episodes draw from GoToDoorRandom's held-out demonstrations;
-- ``no_prompt``: the same episodes without a prompt, what a model that ignores its prompt does.
+- ``no_cue`` (f): a test only reading the prompt can pass. The room's ball takes a colour no door
+  of the room has (:func:`decoy_ball_colour`), so nothing in the room names the target; the prompt
+  is a demonstration of another room whose target has the episode's target colour on another wall
+  (as in (c)), so its colour names the door to reach and its end position another. On GoToDoorNew
+  the prompt is another GoToDoorNew room's: find the pink door;
+- ``no_prompt``: the same episodes without a prompt, what a model that ignores its prompt does;
+- ``no_cue_no_prompt``: (f)'s episodes (the same rooms with the same decoy ball, the same episodes
+  kept) without their prompt, so that (f) against no prompt is paired episode by episode. Its
+  destination shares name the doors of (f)'s unshown prompt: how often a model that sees no
+  prompt goes where the prompt would have pointed.
 
 Every prompt obeys :func:`dtla.training.evaluation.away_from_start` (never from the episode's start
 pose), the rule of Table 5's evaluation too. Where an episode went is :func:`destination`, the door
@@ -38,17 +47,38 @@ from dtla.data.trajectories import TrajectoryStore
 from dtla.envs import Task, all_tasks
 from dtla.envs.gotodoor import GRID_SIZE, door_approach_cell
 from dtla.envs.oracle import agent_state
+from dtla.envs.tasks import TRAINING_COLOURS
 from dtla.training.augmentation import rotate
 from dtla.training.evaluation import away_from_start, first_poses
+from dtla.training.rollout import EpisodeSpec
 
-CONDITIONS = ("same_room", "same_wall", "other_wall", "turned", "cue_conflict", "no_prompt")
-PROMPTED = CONDITIONS[:-1]
+CONDITIONS = ("same_room", "same_wall", "other_wall", "turned", "cue_conflict", "no_cue", "no_prompt",
+              "no_cue_no_prompt")
+# The conditions whose episodes are shown a prompt; each no-prompt twin plays the episodes its
+# prompted condition keeps, without the prompt.
+PROMPTED = ("same_room", "same_wall", "other_wall", "turned", "cue_conflict", "no_cue")
+NO_PROMPT_TWIN = {"no_cue_no_prompt": "no_cue"}
+# The conditions played in rooms whose ball names no door.
+WITHOUT_CUE = ("no_cue", "no_cue_no_prompt")
 # Where an episode went (see destination), a partition: the door of the ball's colour, of the
 # prompt's target colour (where it differs), at the prompt's target position (where it differs
 # from both), another door, none.
 DESTINATIONS = ("target", "prompt_colour", "prompt_position", "other_door", "no_door")
 NO_DOOR = -1
 _APPROACH = tuple(door_approach_cell(d) for d in range(4))
+
+
+def decoy_ball_colour(task: Task, reset_seed: int) -> str:
+    """The ball's colour in an episode of (f): a training colour that no door of the room has (two
+    in a GoToDoorRandom room, three in a GoToDoorNew one), picked by the reset seed, so that the
+    same episode always gets the same ball and (f)'s no-prompt twin sees the very same room."""
+    absent = [colour for colour in TRAINING_COLOURS if colour not in task.door_colours]
+    return absent[reset_seed % len(absent)]
+
+
+def without_cue(specs: Sequence[EpisodeSpec]) -> list[EpisodeSpec]:
+    """The episodes in rooms whose ball takes :func:`decoy_ball_colour`: the same tasks and starts."""
+    return [EpisodeSpec(s.task, s.reset_seed, decoy_ball_colour(s.task, s.reset_seed)) for s in specs]
 
 
 def turn_task(task: Task, quarter_turns: int) -> Task:
@@ -153,6 +183,8 @@ def choose_prompts(condition: str, tasks: list[Task], poses: np.ndarray, pool: P
         fits = {"same_room": same_room & same_wall,
                 "same_wall": ~same_room & same_colour & same_wall,
                 "other_wall": ~same_room & same_colour & ~same_wall,
+                # (c)'s prompts: its colour the only cue in a room whose ball names no door.
+                "no_cue": ~same_room & same_colour & ~same_wall,
                 # The ball's door, the prompt colour's door and the prompt's target position all differ.
                 "cue_conflict": ~same_room & (colour_door != NO_DOOR) & (colour_door != task.target_door)
                                 & (colour_door != pool.target_door) & ~same_wall}[condition]
