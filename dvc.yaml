@@ -1832,6 +1832,8 @@ stages:
           cache: false
       - reports/figures/claims.png:
           cache: false
+      - reports/figures/destination_shares.png:
+          cache: false
     metrics:            # the pipeline's only DVC metrics: the columns of `dvc exp show`; every other
       - reports/metrics/headline.json:   # metrics file is a plain out (README, comparing experiments)
           cache: false

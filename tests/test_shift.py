@@ -235,8 +235,8 @@ def test_reads_task_claim_and_the_shift_table():
 
     metrics = shift_metrics({"same_room": [0.70, 0.72, 0.74], "same_wall": [0.7, 0.7, 0.7],
                              "other_wall": [0.26, 0.28, 0.30], "turned": [0.66, 0.68, 0.70],
-                             "cue_conflict": [0.30, 0.31, 0.32]})
-    # The claims on (a)-(e) alone; the table below also shows a no-prompt row of one seed.
+                             "cue_conflict": [0.30, 0.31, 0.32], "no_cue": [0.50, 0.52, 0.54]})
+    # The claims on (a)-(f) alone; the table below also shows a no-prompt row of one seed.
     prompted = copy.deepcopy(metrics)
     metrics["seeds"]["0"]["GoToDoorNew"]["no_prompt"] = {"return": 0.40, "target": 0.5, "other_door": 0.15,
                                                          "no_door": 0.05, "prompt_colour": 0.0, "prompt_position": 0.0}
@@ -254,12 +254,18 @@ def test_reads_task_claim_and_the_shift_table():
     text = render_shift({("prompt_dtla", 1000): metrics}, {("prompt_dtla", 1000): policy},
                         {"bc": policy}, 1000, 500)
     assert ("| Prompt-DTLA, N = 1000 | 0.72 ± 0.01 (3) | 0.70 ± 0.00 (3) | 0.28 ± 0.01 (3) | 0.68 ± 0.01 (3) "
-            "| 0.31 ± 0.01 (3) | 0.40 (1) | 0.70 / — / — |") in text
-    assert "| BC, N = 1000 (no prompt) | 0.70 (1) | — | — | — | — | — | — |" in text
-    # Where it went: (a) and no prompt target / other / none; (c), (d) with the prompt's position; (e) all five.
+            "| 0.31 ± 0.01 (3) | 0.52 ± 0.01 (3) | 0.40 (1) | — | 0.70 / — / — |") in text  # no (f) twin scored
+    assert "| BC, N = 1000 (no prompt) | 0.70 (1) | — | — | — | — | — | — | — | — |" in text
+    # Where it went: (a) and no prompt target / other / none; (c), (d), (f) with the prompt's position; (e) all five.
     assert ("| Prompt-DTLA, N = 1000 | 0.50 / — / — / 0.15 / 0.05 | 0.50 / — / 0.20 / 0.15 / 0.05 "
-            "| 0.50 / — / 0.20 / 0.15 / 0.05 | 0.50 / 0.10 / 0.20 / 0.15 / 0.05 | 0.50 / — / — / 0.15 / 0.05 |") in text
-    assert text.count("| (a) same room | (c) other wall | (d) turned | (e) cue conflict | no prompt |") == 2  # per env
+            "| 0.50 / — / 0.20 / 0.15 / 0.05 | 0.50 / 0.10 / 0.20 / 0.15 / 0.05 | 0.50 / — / 0.20 / 0.15 / 0.05 "
+            "| 0.50 / — / — / 0.15 / 0.05 | — / — / — / — / — |") in text
+    # Chance, a door at random: 1/4 per named door, the rest to another door ((f): two of them), none 0.
+    assert ("| chance (a door at random) | 0.25 / — / — / 0.75 / 0.00 | 0.25 / — / 0.25 / 0.50 / 0.00 "
+            "| 0.25 / — / 0.25 / 0.50 / 0.00 | 0.25 / 0.25 / 0.25 / 0.25 / 0.00 | 0.25 / — / 0.25 / 0.50 / 0.00 "
+            "| 0.25 / — / — / 0.75 / 0.00 | 0.25 / — / 0.25 / 0.50 / 0.00 |") in text
+    assert text.count("| (a) same room | (c) other wall | (d) turned | (e) cue conflict | (f) no cue | no prompt "
+                      "| (f) without its prompt |") == 2  # per env
     assert "**contradicted**" not in text  # the claims are rows of the claim tables, not of this section
     turned = {"results": [{"env": "GoToDoorNew", "metric": "final_return", "seed": s, "value": v}
                           for s, v in enumerate((0.60, 0.61, 0.62))]}

@@ -235,19 +235,21 @@ RATIO_STATEMENT = "Insight #2, Prompt-DTLA beats every baseline on GoToDoorNew b
 
 
 def prompt_dtla_beats_baselines(values: dict[tuple, Arm], n: int, metric: str, checkpoint: str,
-                                baseline_label: dict[str, str], rules: ClaimsConfig = RULES) -> Claim | None:
+                                baseline_label: dict[str, str], rules: ClaimsConfig = RULES,
+                                method: str = "prompt_dtla", statement: str = RATIO_STATEMENT) -> Claim | None:
     """Insight #2 (Table 5): on GoToDoorNew at N, Prompt-DTLA returns over 1.4x *each* baseline that
     ran: per seed ``PD_s − 1.4 · B_s > 0`` against every baseline at once (an intersection-union
     test, :func:`statistics.all_of`; contradicted where it is contradicted against one). Shown: the
     baseline that binds, with the ratio PD / B and its Fieller interval beside the contrast.
-    ``values``: Table 5's by seed, (method, env, N, metric) -> {seed: value}."""
-    ours = values.get(("prompt_dtla", "GoToDoorNew", n, metric))
+    ``values``: Table 5's by seed, (method, env, N, metric) -> {seed: value}; ``method``, ``statement``:
+    another Prompt-DTLA recipe's row of ``values`` and its claim's words."""
+    ours = values.get((method, "GoToDoorNew", n, metric))
     ran = [method for method in BASELINES if values.get((method, "GoToDoorNew", n, metric))]
     if not ours or not ran:
         return None
     tests = tuple(interval_of([(1.0, ours), (-PAPER_RATIO, values[(method, "GoToDoorNew", n, metric)])], 0.0,
                               rules.margin_ratio_contrast, rules) for method in ran)
-    found = Claim(RATIO_STATEMENT, f"Prompt-DTLA − {PAPER_RATIO} × baseline return", tests,
+    found = Claim(statement, f"Prompt-DTLA − {PAPER_RATIO} × baseline return", tests,
                   (("N", str(n)), ("checkpoint", checkpoint)), tuple(baseline_label[m] for m in ran))
     binding = values[(ran[found.shown], "GoToDoorNew", n, metric)]
     return replace(found, ratio=statistics.fieller_interval(ours, binding, 1 - rules.alpha))

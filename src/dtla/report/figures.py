@@ -20,6 +20,7 @@ from dtla.envs import ACTION_NAMES  # noqa: E402
 from dtla.report.claims import Family, setting_words  # noqa: E402
 from dtla.report.paper import PAPER_TABLE5  # noqa: E402
 from dtla.report.results import ENVS, mean_and_standard_error  # noqa: E402
+from dtla.report.shift import COLUMN_NAMES, WENT, chance_shares, condition_values, recipe_name  # noqa: E402
 
 # Written with fixed metadata so that reruns give the same bytes.
 _PNG_METADATA = {"Software": None}
@@ -209,4 +210,90 @@ def claims_figure(families: Sequence[Family], path: Path) -> None:
                  "the claim's side shaded beyond the dashed line; verdicts after Holm within each claim", fontsize=9)
     fig.subplots_adjust(left=0.37, right=0.81, top=1 - 0.5 / (0.62 * rows + 0.9), bottom=0.35 / (0.62 * rows + 0.9),
                         hspace=1.6)
+    _save(fig, path)
+
+
+# The destination-shares figure: one colour per destination (dtla.training.shift.DESTINATIONS).
+DESTINATION_COLOURS = {"target": "#1a9850", "prompt_colour": "#4575b4", "prompt_position": "#f46d43",
+                       "other_door": "#9e9e9e", "no_door": "#e0e0e0"}
+DESTINATION_LABELS = {"target": "the target (the ball's colour; under (f) the prompt's)",
+                      "prompt_colour": "the prompt's colour (under (e))",
+                      "prompt_position": "the prompt's position", "other_door": "another door", "no_door": "no door"}
+CHANCE_LABEL = "chance (a door at random)"
+
+
+def destination_share_rows(shift: dict[tuple[str, int], dict[str, Any] | None]) -> list[dict[str, Any]]:
+    """The figure's numbers, one tidy row per (model, env, condition, destination): the mean share
+    over the model's seeds (``seeds`` of them) and the share a door drawn at random would have; a
+    destination the condition does not separate from the target (:data:`dtla.report.shift.WENT`) is
+    left out, as in the shift table. Models whose metrics are missing, and conditions a file lacks,
+    give no rows."""
+    rows = []
+    for (stage, n), metrics in shift.items():
+        if not metrics:
+            continue
+        for env in ENVS:
+            for condition in WENT:
+                chance = chance_shares(condition)
+                for key in WENT[condition]:
+                    if values := condition_values(metrics, env, condition, key):
+                        rows.append({"model": f"{recipe_name(stage)}, N = {n}", "env": env, "condition": condition,
+                                     "destination": key, "share": float(np.mean(values)), "chance": chance[key],
+                                     "seeds": len(values)})
+    return rows
+
+
+def _colour_destination(condition: str) -> str:
+    """The destination of the door of the prompt's target colour: its own under (e), else the
+    target's (the prompt's colour is the target's, or there is no prompt)."""
+    return "prompt_colour" if condition == "cue_conflict" else "target"
+
+
+def destination_shares_figure(rows: list[dict[str, Any]], path: Path) -> None:
+    """``reports/figures/destination_shares.png``: where the shift episodes went, one panel per env
+    (rows) and condition (columns), a stacked bar of mean destination shares per model, the door of
+    the prompt's colour first, under a hatched bar of chance (a door at random) in each panel, a
+    dotted line at that door's chance; from :func:`destination_share_rows`."""
+    conditions = [c for c in WENT if any(r["condition"] == c for r in rows)] or list(WENT)
+    models = list(dict.fromkeys(r["model"] for r in rows))
+    share = {(r["model"], r["env"], r["condition"], r["destination"]): r["share"] for r in rows}
+    height = 0.32 * (len(models) + 1) + 0.9
+    fig, axes = plt.subplots(len(ENVS), len(conditions), figsize=(2.3 * len(conditions) + 2.2, height * len(ENVS) + 0.8),
+                             squeeze=False, sharex=True)
+    labels = [CHANCE_LABEL] + models
+    for i, env in enumerate(ENVS):
+        for j, condition in enumerate(conditions):
+            ax = axes[i][j]
+            chance = chance_shares(condition)
+            # The door of the prompt's colour first (under (e) before the ball's), so that its bar
+            # starts at 0 and reads against its chance, the dotted line.
+            order = sorted(WENT[condition], key=lambda key: key != _colour_destination(condition))
+            for y, model in enumerate(labels):
+                left = 0.0
+                for key in order:
+                    value = chance[key] if y == 0 else share.get((model, env, condition, key), np.nan)
+                    if not np.isfinite(value):
+                        continue
+                    ax.barh(y, value, left=left, color=DESTINATION_COLOURS[key], edgecolor="white", linewidth=0.5,
+                            hatch="///" if y == 0 else None, alpha=0.55 if y == 0 else 1.0)
+                    left += value
+            # The chance of the condition's colour door, the share a reader of its prompt must beat.
+            ax.axvline(chance[_colour_destination(condition)], color="black", linestyle=":", linewidth=0.8)
+            ax.set_xlim(0, 1)
+            ax.set_ylim(len(labels) - 0.5, -0.5)
+            ax.set_yticks(range(len(labels)), labels if j == 0 else [""] * len(labels), fontsize=7)
+            ax.tick_params(axis="x", labelsize=7)
+            if i == 0:
+                ax.set_title(COLUMN_NAMES[condition], fontsize=8)
+            if j == 0:
+                ax.text(-0.02, 1.02, env, transform=ax.transAxes, ha="right", fontsize=8, fontweight="bold")
+            if not models:
+                ax.text(0.5, 0.5, "no shift results yet", ha="center", va="center", transform=ax.transAxes, fontsize=7)
+    handles = [Line2D([], [], color=DESTINATION_COLOURS[key], linewidth=6, label=DESTINATION_LABELS[key])
+               for key in DESTINATION_COLOURS]
+    handles.append(Line2D([], [], color="black", linestyle=":", label="chance of the door of the prompt's colour (first bar)"))
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=7, frameon=False)
+    fig.suptitle("Where the shift episodes went: mean share over seeds per model and condition "
+                 "(top bar of each panel, hatched: chance, a door at random)", fontsize=9)
+    fig.tight_layout(rect=(0, 0.05, 1, 0.96))
     _save(fig, path)

@@ -32,21 +32,31 @@ from dtla.report.claims import RULES, Arm, Claim, Family, difference, family
 
 CONDITION_NAMES = {"same_room": "(a) same room", "same_wall": "(b) other room, same wall",
                    "other_wall": "(c) other room, other wall", "turned": "(d) turned prompt",
-                   "cue_conflict": "(e) cue conflict", "no_prompt": "no prompt"}
+                   "cue_conflict": "(e) cue conflict", "no_cue": "(f) no cue", "no_prompt": "no prompt",
+                   "no_cue_no_prompt": "(f) no cue, without its prompt"}
+# The tables' column heads, in CONDITION_NAMES' order.
+COLUMN_NAMES = {"same_room": "(a) same room", "same_wall": "(b) same wall", "other_wall": "(c) other wall",
+                "turned": "(d) turned", "cue_conflict": "(e) cue conflict", "no_cue": "(f) no cue",
+                "no_prompt": "no prompt", "no_cue_no_prompt": "(f) without its prompt"}
 SHIFTED = ("other_wall", "turned")  # where colour and position disagree: the shares are reported
 # The destination table: each condition's shares (dtla.training.shift.DESTINATIONS), "—" where a key
 # names the target's own door by construction ((a): the prompt's colour and position are the
 # target's; (c), (d): its colour).
 DESTINATION_KEYS = ("target", "prompt_colour", "prompt_position", "other_door", "no_door")
+# (f): the target is the door of the prompt's colour (the ball names no door); its twin's shares
+# name the doors of the prompt it was not shown.
 WENT = {"same_room": ("target", "other_door", "no_door"),
         "other_wall": ("target", "prompt_position", "other_door", "no_door"),
         "turned": ("target", "prompt_position", "other_door", "no_door"),
         "cue_conflict": DESTINATION_KEYS,
-        "no_prompt": ("target", "other_door", "no_door")}
+        "no_cue": ("target", "prompt_position", "other_door", "no_door"),
+        "no_prompt": ("target", "other_door", "no_door"),
+        "no_cue_no_prompt": ("target", "prompt_position", "other_door", "no_door")}
 READS_TASK_MARGIN = -0.10
 KEEPS_RESULT_MARGIN = -0.05
 RECIPE_NAMES = {"prompt_dtla": "Prompt-DTLA", "prompt_dtla_paper": "Prompt-DTLA, paper's recipe",
-                "prompt_dtla_turned": "Prompt-DTLA, turned recipe"}
+                "prompt_dtla_turned": "Prompt-DTLA, turned recipe", "prompt_dtla_reading": "Prompt-DTLA, reading recipe"}
+READING_STAGE = "prompt_dtla_reading"
 BASELINE_NAMES = {"bc": "BC", "vpt_bc": "VPT-BC", "la_policy": "LA policy"}
 ENVS = ("GoToDoorRandom", "GoToDoorNew")
 READS_TASK = ("Ours (distribution shift): Prompt-DTLA reads its task, not where its prompt went: a prompt from "
@@ -57,6 +67,25 @@ READS_PROMPT = ("Ours (distribution shift): Prompt-DTLA reads its task from the 
                 "to the named door and than to the prompt's position")
 KEEPS_RESULT = ("Ours (distribution shift): the turned recipe keeps our recipe's result, the right prompt on "
                 "GoToDoorNew within 0.05")
+
+
+def recipe_name(stage: str) -> str:
+    """A Prompt-DTLA stage in words; the reading recipe's leave-one-out variants
+    (``prompt_dtla_reading_<variant>``) by their variant."""
+    if stage in RECIPE_NAMES:
+        return RECIPE_NAMES[stage]
+    if stage.startswith(READING_STAGE + "_"):
+        return f"{RECIPE_NAMES[READING_STAGE]}, variant {stage[len(READING_STAGE) + 1:]}"
+    raise ValueError(f"unknown Prompt-DTLA stage {stage!r}")
+
+
+def chance_shares(condition: str) -> dict[str, float]:
+    """Where an episode that picks one of the four doors at random goes, in the condition's
+    destinations (``WENT``): each door class's doors out of four (another door: those the other
+    classes leave), none 0."""
+    named = [key for key in WENT[condition] if key not in ("other_door", "no_door")]
+    doors = {**{key: 1 for key in named}, "other_door": 4 - len(named), "no_door": 0}
+    return {key: doors[key] / 4 for key in WENT[condition]}
 
 
 def condition_values(metrics: dict[str, Any], env: str, condition: str, key: str = "return") -> list[float]:
@@ -140,6 +169,12 @@ def _shares(metrics: dict[str, Any], env: str, condition: str) -> str:
     return " / ".join("—" if not p else f"{np.mean(p):.2f}" for p in parts)
 
 
+def _chance(condition: str) -> str:
+    """:func:`chance_shares` in ``DESTINATION_KEYS`` order, as :func:`_shares` writes a row."""
+    chance = chance_shares(condition)
+    return " / ".join(f"{chance[key]:.2f}" if key in chance else "—" for key in DESTINATION_KEYS)
+
+
 def render_shift(shift: dict[tuple[str, int], dict[str, Any] | None], policies: dict[tuple[str, int], dict | None],
                  baselines: dict[str, dict | None], baseline_n: int, episodes: int) -> str:
     """The section: per env, a returns table (a row per Prompt-DTLA model, ``shift``: (stage, N) ->
@@ -156,21 +191,25 @@ def render_shift(shift: dict[tuple[str, int], dict[str, Any] | None], policies: 
              "episode's own task turned by 1-3 quarter turns, the turned room no training task; (e) cue conflict: "
              "another room whose target colour is another door of the episode's room than the ball's, its target "
              "position a third door (on GoToDoorNew from GoToDoorRandom's demonstrations: every GoToDoorNew "
-             "target is pink, the ball's colour); *no prompt*: the same episodes without one. *controls*: the policy stage's own "
+             "target is pink, the ball's colour); (f) no cue: the ball painted a colour no door has, the prompt (c)'s, "
+             "so only the prompt's colour names the target and its position another door; *no prompt*: the same "
+             "episodes without one; *(f) without its prompt*: (f)'s very episodes, decoy ball included, without "
+             "their prompt. *controls*: the policy stage's own "
              "right / same-room wrong / no prompt returns. The baselines take no prompt: one reference row.", "",
              "*Went*: where each episode went and stopped, the first door whose approach cell the agent enters and "
              "does not simply walk through (its next step keeps it there, or the episode ends there; a start there "
              "counts if it never leaves): the door of the ball's colour (the target) / of the prompt's target colour "
              "/ at the prompt's target position / another door / none, mean share over seeds; \"—\" where the "
-             "prompt's door is the target's by construction. The BFS oracle's episodes all go to the target by "
-             "this rule.", ""]
+             "prompt's door is the target's by construction (under (f) the target is the door of the prompt's "
+             "colour; its no-prompt twin's shares name the doors of the prompt it was not shown). *Chance*: an "
+             "episode that picks one of the four doors at random. The BFS oracle's episodes all go to the target "
+             "by this rule.", ""]
     for env in ENVS:
         lines += [f"### {env}", "",
-                  "| method | (a) same room | (b) same wall | (c) other wall | (d) turned | (e) cue conflict "
-                  "| no prompt | controls: right / wrong / none |",
-                  "|---|---|---|---|---|---|---|---|"]
+                  f"| method | {' | '.join(COLUMN_NAMES.values())} | controls: right / wrong / none |",
+                  "|---|" + "---|" * (len(COLUMN_NAMES) + 1)]
         for (stage, n), metrics in shift.items():
-            label = f"{RECIPE_NAMES[stage]}, N = {n}"
+            label = f"{recipe_name(stage)}, N = {n}"
             own = policies.get((stage, n))
             controls = " / ".join(f"{np.mean(v):.2f}" if (v := final_returns(own, env, m)) else "—"
                                   for m in ("final_return", "final_return_wrong_prompt", "final_return_no_prompt"))
@@ -179,15 +218,18 @@ def render_shift(shift: dict[tuple[str, int], dict[str, Any] | None], policies: 
             lines.append(f"| {label} | {' | '.join(cells)} | {controls} |")
         for method, metrics in baselines.items():
             lines.append(f"| {BASELINE_NAMES[method]}, N = {baseline_n} (no prompt) | "
-                         f"{_cell(final_returns(metrics, env))} | — | — | — | — | — | — |")
+                         f"{_cell(final_returns(metrics, env))} |" + " — |" * len(COLUMN_NAMES))
         lines += ["", f"Where the episodes went on {env} (target / prompt's colour / prompt's position / other door / "
                   "no door):", "",
-                  "| method | (a) same room | (c) other wall | (d) turned | (e) cue conflict | no prompt |",
-                  "|---|---|---|---|---|---|"]
+                  f"| method | {' | '.join(COLUMN_NAMES[c] for c in WENT)} |",
+                  "|---|" + "---|" * len(WENT),
+                  f"| chance (a door at random) | {' | '.join(_chance(c) for c in WENT)} |"]
         for (stage, n), metrics in shift.items():
             cells = ([_shares(metrics, env, c) for c in WENT] if metrics is not None else ["—"] * len(WENT))
-            lines.append(f"| {RECIPE_NAMES[stage]}, N = {n} | {' | '.join(cells)} |")
+            lines.append(f"| {recipe_name(stage)}, N = {n} | {' | '.join(cells)} |")
         lines.append("")
+    lines += ["![Where the shift episodes went, per model and condition, with chance marked]"
+              "(figures/destination_shares.png)", ""]
     if any(metrics is not None for metrics in shift.values()):
         lines += ["Its claims are tables of the claims section above ([reads its task](#shift-reads-task), "
                   "[the turned recipe keeps the result](#shift-turned-keeps)).", ""]
@@ -202,9 +244,9 @@ def shift_families(shift: dict[tuple[str, int], dict[str, Any] | None],
     figure take them as they take the paper's): every model x env x shifted condition, every model
     x env under cue conflict (where scored), and the turned recipe against ours at each N both ran.
     ``rules``: params.yaml's ``claims``."""
-    reads = [reads_task_under_shift(metrics, f"{RECIPE_NAMES[stage]}, N = {n}", env, condition, rules)
+    reads = [reads_task_under_shift(metrics, f"{recipe_name(stage)}, N = {n}", env, condition, rules)
              for (stage, n), metrics in shift.items() if metrics for env in ENVS for condition in SHIFTED]
-    prompt = [reads_task_from_prompt(metrics, f"{RECIPE_NAMES[stage]}, N = {n}", env, rules)
+    prompt = [reads_task_from_prompt(metrics, f"{recipe_name(stage)}, N = {n}", env, rules)
               for (stage, n), metrics in shift.items() if metrics for env in ENVS]
     keeps = [turned_keeps_result(final_returns_by_seed(metrics, "GoToDoorNew"),
                                  final_returns_by_seed(policies.get(("prompt_dtla", n)), "GoToDoorNew"), n, rules)

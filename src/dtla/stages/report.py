@@ -36,7 +36,9 @@ Writes
 - ``reports/metrics/headline.json`` (the numbers ``dvc exp show`` compares);
 - ``reports/figures/figure2.png`` (ours and the paper's Table 5) and our points
   ``reports/plots/figure2.csv`` (``dvc plots``);
-- ``reports/figures/latent_actions.png`` and ``reports/figures/lam_curves.png``.
+- ``reports/figures/latent_actions.png`` and ``reports/figures/lam_curves.png``;
+- ``reports/figures/destination_shares.png``: where the shift episodes went, per model, env and
+  condition, with chance (a door at random) marked.
 All are deterministic (no stage writes wall-clock);
 ``scripts/benchmark.py`` measures every stage for ``reports/benchmarks.md``.
 """
@@ -52,8 +54,10 @@ from dtla.atomic import write_json, write_text
 from dtla.config import Params, Paths, load_params
 from dtla.report.families import claim_families
 from dtla.report.figures import (
-    claims_figure, figure2, figure2_series, lam_curves_figure, latent_actions_figure, series_csv,
+    claims_figure, destination_share_rows, destination_shares_figure, figure2, figure2_series, lam_curves_figure,
+    latent_actions_figure, series_csv,
 )
+from dtla.report.reading import reading_families
 from dtla.report.shift import render_shift, shift_families
 from dtla.report.results import (
     code_purity, gather_results, headline_metrics, read_csv, read_metrics, table5_values, to_csv,
@@ -67,6 +71,7 @@ TABLES = Paths.reports / "tables.md"
 HEADLINE = Paths.metrics / "headline.json"
 FIGURE2 = Paths.figures / "figure2.png"
 CLAIMS_FIGURE = Paths.figures / "claims.png"
+DESTINATIONS_FIGURE = Paths.figures / "destination_shares.png"
 FIGURE2_POINTS = Paths.reports / "plots" / "figure2.csv"
 FIGURE_ENV = "GoToDoorRandom"
 
@@ -211,10 +216,13 @@ def main() -> None:
     # Everything below is rendered from results.csv as written, so the file is their one source.
     rows = read_csv(RESULTS.read_text())
     # One list for the glance table, the details and the figure.
-    families = claim_families(rows, params) + shift_families(shift, shift_policies, params.claims)
+    families = (claim_families(rows, params) + shift_families(shift, shift_policies, params.claims)
+                + reading_families(shift, shift_policies, table5_values(rows, params.policies.table5_n_labelled,
+                                                                        by_seed=True), params.claims))
     write_text(TABLES, render_tables(rows, params, missing, lams, families) + "\n"
                + render_shift(shift, shift_policies, baselines, baseline_n, params.prompt_shift.episodes))
     claims_figure(families, CLAIMS_FIGURE)
+    destination_shares_figure(destination_share_rows(shift), DESTINATIONS_FIGURE)
     write_json(HEADLINE, headline_metrics(rows, params.policies.table5_n_labelled, max(params.policies.n_unlabelled),
                                           min(params.labelled.n_trajectories)))
     series = figure2_series(table5_values(rows, params.policies.table5_n_labelled))
@@ -225,7 +233,7 @@ def main() -> None:
     if curves:
         lam_curves_figure(curves, Paths.figures / "lam_curves.png")
     print(f"report: {len(rows)} result rows ({len(missing)} expected files missing) -> {RESULTS}, {TABLES}, "
-          f"{HEADLINE}, {FIGURE2}, {CLAIMS_FIGURE} ({len(families)} claims), figures for {len(curves)} LAM seeds")
+          f"{HEADLINE}, {FIGURE2}, {CLAIMS_FIGURE} ({len(families)} claims), {DESTINATIONS_FIGURE}, figures for {len(curves)} LAM seeds")
 
 
 if __name__ == "__main__":
