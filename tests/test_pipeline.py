@@ -101,7 +101,7 @@ def test_repro_through_report_writes_table1(built):
     assert {r["n_unlabelled"] for r in rows if r["method"] == "lam_decoder"} == {"48"}
     tables = (built / "reports" / "tables.md").read_text()
     assert "## Table 1" in tables and "### GoToDoorNew" in tables and "### Claim: Insight #1" in tables
-    for figure in ("latent_actions.png", "lam_curves.png", "claims.png"):
+    for figure in ("latent_actions.png", "lam_curves.png", "claims.png", "destination_shares.png"):
         assert (built / "reports" / "figures" / figure).stat().st_size > 1000
     assert (built / "data" / "lam" / "seed_0" / "model.pt").is_file()
     # Which held-out codes the decoder never saw a label for, per env: a sorted subset of the codes

@@ -509,7 +509,8 @@ def test_report_reads_only_the_current_grid_and_names_missing_files(tmp_path, mo
     shift = {"seeds": {"0": {"GoToDoorNew": {"same_room": {"return": 0.5}}}}}
     write_metrics(shift_metrics("prompt_dtla_paper", 1000), [], **shift)
     outputs = [Path("reports/results.csv"), Path("reports/tables.md"), Path("reports/metrics/headline.json"),
-               Path("reports/plots/figure2.csv"), Path("reports/figures/figure2.png"), Path("reports/figures/claims.png")]
+               Path("reports/plots/figure2.csv"), Path("reports/figures/figure2.png"), Path("reports/figures/claims.png"),
+               Path("reports/figures/destination_shares.png")]
 
     report_stage.main()
     first = {path: path.read_bytes() for path in outputs}
