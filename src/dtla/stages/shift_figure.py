@@ -23,7 +23,7 @@ from dtla.atomic import atomic_path  # noqa: E402
 from dtla.config import Paths, load_params  # noqa: E402
 from dtla.envs import Task  # noqa: E402
 from dtla.envs.tasks import DOOR_NAMES  # noqa: E402
-from dtla.report.shift import RECIPE_NAMES  # noqa: E402
+from dtla.report.shift import recipe_name  # noqa: E402
 from dtla.stages import run_stage  # noqa: E402
 from dtla.stages.prompt_shift import (  # noqa: E402
     condition_store, play_condition, policy_maker, prompt_rng, shift_specs, training_tasks,
@@ -83,7 +83,7 @@ def main() -> None:
             episode = played.episodes[shown]
             where = went(destination(episode.observations), episode.target_door,
                          int(played.prompt_colour_door[shown]), int(played.prompt_target_door[shown]))
-            rows.append((f"{RECIPE_NAMES[stage]} (N = {n}, seed {seed}): target on the "
+            rows.append((f"{recipe_name(stage)} (N = {n}, seed {seed}): target on the "
                          f"{DOOR_NAMES[episode.target_door]} wall; return {episode.episode_return:.2f} (optimal "
                          f"{episode.optimal_return:.2f}); went to {where}",
                          replay(episode.door_colours, episode.target_door, episode.reset_seed, episode.actions),
