@@ -1,6 +1,8 @@
 """The "Distribution shift" section of tables.md: Prompt-DTLA prompted from its own room, other
-rooms, turned rooms, rooms whose prompt names another door than the ball and no prompt (stages
-``prompt_shift*``), with where the episodes went, and the claims it decides.
+rooms, turned rooms, rooms whose prompt names another door than the ball, rooms whose ball names no
+door (f) and no prompt (stages ``prompt_shift*``), with where the episodes went beside chance (a door
+at random, :func:`chance_shares`), and the claims it decides (the reading recipe's:
+:mod:`dtla.report.reading`).
 
 - "Prompt-DTLA reads its task under shift": the return under (c) other room, other wall and (d)
   turned prompt is not below (a) same room by more than 0.10 (a model that goes where its prompt
