@@ -142,3 +142,13 @@ def test_the_no_prompt_twin_plays_f_s_episodes_without_their_prompt():
     assert (f_seen == twin_seen).all()
     for first, spec in zip(f_seen, f.specs):
         assert first[CENTRE][1] not in spec.task.colour_indices()
+
+
+def test_the_twin_draws_f_s_prompts():
+    from dtla.config import Params
+    from dtla.stages.prompt_shift import prompt_rng
+
+    params = Params()
+    twin, f, c = (prompt_rng(params, "GoToDoorNew", k).integers(1 << 30, size=4).tolist()
+                  for k in ("no_cue_no_prompt", "no_cue", "other_wall"))
+    assert twin == f and f != c  # (f)'s own draw, not (c)'s
