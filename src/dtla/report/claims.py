@@ -1,5 +1,5 @@
-"""The paper's claims checked on our seeds: each compared quantity, its 95% confidence interval
-over seeds, and a verdict corrected within its claim family. ``families.py`` groups them by
+"""The paper's claims checked on our seeds: each compared quantity, its confidence interval over
+seeds at the level its family's correction applies, and a verdict corrected within its claim family. ``families.py`` groups them by
 claim, ``tables.py`` and ``figures.py`` only format what these return; the statistics are
 :mod:`dtla.report.statistics` (docs/statistics.md).
 
@@ -14,11 +14,14 @@ no seed). A ratio is shown beside its contrast with Fieller's interval on the sa
 
 Each claim is tested three ways against its threshold and its family's margin (params.yaml,
 ``claims``): above it, below it, within the margin of it (TOST). A claim that must hold on several
-contrasts at once (over 1.4x *each* baseline) combines them by :func:`statistics.all_of`. A family
-corrects each of the three lists of p-values by Holm (:func:`family`), and a claim's verdict is
-read from the corrected p-values at ``alpha / 2`` each: **reproduces**, **contradicted**, **no
-difference that matters**, else **not resolved**, with the seeds that would resolve it at the
-params' power (:func:`statistics.seeds_needed`). A claim outside a family is a family of one.
+contrasts at once (over 1.4x *each* baseline) combines them by :func:`statistics.all_of`. A family of k
+settings corrects each of the three lists of p-values by Bonferroni (:func:`family`), each
+one-sided test at ``alpha / (2 k)``, so that any wrong verdict in the family has probability at
+most ``alpha``, and shows each setting's interval at that level (:attr:`Claim.bounds`): a verdict
+is where that interval lies. The verdicts: **reproduces**, **contradicted**, **no difference that
+matters**, else **not resolved**, with the seeds that would resolve it at the params' power by the
+cheaper of the directional and TOST routes (:func:`_seeds_needed_words`). A claim outside a
+family is a family of one.
 """
 
 from __future__ import annotations
@@ -65,20 +68,28 @@ class Claim:
     ``tests`` (one contrast each, all of which must hold; ``against`` names each), and the paper
     says it is above each test's threshold. ``statement`` is the claim's wording, the same in every
     setting; a claim made without a ``setting`` carries it in its statement, after the last
-    ``"; "``. ``ratio``: (estimate, low, high) of a ratio shown beside its contrast (Fieller's).
-    ``adjusted`` (Holm within the family), ``level`` (each one-sided test's) and ``seeds_needed``
-    (in words: ``"7"``, ``"> 50"``; empty unless not resolved) are set by :func:`family`; outside
-    one, the claim's own p-values decide at ``alpha / 2``."""
+    ``"; "``. ``ratio_arms``: (numerator, denominator) per seed of a ratio shown beside its contrast
+    (Fieller's interval, :attr:`ratio`); ``ratios``: (label, ratio of means on the seeds both have)
+    of every contrast's ratio, where the claim holds against several. ``family_size`` (the settings
+    of its family, k), ``adjusted`` (Bonferroni within the family: ``min(1, k · p)``) and
+    ``seeds_needed`` (in words: ``"7 (holds)"``, ``"> 50"``; empty unless not resolved) are set by
+    :func:`family`; outside one, the claim is a family of one. Each one-sided test is read at
+    ``level`` (``alpha / 2``) on the adjusted p-values, i.e. at ``alpha / (2 k)`` on its own.
+    ``lacking``: in a draft report (``--draft``), the seeds the params expect that its arms lack
+    (no verdict is given then)."""
 
     statement: str
     quantity: str
     tests: tuple[ContrastTest, ...]
     setting: Setting = ()
     against: tuple[str, ...] = ()
-    ratio: tuple[float, float, float] | None = None
+    ratio_arms: tuple[Arm, Arm] | None = None
+    ratios: tuple[tuple[str, float], ...] = ()
     adjusted: PValues | None = None
     level: float = RULES.alpha / 2
+    family_size: int = 1
     seeds_needed: str = ""
+    lacking: int = 0
 
     @property
     def raw(self) -> PValues:
@@ -91,18 +102,57 @@ class Claim:
 
     @property
     def verdict(self) -> str:
+        """The verdict from the corrected p-values; none (``NO_VERDICT``) where seeds are lacking."""
+        if self.lacking:
+            return NO_VERDICT
         return statistics.verdict(self.p_values, self.level)
 
     @property
+    def test_level(self) -> float:
+        """Each one-sided test's own level: ``alpha / (2 k)`` in a family of k settings."""
+        return self.level / self.family_size
+
+    @property
     def shown(self) -> int:
-        """The index of the test shown: the one that binds (the largest p of "holds")."""
-        return max(range(len(self.tests)), key=lambda i: (self.tests[i].p_above, -self.tests[i].estimate
-                                                          + self.tests[i].threshold))
+        """The index of the test shown: the one that decides the verdict. Contradicted: the contrast
+        furthest below its threshold (smallest p of "does not hold"); no difference: the one whose
+        upper half of TOST decides (smallest p of "below threshold + margin"); otherwise the one that
+        binds "holds" (the largest p of "holds")."""
+        indices = range(len(self.tests))
+        if len(self.tests) > 1 and not self.lacking:
+            word = self.verdict
+            if word == CONTRADICTED:
+                return min(indices, key=lambda i: self.tests[i].p_below)
+            if word == NO_DIFFERENCE:
+                return min(indices, key=lambda i: self.tests[i].p_under_high)
+        return max(indices, key=lambda i: (self.tests[i].p_above, -self.tests[i].estimate + self.tests[i].threshold))
 
     @property
     def interval(self) -> ContrastTest:
-        """The shown test: its estimate, interval and seeds."""
+        """The shown test: its estimate, its 95% interval and seeds."""
         return self.tests[self.shown]
+
+    @property
+    def bounds(self) -> tuple[float, float]:
+        """The shown test's interval at the level the verdict applies: its lower end the one-sided
+        bound at ``alpha / (2 k)`` (every contrast of a claim must clear its threshold: an
+        intersection-union test, no further correction), its upper end at ``alpha / (2 k c)`` for a
+        claim of c contrasts (Bonferroni over them: "below on some contrast"). So a single-contrast
+        claim's verdict is exactly where this interval lies (:func:`interval_agrees`)."""
+        return self.interval.bounds(self.test_level, self.test_level / len(self.tests))
+
+    @property
+    def confidence(self) -> float:
+        """The two-sided confidence of :attr:`bounds` for one contrast: ``1 − alpha / k``."""
+        return 1 - 2 * self.test_level
+
+    @property
+    def ratio(self) -> tuple[float, float, float] | None:
+        """(ratio, low, high): Fieller's interval of ``ratio_arms`` at the confidence of :attr:`bounds`'
+        lower end, so it excludes the paper's ratio exactly where the contrast's lower end clears 0."""
+        if self.ratio_arms is None:
+            return None
+        return statistics.fieller_interval(*self.ratio_arms, 1 - 2 * self.test_level)
 
     @property
     def threshold(self) -> float:
@@ -123,6 +173,26 @@ class Claim:
         if self.setting or "; " not in self.statement:
             return self.setting
         return (("setting", self.statement.rsplit("; ", 1)[1]),)
+
+
+# The verdict of a draft report's row whose arms lack a seed the params expect.
+NO_VERDICT = "no verdict (seeds missing)"
+
+
+def interval_agrees(claim: Claim) -> bool:
+    """Whether the verdict is where :attr:`Claim.bounds` lies: above the threshold (reproduces),
+    below it (contradicted), inside the margin around it (no difference that matters), else across
+    one of them (not resolved). Always so for a claim of one contrast; for several, the shown
+    contrast's interval can sit inside the band while another contrast's leaves it (the report marks
+    such rows)."""
+    test, (low, high) = claim.interval, claim.bounds
+    threshold, margin = test.threshold, test.margin
+    if claim.lacking:
+        return True
+    # (A tie at the threshold on every seed, [t, t], is inside the band: no difference.)
+    where = (REPRODUCES if low > threshold else CONTRADICTED if high < threshold
+             else NO_DIFFERENCE if threshold - margin < low and high < threshold + margin else NOT_RESOLVED)
+    return where == claim.verdict
 
 
 def setting_words(setting: Setting) -> str:
@@ -249,8 +319,9 @@ def prompt_dtla_beats_baselines(values: dict[tuple, Arm], n: int, metric: str, c
                               rules.margin_ratio_contrast, rules) for method in ran)
     found = Claim(RATIO_STATEMENT, f"Prompt-DTLA − {PAPER_RATIO} × baseline return", tests,
                   (("N", str(n)), ("checkpoint", checkpoint)), tuple(baseline_label[m] for m in ran))
-    binding = values[(ran[found.shown], "GoToDoorNew", n, metric)]
-    return replace(found, ratio=statistics.fieller_interval(ours, binding, 1 - rules.alpha))
+    arms = [values[(method, "GoToDoorNew", n, metric)] for method in ran]
+    ratios = tuple((baseline_label[m], statistics.fieller_interval(ours, arm)[0]) for m, arm in zip(ran, arms))
+    return replace(found, ratio_arms=(ours, arms[found.shown]), ratios=ratios)
 
 
 def prompt_dtla_scales(values: dict[tuple, Arm], first: int, last: int, metric: str,
@@ -289,7 +360,7 @@ def prompt_is_used(values: dict[tuple, Arm], env: str, n: int, control: str,
 class Family:
     """One claim over every setting it is checked in: a row of the claims-at-a-glance table and
     one detail table. ``key`` is the detail table's anchor, ``title`` the glance row's words,
-    ``headline`` the setting of the claim a reader should remember (the first claim if none)."""
+    ``headline`` the paper's own headline setting of the claim where it has one (:attr:`headline_claim`)."""
 
     key: str
     title: str
@@ -302,38 +373,65 @@ class Family:
 
     @property
     def counts(self) -> dict[str, int]:
-        """How many settings have each of the four verdicts (after correction), in their order."""
-        return {word: sum(claim.verdict == word for claim in self.claims) for word in VERDICTS}
+        """How many settings have each of the four verdicts (after correction), in their order; a
+        draft's settings without a verdict are counted under :data:`NO_VERDICT` where there are any."""
+        counts = {word: sum(claim.verdict == word for claim in self.claims) for word in VERDICTS}
+        lacking = sum(claim.verdict == NO_VERDICT for claim in self.claims)
+        return {**counts, NO_VERDICT: lacking} if lacking else counts
 
     @property
     def headline_claim(self) -> Claim:
+        """The number to remember, by one rule (docs/statistics.md, "The number to remember"): of the
+        settings with the most seeds, the paper's headline setting (``headline``) where it is one of
+        them, else the first in the table's order."""
+        most = max(claim.interval.seeds for claim in self.claims)
+        candidates = [claim for claim in self.claims if claim.interval.seeds == most]
         wanted = set(self.headline)
-        return next((claim for claim in self.claims if wanted <= set(claim.where)), self.claims[0])
+        return next((claim for claim in candidates if wanted and wanted <= set(claim.where)), candidates[0])
 
 
-def _seeds_needed_words(shown: ContrastTest, level: float, rules: ClaimsConfig) -> str:
-    """``"7"`` seeds per arm, ``"> 50"`` beyond the cap, or why there is no number."""
+def _seeds_needed_words(claim: Claim, rules: ClaimsConfig) -> str:
+    """The seeds per arm that would resolve an open setting at ``rules.power``, by the cheaper of two
+    routes at the levels the verdict applies (:attr:`Claim.bounds`): a directional verdict (a
+    one-sided t-test of the estimate's side of the threshold: ``alpha / (2 k)`` above, ``/ c`` more
+    below for a claim of c contrasts) or, where the estimate is inside the margin, *no difference
+    that matters* (TOST, its halves at those two levels). ``"7 (holds)"``, ``"12 (no difference)"``,
+    ``"> 50"`` beyond the cap, or why there is no number."""
+    shown = claim.interval
     if shown.seeds < 2:
         return f"unknown ({shown.seeds} seed: no spread measured)"
-    needed = statistics.seeds_needed(shown.estimate - shown.threshold, shown.sd, level, rules.power,
-                                     rules.max_seeds_needed, shown.paired)
-    return f"> {rules.max_seeds_needed}" if needed is None else str(needed)
+    effect, low_level = shown.estimate - shown.threshold, claim.test_level
+    high_level = low_level / len(claim.tests)
+    routes = []
+    directional = statistics.seeds_needed(effect, shown.sd, low_level if effect > 0 else high_level, rules.power,
+                                          rules.max_seeds_needed, shown.paired)
+    if directional is not None:
+        routes.append((directional, "holds" if effect > 0 else "does not hold"))
+    within = statistics.tost_seeds_needed(effect, shown.margin, shown.sd, low_level, high_level, rules.power,
+                                          rules.max_seeds_needed, shown.paired)
+    if within is not None:
+        routes.append((within, "no difference"))
+    if not routes:
+        return f"> {rules.max_seeds_needed}"
+    needed, route = min(routes)
+    return f"{needed} ({route})"
 
 
 def correct(claims: Sequence[Claim], rules: ClaimsConfig = RULES) -> tuple[Claim, ...]:
-    """The claims of one family with their p-values corrected by Holm within it, each of the three
-    lists (holds, does not, no difference that matters) on its own, and each one-sided test at
-    ``rules.alpha / 2``; an open setting gets the seeds that would resolve it at ``rules.power``,
-    at the Bonferroni level ``alpha / (2 k)`` of its family of k (Holm's strictest step, so the
-    number suffices whatever the other settings do)."""
-    level = rules.alpha / 2
+    """The claims of one family of k settings with their p-values corrected by Bonferroni within it,
+    each of the three lists (holds, does not, no difference that matters), read at ``alpha / 2``:
+    each one-sided test at ``alpha / (2 k)``. Any wrong verdict anywhere in the family then has
+    probability at most ``alpha`` (docs/statistics.md, "Family-wise error control"). An open setting
+    gets the seeds that would resolve it (:func:`_seeds_needed_words`)."""
+    level, k = rules.alpha / 2, len(claims)
     raw = [claim.raw for claim in claims]
-    above, below, within = (statistics.holm([getattr(p, side) for p in raw]) for side in ("above", "below", "within"))
+    above, below, within = (statistics.bonferroni([getattr(p, side) for p in raw])
+                            for side in ("above", "below", "within"))
     corrected = []
     for claim, p_above, p_below, p_within in zip(claims, above, below, within):
-        claim = replace(claim, adjusted=PValues(p_above, p_below, p_within), level=level)
+        claim = replace(claim, adjusted=PValues(p_above, p_below, p_within), level=level, family_size=k)
         if claim.verdict == NOT_RESOLVED:
-            claim = replace(claim, seeds_needed=_seeds_needed_words(claim.interval, level / len(claims), rules))
+            claim = replace(claim, seeds_needed=_seeds_needed_words(claim, rules))
         corrected.append(claim)
     return tuple(corrected)
 
@@ -352,7 +450,7 @@ LISTED = 3
 
 # Verdicts in the order a summary names them.
 def _verdict_rank(word: str) -> int:
-    return VERDICTS.index(word)
+    return VERDICTS.index(word) if word in VERDICTS else len(VERDICTS)
 
 
 def _is_number(value: str) -> bool:

@@ -35,7 +35,8 @@ def table1_families(rows: list[dict[str, Any]], params: Params) -> list[Family]:
     rules = params.claims
     pairings = claims.table1_pairings(params.no_prior.lam_num_codes)
     grid = [(env, n) for env in ENVS for n in sorted({n for (_, _, e, n) in values if e == env})]
-    first_n = (("env", ENVS[0]), ("n", str(min(params.labelled.n_trajectories))))
+    # The paper's Table 1 is its GoToDoorRandom data: the headline's env where the seeds tie.
+    first_n = (("env", ENVS[0]),)
     first_k = (("K", str(params.no_prior.lam_num_codes[0])),) if params.no_prior.lam_num_codes else ()
     specs = [
         ("insight-1-fair-prior", "Insight #1 (Table 1), the fair pairing with the prior", claims.FAIR_WITH_PRIOR, ()),

@@ -9,7 +9,7 @@ share no seed are compared unpaired, by Welch's test.
 
 A contrast ``θ`` is tested against its claim's ``threshold`` t with a ``margin`` m set in advance
 (params.yaml, ``claims``): three one-sided tests, ``θ > t`` (the claim holds), ``θ < t`` (it
-does not) and TOST's ``t − m < θ < t + m`` (no difference that matters); :func:`holm` corrects
+does not) and TOST's ``t − m < θ < t + m`` (no difference that matters); :func:`bonferroni` corrects
 each within a claim family, :func:`verdict` reads the corrected p-values, :func:`all_of` combines
 the tests of a claim that must hold on several contrasts at once (an intersection-union test),
 :func:`seeds_needed` says how many seeds would resolve an open one, :func:`fieller_interval` gives
@@ -17,7 +17,7 @@ a paired ratio's interval.
 
 References: Colas, Sigaud & Oudeyer (2018), *How many random seeds?*; Henderson et al. (2018),
 *Deep reinforcement learning that matters*; Agarwal et al. (2021), *Deep reinforcement learning at
-the edge of the statistical precipice*; Schuirmann (1987) for TOST; Holm (1979); Fieller (1954).
+the edge of the statistical precipice*; Schuirmann (1987) for TOST; Berger (1982); Fieller (1954).
 """
 
 from __future__ import annotations
@@ -62,6 +62,24 @@ class ContrastTest:
     p_below: float
     p_over_low: float
     p_under_high: float
+    # The standard error of ``estimate`` and its degrees of freedom (k − 1 paired, Welch–Satterthwaite
+    # unpaired): :meth:`bounds` gives the interval at any level. nan where there is no spread.
+    se: float = math.nan
+    df: float = math.nan
+    # Each arm's mean over the seeds the contrast uses (the same seeds for every arm when paired).
+    arm_means: tuple[float, ...] = ()
+
+    def bounds(self, low_level: float, high_level: float) -> tuple[float, float]:
+        """The interval whose lower end is the one-sided ``1 − low_level`` bound and upper end the
+        one-sided ``1 − high_level`` bound: the lower end is above a value exactly where the one-sided
+        t-test of ``θ > value`` rejects at ``low_level``, and the upper end below it exactly where
+        ``θ < value`` does at ``high_level`` (a symmetric two-sided interval where the levels are equal)."""
+        if not math.isfinite(self.se):
+            return self.low, self.high
+        if self.se == 0.0:
+            return self.estimate, self.estimate
+        return (self.estimate - float(stats.t.ppf(1 - low_level, self.df)) * self.se,
+                self.estimate + float(stats.t.ppf(1 - high_level, self.df)) * self.se)
 
     @property
     def p_within(self) -> float:
@@ -82,7 +100,7 @@ def _degenerate_p(estimate: float, threshold: float, margin: float) -> tuple[flo
 
 
 def paired_test(values: Sequence[float], threshold: float, margin: float, confidence: float = 0.95,
-                arm_seeds: tuple[int, ...] = ()) -> ContrastTest:
+                arm_seeds: tuple[int, ...] = (), arm_means: tuple[float, ...] = ()) -> ContrastTest:
     """The per-seed contrasts ``values`` (one per seed both arms have): their mean, its t-interval
     with ``k − 1`` degrees of freedom (``scipy.stats.t``), one-sided t-tests of the mean against
     ``threshold`` (``scipy.stats.ttest_1samp``) and TOST against ``threshold ± margin``
@@ -92,17 +110,18 @@ def paired_test(values: Sequence[float], threshold: float, margin: float, confid
     arm_seeds = arm_seeds or (k,)
     mean = float(x.mean())
     if k < 2:  # no seed-to-seed variation to measure: no interval, no test
-        return ContrastTest(mean, -math.inf, math.inf, k, arm_seeds, True, math.nan, threshold, margin, 1.0, 1.0, 1.0, 1.0)
+        return ContrastTest(mean, -math.inf, math.inf, k, arm_seeds, True, math.nan, threshold, margin, 1.0, 1.0, 1.0, 1.0,
+                            arm_means=arm_means)
     sd = float(x.std(ddof=1))
     if sd <= 1e-12 * max(1.0, abs(mean)):  # every seed the same, up to the rounding of a difference
         return ContrastTest(mean, mean, mean, k, arm_seeds, True, 0.0, threshold, margin,
-                            *_degenerate_p(mean, threshold, margin))
+                            *_degenerate_p(mean, threshold, margin), se=0.0, df=k - 1, arm_means=arm_means)
     half = float(stats.t.ppf(0.5 + confidence / 2, k - 1)) * sd / math.sqrt(k)
     above = float(stats.ttest_1samp(x, threshold, alternative="greater").pvalue)
     below = float(stats.ttest_1samp(x, threshold, alternative="less").pvalue)
     _, (_, over_low, _), (_, under_high, _) = ttost_paired(x, np.zeros(k), threshold - margin, threshold + margin)
     return ContrastTest(mean, mean - half, mean + half, k, arm_seeds, True, sd, threshold, margin,
-                        above, below, float(over_low), float(under_high))
+                        above, below, float(over_low), float(under_high), sd / math.sqrt(k), k - 1, arm_means)
 
 
 def welch_test(a: Sequence[float], b: Sequence[float], threshold: float, margin: float,
@@ -115,17 +134,29 @@ def welch_test(a: Sequence[float], b: Sequence[float], threshold: float, margin:
     seeds = min(len(x), len(y))
     if seeds < 2:
         return ContrastTest(estimate, -math.inf, math.inf, seeds, (len(x), len(y)), False, math.nan, threshold, margin,
-                            1.0, 1.0, 1.0, 1.0)
+                            1.0, 1.0, 1.0, 1.0, arm_means=(float(x.mean()), float(y.mean())))
     sd = math.sqrt((x.var(ddof=1) + y.var(ddof=1)) / 2)
     if sd <= 1e-12 * max(1.0, abs(estimate)):
         return ContrastTest(estimate, estimate, estimate, seeds, (len(x), len(y)), False, 0.0, threshold, margin,
-                            *_degenerate_p(estimate, threshold, margin))
-    interval = stats.ttest_ind(x, y, equal_var=False).confidence_interval(confidence)
+                            *_degenerate_p(estimate, threshold, margin), se=0.0, df=float(welch_df(x, y)),
+                            arm_means=(float(x.mean()), float(y.mean())))
+    welch = stats.ttest_ind(x, y, equal_var=False)
+    interval = welch.confidence_interval(confidence)
     above = float(stats.ttest_ind(x - threshold, y, equal_var=False, alternative="greater").pvalue)
     below = float(stats.ttest_ind(x - threshold, y, equal_var=False, alternative="less").pvalue)
     _, (_, over_low, _), (_, under_high, _) = ttost_ind(x, y, threshold - margin, threshold + margin, usevar="unequal")
     return ContrastTest(estimate, float(interval.low), float(interval.high), seeds, (len(x), len(y)), False, sd,
-                        threshold, margin, above, below, float(over_low), float(under_high))
+                        threshold, margin, above, below, float(over_low), float(under_high),
+                        math.sqrt(x.var(ddof=1) / len(x) + y.var(ddof=1) / len(y)), welch_df(x, y),
+                        (float(x.mean()), float(y.mean())))
+
+
+def welch_df(x: np.ndarray, y: np.ndarray) -> float:
+    """The Welch–Satterthwaite degrees of freedom of mean(x) − mean(y)."""
+    vx, vy = x.var(ddof=1) / len(x), y.var(ddof=1) / len(y)
+    if vx + vy == 0:
+        return float(len(x) + len(y) - 2)
+    return float((vx + vy) ** 2 / (vx ** 2 / (len(x) - 1) + vy ** 2 / (len(y) - 1)))
 
 
 def contrast_test(arms: Sequence[tuple[float, Mapping[int, float]]], threshold: float, margin: float,
@@ -138,7 +169,8 @@ def contrast_test(arms: Sequence[tuple[float, Mapping[int, float]]], threshold: 
     arm_seeds = tuple(len(values) for _, values in arms)
     if common:
         per_seed = [sum(c * values[seed] for c, values in arms) for seed in common]
-        return paired_test(per_seed, threshold, margin, confidence, arm_seeds)
+        means = tuple(float(np.mean([values[seed] for seed in common])) for _, values in arms)
+        return paired_test(per_seed, threshold, margin, confidence, arm_seeds, means)
     if len(arms) != 2:
         raise ValueError(f"a contrast of {len(arms)} arms whose seeds {[sorted(v) for _, v in arms]} have none in common")
     (ca, a), (cb, b) = arms
@@ -194,12 +226,14 @@ def all_of(tests: Sequence[ContrastTest]) -> PValues:
                    max(max(t.p_over_low for t in tests), min(1.0, k * min(t.p_under_high for t in tests))))
 
 
-def holm(p_values: Sequence[float]) -> list[float]:
-    """Holm's step-down adjusted p-values (``statsmodels.stats.multitest.multipletests``,
-    ``method="holm"``): a test is rejected at family-wise level α where its adjusted p is below α."""
+def bonferroni(p_values: Sequence[float]) -> list[float]:
+    """Bonferroni's adjusted p-values, ``min(1, k · p)`` over the k tests
+    (``statsmodels.stats.multitest.multipletests``, ``method="bonferroni"``): a test rejected where its
+    adjusted p is below α is one rejected at α / k, so an interval at the level α / k shows exactly
+    the rejections (docs/statistics.md, "Family-wise error control")."""
     if not p_values:
         return []
-    return [float(p) for p in multipletests(list(p_values), method="holm")[1]]
+    return [float(p) for p in multipletests(list(p_values), method="bonferroni")[1]]
 
 
 def verdict(p: PValues, level: float) -> str:
@@ -241,3 +275,29 @@ def seeds_needed(effect: float, sd: float, level: float, power: float, cap: int,
         return None
     needed = max(2, math.ceil(n - 1e-9))
     return needed if needed <= cap else None
+
+
+def tost_power(effect: float, margin: float, sd: float, seeds: int, low_level: float, high_level: float,
+               paired: bool = True) -> float:
+    """A lower bound on TOST's power: the chance that both one-sided halves reject (``θ > t − m`` at
+    ``low_level``, ``θ < t + m`` at ``high_level``) with ``seeds`` per arm, if the contrast's true
+    distance from the threshold is ``effect`` and the seeds vary by ``sd``: ``P1 + P2 − 1`` from the
+    noncentral t of each half (``scipy.stats.nct``; the two halves' rejections overlap, so their
+    joint chance is at least that)."""
+    df = seeds - 1 if paired else 2 * seeds - 2
+    se = sd / math.sqrt(seeds) if paired else sd * math.sqrt(2 / seeds)
+    over = float(stats.nct.sf(stats.t.ppf(1 - low_level, df), df, (effect + margin) / se))
+    under = float(stats.nct.cdf(-stats.t.ppf(1 - high_level, df), df, (effect - margin) / se))
+    return over + under - 1
+
+
+def tost_seeds_needed(effect: float, margin: float, sd: float, low_level: float, high_level: float, power: float,
+                      cap: int, paired: bool = True) -> int | None:
+    """The fewest seeds per arm (2 to ``cap``) at which TOST would show "no difference that matters"
+    with probability ``power`` (:func:`tost_power`) for a true distance ``effect`` from the threshold
+    and spread ``sd``; None where ``effect`` is not inside the margin, there is no spread measured, or
+    more than ``cap`` are needed."""
+    if not (math.isfinite(sd) and sd > 0) or not math.isfinite(effect) or abs(effect) >= margin:
+        return None
+    return next((n for n in range(2, cap + 1) if tost_power(effect, margin, sd, n, low_level, high_level, paired)
+                 >= power), None)

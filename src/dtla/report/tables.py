@@ -58,13 +58,16 @@ CLAIMS_NOTE = (
     "*unpaired*, only where the arms share no seed); \"over 1.4× the baseline\" is the contrast PD − 1.4 · B > 0 "
     "against *each* baseline at once (an intersection-union test; the row shows the one that binds), its ratio "
     "beside it with Fieller's paired interval. Claims read unbiased numbers only: the best checkpoint re-scored on "
-    "fresh test episodes, or the final checkpoint. The intervals shown are 95% per setting. Each setting is tested "
-    "three ways (one-sided, at 2.5%: above its threshold, below it, within the family's margin of it by TOST), each "
-    "list corrected by Holm within its family (family-wise 5%), and its verdict read from the corrected p-values: "
-    "**reproduces**, **contradicted**, **no difference that matters** (within the margin set in advance, "
-    "`claims` in params.yaml), else **not resolved**, with the seeds per arm that would resolve it at 80% power from "
-    "the observed spread and effect. Method and reasons: [docs/statistics.md](../docs/statistics.md) "
-    "(`src/dtla/report/statistics.py`)."
+    "fresh test episodes, or the final checkpoint. Each setting is tested three ways (one-sided: above its "
+    "threshold, below it, within the family's margin of it by TOST), each list corrected by Bonferroni within its "
+    "family of k settings (each test at 2.5% / k), so that the chance of any wrong verdict in a family is at most "
+    "5%. The interval shown is at that level (the *CI* column names it: 1 − 5% / k), so a verdict is where its "
+    "interval lies: **reproduces** above the threshold, **contradicted** below it, **no difference that matters** "
+    "inside the margin set in `claims` in params.yaml, else **not resolved**, with the seeds per arm that would "
+    "resolve it at 80% power from the observed spread and effect, by the cheaper route (a direction, or no "
+    "difference by TOST). A row marked ‡ is a claim of several contrasts whose shown interval does not alone "
+    "show its verdict (another contrast decides it). *arms' means* are over the seeds the contrast uses. "
+    "Method and reasons: [docs/statistics.md](../docs/statistics.md) (`src/dtla/report/statistics.py`)."
 )
 
 
@@ -72,35 +75,63 @@ def _number(value: float) -> str:
     return f"{value:+.3f}"
 
 
+def confidence_words(claim: Claim) -> str:
+    """The level of the interval shown: ``99.5%``, and for a claim of several contrasts the upper end's too."""
+    def percent(value: float) -> str:
+        return f"{100 * value:.3g}%"
+
+    low_level, high_level = claim.test_level, claim.test_level / len(claim.tests)
+    if low_level == high_level:
+        return percent(1 - 2 * low_level)
+    return f"{percent(1 - low_level)} / {percent(1 - high_level)} one-sided"
+
+
 def interval_words(claim: Claim) -> str:
-    """``[low, high]``, ``[+0.000, +0.000] (every seed the same)`` or ``no interval (1 seed)``; an
-    unpaired interval says so."""
+    """``[low, high]`` at the verdict's level (:attr:`Claim.bounds`), ``[+0.000, +0.000] (every seed
+    the same)`` or ``no interval (1 seed)``; an unpaired interval says so; ‡ where a claim of several
+    contrasts is not decided by the interval shown (:func:`claims.interval_agrees`)."""
     interval = claim.interval
-    if interval.low == -float("inf"):
+    low, high = claim.bounds
+    if low == -float("inf"):
         return f"no interval ({interval.seeds} seed{'s' if interval.seeds != 1 else ''})"
-    spread = f"[{_number(interval.low)}, {_number(interval.high)}]"
+    spread = f"[{_number(low)}, {_number(high)}]"
     if not interval.paired:
         spread += " unpaired (Welch)"
-    return spread + (" (every seed the same)" if interval.low == interval.high else "")
+    if low == high:
+        spread += " (every seed the same)"
+    return spread + ("" if claims.interval_agrees(claim) else " ‡")
 
 
 def seeds_words(claim: Claim) -> str:
-    """The seeds a row rests on: ``3``; ``2 of 3, 2`` where an arm lacks a seed another has (the
-    contrast uses the common ones); ``3 + 3 unpaired``."""
+    """The seeds a row rests on: ``3``; ``3 shared (arms: 10, 3)`` where an arm lacks a seed another
+    has (the contrast and the arms' means use the shared ones); ``3 + 3 unpaired``; in a draft, the
+    seeds the params expect that the arms lack."""
     interval = claim.interval
+    lacking = f"; {claim.lacking} expected seed(s) missing" if claim.lacking else ""
     if not interval.paired:
-        return " + ".join(str(k) for k in interval.arm_seeds) + " unpaired"
+        return " + ".join(str(k) for k in interval.arm_seeds) + " unpaired" + lacking
     if max(interval.arm_seeds) > interval.seeds:
-        return f"{interval.seeds} common (arms: {', '.join(str(k) for k in interval.arm_seeds)})"
-    return str(interval.seeds)
+        return f"{interval.seeds} shared (arms: {', '.join(str(k) for k in interval.arm_seeds)}){lacking}"
+    return str(interval.seeds) + lacking
+
+
+def arm_means_words(claim: Claim) -> str:
+    """The shown contrast's arms' means over the seeds it uses: ``0.625 / 0.650``."""
+    return " / ".join(f"{mean:.3f}" for mean in claim.interval.arm_means)
 
 
 def ratio_words(claim: Claim) -> str:
+    """``1.72× [1.50×, 2.01×]`` (the binding contrast's ratio, Fieller's interval at the verdict's level),
+    and against several baselines the smallest ratio of means: ``; smallest 1.64× (BC)``."""
     if claim.ratio is None:
         return ""
     estimate, low, high = claim.ratio
     spread = f"[{low:.2f}×, {high:.2f}×]" if low != -float("inf") else "unbounded"
-    return f"{estimate:.2f}× {spread}"
+    words = f"{estimate:.2f}× {spread}"
+    if len(claim.ratios) > 1:
+        label, smallest = min(claim.ratios, key=lambda pair: pair[1])
+        words += f"; smallest {smallest:.2f}× ({label})"
+    return words
 
 
 def _paper_side(claim: Claim) -> str:
@@ -117,52 +148,68 @@ def _widest(found: claims.Family) -> Claim:
     return max(found.claims, key=lambda claim: len(claim.tests))
 
 
+GLANCE_NOTE = (
+    "Verdicts corrected by Bonferroni within each claim (family): each one-sided test at 2.5% / k for a family of "
+    "k settings, so that the chance of any wrong verdict (reproduces, contradicted or no difference) in a family is "
+    "at most 5%; each interval at that level (1 − 5% / k), paired over seeds, so a verdict is where its interval "
+    "lies ([how](../docs/statistics.md)). The number to remember is the setting with the most seeds (the paper's "
+    "headline setting among those where it is one)."
+)
+
+
 def render_glance(families: Sequence[claims.Family]) -> str:
     """The claims at a glance: a row per claim family, its four verdicts counted over its settings
-    (after Holm within the family), where each holds, the number to remember with its 95% interval,
-    and a link to its detail table."""
+    (after correction within the family), where each holds, the number to remember with its
+    interval at the verdict's level, and a link to its detail table."""
     if not families:
         return ""
+    lacking = any(claims.NO_VERDICT in found.counts for found in families)
     parts = [
         "## The paper's claims at a glance",
         "",
-        "Verdicts after Holm's correction within each claim (family-wise 5%); intervals 95% per setting, paired "
-        "over seeds ([how](../docs/statistics.md)).",
+        GLANCE_NOTE,
         "",
-        "| claim | reproduces | contradicted | no difference that matters | not resolved | where | "
-        "the number to remember, 95% CI | details |",
-        "|:---|---:|---:|---:|---:|:---|:---|:---|",
+        "| claim | reproduces | contradicted | no difference that matters | not resolved | "
+        + ("no verdict (seeds missing) | " if lacking else "") + "where | "
+        "the number to remember, CI at the verdict's level | details |",
+        "|:---|---:|---:|---:|---:|" + ("---:|" if lacking else "") + ":---|:---|:---|",
     ]
     for found in families:
         claim = found.headline_claim
         ratio = f", ratio {ratio_words(claim)}" if claim.ratio else ""
-        number = (f"{claim.quantity} at {claims.setting_words(claim.where)}: "
-                  f"**{_number(claim.interval.estimate)}** {interval_words(claim)}{ratio} ({_paper_side(claim)})")
-        counts = " | ".join(str(count) for count in found.counts.values())
-        parts.append(f"| {found.title} | {counts} | {claims.verdict_summary(found)} | {number} | [{len(found.claims)} "
-                     f"setting{'s' if len(found.claims) != 1 else ''}](#{found.key}) |")
-    parts += ["", "![Each claim's number to remember with its 95% interval](figures/claims.png)"]
+        number = (f"{claim.quantity} at {claims.setting_words(claim.where)} ({seeds_words(claim)} seeds): "
+                  f"**{_number(claim.interval.estimate)}** {confidence_words(claim)} {interval_words(claim)}{ratio} "
+                  f"({_paper_side(claim)})")
+        counts = found.counts
+        cells = [str(counts[word]) for word in claims.VERDICTS] + ([str(counts.get(claims.NO_VERDICT, 0))]
+                                                                   if lacking else [])
+        parts.append(f"| {found.title} | {' | '.join(cells)} | {claims.verdict_summary(found)} | {number} | "
+                     f"[{len(found.claims)} setting{'s' if len(found.claims) != 1 else ''}](#{found.key}) |")
+    parts += ["", "![Each claim's number to remember with its interval at the verdict's level](figures/claims.png)"]
     return "\n".join(parts) + "\n"
 
 
 def render_family(found: claims.Family) -> str:
     """A claim family's detail table: its wording once, in the heading; a row per setting with the
-    quantity, its 95% interval (paired unless marked), its seeds, the verdict after correction, and
-    where it is not resolved the seeds per arm that would resolve it. A claim of several contrasts
-    names the one shown (the one that binds); a ratio claim shows the ratio beside its contrast."""
+    quantity, its interval at the verdict's level (paired unless marked), the arms' means on the
+    same seeds, its seeds, the verdict after correction, and where it is not resolved the seeds per
+    arm that would resolve it and by which route. A claim of several contrasts names the one shown
+    (the one that decides); a ratio claim shows the ratio beside its contrast."""
     names = [name for name, _ in found.claims[0].where]
     first = _widest(found)
     against = any(len(claim.tests) > 1 for claim in found.claims)
     ratio = any(claim.ratio is not None for claim in found.claims)
     parts = [f'<a id="{found.key}"></a>', "", f"### Claim: {found.wording}", "",
-             "| " + " | ".join(names) + (" | against (binding)" if against else "")
-             + f" | {first.quantity} ({_paper_side(first)}) | 95% CI | seeds" + (" | ratio, Fieller 95%" if ratio else "")
-             + " | verdict (Holm) | seeds needed (80% power) |",
-             "|" + ":---|" * (len(names) + against) + "---:|:---|---:|" + ("---:|" if ratio else "") + ":---|---:|"]
+             "| " + " | ".join(names) + (" | against (shown)" if against else "")
+             + f" | {first.quantity} ({_paper_side(first)}) | CI at the verdict's level | arms' means | seeds"
+             + (" | ratio, Fieller" if ratio else "") + " | verdict (Bonferroni) | seeds needed (80% power) |",
+             "|" + ":---|" * (len(names) + against) + "---:|:---|:---|:---|" + ("---:|" if ratio else "")
+             + ":---|---:|"]
     for claim in found.claims:
         where = dict(claim.where)
         cells = [where.get(name, "") for name in names] + ([claim.against_shown] if against else [])
-        cells += [_number(claim.interval.estimate), interval_words(claim), seeds_words(claim)]
+        cells += [_number(claim.interval.estimate), f"{confidence_words(claim)} {interval_words(claim)}",
+                  arm_means_words(claim), seeds_words(claim)]
         cells += [ratio_words(claim)] if ratio else []
         cells += [f"**{claim.verdict}**", claim.seeds_needed]
         parts.append("| " + " | ".join(cells) + " |")
