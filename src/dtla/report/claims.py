@@ -75,7 +75,7 @@ class Claim:
     ``seeds_needed`` (in words: ``"7 (holds)"``, ``"> 50"``; empty unless not resolved) are set by
     :func:`family`; outside one, the claim is a family of one. Each one-sided test is read at
     ``level`` (``alpha / 2``) on the adjusted p-values, i.e. at ``alpha / (2 k)`` on its own.
-    ``lacking``: in a draft report (``--draft``), the seeds the params expect that its arms lack
+    :attr:`lacking`: in a draft report (``--draft``), the seeds the params expect that its arms lack
     (no verdict is given then)."""
 
     statement: str
@@ -89,7 +89,11 @@ class Claim:
     level: float = RULES.alpha / 2
     family_size: int = 1
     seeds_needed: str = ""
-    lacking: int = 0
+
+    @property
+    def lacking(self) -> int:
+        """In a draft report, the seeds the params expect that the arms of its contrasts lack."""
+        return sum(test.lacking for test in self.tests)
 
     @property
     def raw(self) -> PValues:
@@ -290,17 +294,6 @@ def la_policy_scales_better(values: dict[tuple, Arm], n_labelled: int, first: in
                  (test,), _tables34_setting(n_labelled, f"{first}→{last}", env, checkpoint, extra))
 
 
-def _mean(values: Arm | Sequence[float]) -> float:
-    values = list(values.values()) if isinstance(values, Mapping) else list(values)
-    return sum(values) / len(values)
-
-
-def best_baseline(values: dict[tuple, Arm | Sequence[float]], env: str, n: int, metric: str) -> str | None:
-    """The baseline with the highest seed mean at (env, N) in Table 5's ``values``; None if none ran."""
-    means = [(_mean(v), method) for method in BASELINES if (v := values.get((method, env, n, metric)))]
-    return max(means)[1] if means else None
-
-
 RATIO_STATEMENT = "Insight #2, Prompt-DTLA beats every baseline on GoToDoorNew by over 40%"
 
 
@@ -366,6 +359,7 @@ class Family:
     title: str
     claims: tuple[Claim, ...]
     headline: Setting = ()
+    note: str = ""  # what sets the family apart from another of the same claim (its detail table's heading)
 
     @property
     def wording(self) -> str:
@@ -442,6 +436,42 @@ def family(key: str, title: str, found: Sequence[Claim | None], headline: Settin
     their verdicts corrected within it (:func:`correct`); None if none could."""
     claims = tuple(claim for claim in found if claim is not None)
     return Family(key, title, correct(claims, rules), headline) if claims else None
+
+
+# The margins' sensitivity: every family's verdicts again at the margins times these (docs/statistics.md).
+MARGIN_SCALES = (0.5, 2.0)
+MARGIN_KEYS = ("margin_accuracy", "margin_return", "margin_ratio_contrast", "margin_shift_return", "margin_share")
+
+
+def scaled_margins(rules: ClaimsConfig, scale: float) -> ClaimsConfig:
+    """``rules`` with every claim family's margin times ``scale`` (everything else as set)."""
+    return rules.model_copy(update={key: getattr(rules, key) * scale for key in MARGIN_KEYS})
+
+
+@dataclass(frozen=True)
+class MarginChange:
+    """A setting whose verdict changes with the margins: its family's title, its setting, and its
+    verdict at each scale of ``scales`` (1 the margins as set)."""
+
+    title: str
+    setting: Setting
+    verdicts: tuple[str, ...]
+
+
+def margin_sensitivity(by_scale: Mapping[float, Sequence[Family]]) -> tuple[dict[float, dict[str, int]], list[MarginChange]]:
+    """The verdict counts over all families at each margin scale (``by_scale``: scale -> the
+    families computed with :func:`scaled_margins`, the same families in the same order), and each
+    setting whose verdict differs from its verdict at scale 1."""
+    scales = sorted(by_scale)
+    counts = {scale: {word: sum(found.counts.get(word, 0) for found in by_scale[scale])
+                      for word in VERDICTS} for scale in scales}
+    changes = []
+    for families in zip(*(by_scale[scale] for scale in scales)):
+        for found in zip(*(family.claims for family in families)):
+            verdicts = tuple(claim.verdict for claim in found)
+            if len(set(verdicts)) > 1:
+                changes.append(MarginChange(families[0].title, found[0].where, verdicts))
+    return counts, changes
 
 
 # A verdict's settings that no box describes are listed up to this many, else counted.

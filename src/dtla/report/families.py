@@ -9,6 +9,7 @@ table, the detail tables and ``reports/figures/claims.png`` are all rendered fro
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any, Callable, Sequence
 
 from dtla.config import Params
@@ -116,9 +117,27 @@ def prompt_families(rows: list[dict[str, Any]], params: Params) -> list[Family]:
     return [family] if family else []
 
 
+# The seed our recipe's learning rate and update budget were chosen on (docs/deviations.md,
+# Prompt-DTLA): the claims those choices touch are shown again without it.
+TUNING_SEED = 0
+
+
+def without_tuning_seed(rows: list[dict[str, Any]], params: Params) -> list[Family]:
+    """Insight #2 and the prompt-is-used claims again on every seed but :data:`TUNING_SEED`, beside
+    the full set: a verdict that holds only with the seed its recipe was chosen on says so. Each is a
+    family of its own (corrected within itself)."""
+    seeds = sorted({row["seed"] for row in rows if row["seed"] is not None} - {TUNING_SEED})
+    rest = [row for row in rows if row["seed"] != TUNING_SEED]
+    if not seeds:
+        return []
+    words = f"without seed {TUNING_SEED}, the seed our recipe was chosen on"
+    return [replace(found, key=f"{found.key}-without-seed-{TUNING_SEED}", title=f"{found.title} ({words})", note=words)
+            for build in (table5_families, prompt_families) for found in build(rest, params)]
+
+
 # The builders, in the order of reports/tables.md; each returns the families its results allow.
 FAMILY_BUILDERS: Sequence[Callable[[list[dict[str, Any]], Params], list[Family]]] = (
-    table1_families, tables34_families, table5_families, prompt_families,
+    table1_families, tables34_families, table5_families, prompt_families, without_tuning_seed,
 )
 
 

@@ -176,7 +176,7 @@ UNDECIDED_COLOUR = "#7f7f7f"
 
 def claims_figure(families: Sequence[Family], path: Path) -> None:
     """reports/figures/claims.png: for each claim family, the number to remember
-    (:attr:`Family.headline_claim`) with its 95% interval against the line that separates the
+    (:attr:`Family.headline_claim`) with its interval at the verdict's level (:attr:`Claim.bounds`) against the line that separates the
     claim's side (shaded) from the other, the way rliable draws interval estimates; one row per
     family, each on its own scale, coloured and labelled by its verdict."""
     rows = max(len(families), 1)
@@ -184,13 +184,14 @@ def claims_figure(families: Sequence[Family], path: Path) -> None:
     for ax, found in zip(axes[:, 0], families):
         claim = found.headline_claim
         interval, threshold = claim.interval, claim.threshold
-        finite = [v for v in (interval.low, interval.high, interval.estimate, threshold) if math.isfinite(v)]
+        bound_low, bound_high = claim.bounds
+        finite = [v for v in (bound_low, bound_high, interval.estimate, threshold) if math.isfinite(v)]
         span = (max(finite) - min(finite)) or (abs(threshold) or 1.0) * 0.1
         left, right = min(finite) - 0.25 * span, max(finite) + 0.25 * span
         colour = VERDICT_COLOURS.get(claim.verdict, UNDECIDED_COLOUR)
         ax.axvspan(threshold, right, color="#d9f0d3", zorder=0)
         ax.axvline(threshold, color="black", linestyle="--", linewidth=1, zorder=1)
-        low, high = (max(interval.low, left), min(interval.high, right))
+        low, high = (max(bound_low, left), min(bound_high, right))
         ax.plot([low, high], [0, 0], color=colour, linewidth=6, solid_capstyle="butt", alpha=0.8, zorder=2)
         ax.plot([interval.estimate], [0], marker="|", color="black", markersize=14, markeredgewidth=2, zorder=3)
         ax.set_xlim(left, right)
@@ -204,9 +205,11 @@ def claims_figure(families: Sequence[Family], path: Path) -> None:
                 color=colour, fontweight="bold")
         same = (" (every seed the same)" if interval.low == interval.high else
                 "" if math.isfinite(interval.low) else f" (no interval: {interval.seeds} seed{'s' * (interval.seeds != 1)})")
-        ax.set_title(f"{claim.quantity}, {setting_words(claim.where)}{same}", fontsize=7, loc="left", pad=2)
-    fig.suptitle("The paper's claims: the number to remember, its 95% interval over seeds (paired), "
-                 "the claim's side shaded beyond the dashed line; verdicts after Holm within each claim", fontsize=9)
+        ax.set_title(f"{claim.quantity}, {setting_words(claim.where)} ({claim.interval.seeds} seeds, "
+                     f"{100 * claim.confidence:.3g}% interval){same}", fontsize=7, loc="left", pad=2)
+    fig.suptitle("The paper's claims: the number to remember, its interval over seeds (paired) at the level of its "
+                 "verdict, the claim's side shaded beyond the dashed line; verdicts after Bonferroni within each claim",
+                 fontsize=9)
     fig.subplots_adjust(left=0.37, right=0.81, top=1 - 0.5 / (0.62 * rows + 0.9), bottom=0.35 / (0.62 * rows + 0.9),
                         hspace=1.6)
     _save(fig, path)

@@ -176,30 +176,61 @@ def _keyed(rows: Iterable[dict[str, Any]], variant: str) -> Iterable[tuple[tuple
             yield (row["table"], row["method"], row["env"], row["n_labelled"], row["n_unlabelled"], row["metric"]), row
 
 
-def aggregate(rows: Iterable[dict[str, Any]], variant: str = DEFAULT_VARIANT) -> dict[tuple, list[float]]:
+class SeedList(list):
+    """A cell's values over seeds (:func:`aggregate`), and ``lacking``: how many seeds the params
+    expect that it has not (only a draft report has any: :func:`lacking_row`)."""
+
+    lacking: int = 0
+
+
+class SeedValues(dict):
+    """{seed: value} of a cell (:func:`aggregate_by_seed`), and ``lacking``: the seeds the params
+    expect that it has not (only a draft report has any). A claim on an arm with seeds lacking gives
+    no verdict (:func:`dtla.report.statistics.contrast_test` counts them)."""
+
+    lacking: frozenset = frozenset()
+
+
+def lacking_row(row: dict[str, Any]) -> dict[str, Any]:
+    """A placeholder row of a draft report: the seed the params expect where its stage's file lacks it
+    (its value nan). Tables and claims count it as lacking, never as a number."""
+    return {**row, "value": math.nan}
+
+
+def _is_lacking(row: dict[str, Any]) -> bool:
+    return isinstance(row["value"], float) and math.isnan(row["value"])
+
+
+def aggregate(rows: Iterable[dict[str, Any]], variant: str = DEFAULT_VARIANT) -> dict[tuple, SeedList]:
     """Values over seeds of one ``variant`` (the default pipeline unless named), keyed by
-    (table, method, env, n_labelled, n_unlabelled, metric)."""
-    grouped: dict[tuple, list[float]] = defaultdict(list)
+    (table, method, env, n_labelled, n_unlabelled, metric); a draft's lacking seeds counted, not listed."""
+    grouped: dict[tuple, SeedList] = defaultdict(SeedList)
     for key, row in _keyed(rows, variant):
-        grouped[key].append(row["value"])
+        if _is_lacking(row):
+            grouped[key].lacking += 1
+        else:
+            grouped[key].append(row["value"])
     return dict(grouped)
 
 
-def aggregate_by_seed(rows: Iterable[dict[str, Any]], variant: str = DEFAULT_VARIANT) -> dict[tuple, dict[int, float]]:
+def aggregate_by_seed(rows: Iterable[dict[str, Any]], variant: str = DEFAULT_VARIANT) -> dict[tuple, SeedValues]:
     """:func:`aggregate` keeping the seeds: {key: {seed: value}}, so that a claim pairs the arms that
     share a seed (seed s of every method shares its expert, dataset, subsets and LAM). Raises on a
     seed given twice for one key."""
-    grouped: dict[tuple, dict[int, float]] = defaultdict(dict)
+    grouped: dict[tuple, SeedValues] = defaultdict(SeedValues)
     for key, row in _keyed(rows, variant):
-        if row["seed"] in grouped[key]:
+        if row["seed"] in grouped[key] or row["seed"] in grouped[key].lacking:
             raise ResultsError(f"{key} (variant {variant!r}) has seed {row['seed']} twice")
-        grouped[key][row["seed"]] = row["value"]
+        if _is_lacking(row):
+            grouped[key].lacking = grouped[key].lacking | {row["seed"]}
+        else:
+            grouped[key][row["seed"]] = row["value"]
     return dict(grouped)
 
 
 def mean_or_none(values: list[float] | None) -> float | None:
-    """The mean over seeds, or None where there are no values."""
-    return mean_and_standard_error(values)[0] if values else None
+    """The mean over seeds, or None where there are no values (or, in a draft, some seeds lack)."""
+    return mean_and_standard_error(values)[0] if values and not getattr(values, "lacking", 0) else None
 
 
 def table1_values(rows: Iterable[dict[str, Any]], by_seed: bool = False) -> dict[tuple[str, str, str, int], Any]:

@@ -29,6 +29,7 @@ import numpy as np
 
 from dtla.config import ClaimsConfig
 from dtla.report.claims import RULES, Arm, Claim, Family, difference, family
+from dtla.report.results import SeedValues
 
 CONDITION_NAMES = {"same_room": "(a) same room", "same_wall": "(b) other room, same wall",
                    "other_wall": "(c) other room, other wall", "turned": "(d) turned prompt",
@@ -65,10 +66,19 @@ def condition_values(metrics: dict[str, Any], env: str, condition: str, key: str
             if key in by_env.get(env, {}).get(condition, {})]
 
 
-def condition_by_seed(metrics: dict[str, Any], env: str, condition: str, key: str = "return") -> dict[int, float]:
-    """One model's ``key`` under ``condition`` on ``env``, {seed: value} (seeds that lack it left out)."""
-    return {int(seed): by_env[env][condition][key] for seed, by_env in metrics["seeds"].items()
-            if key in by_env.get(env, {}).get(condition, {})}
+def _expecting(metrics: dict[str, Any], values: dict[int, float]) -> SeedValues:
+    """``values`` with the seeds the report expects of the model (``metrics["expected_seeds"]``, set
+    by the report stage) that it lacks: a claim on them gives no verdict (a draft report's)."""
+    found = SeedValues(values)
+    found.lacking = frozenset(metrics.get("expected_seeds", ())) - set(values)
+    return found
+
+
+def condition_by_seed(metrics: dict[str, Any], env: str, condition: str, key: str = "return") -> SeedValues:
+    """One model's ``key`` under ``condition`` on ``env``, {seed: value} (seeds that lack it left out,
+    and counted as lacking where the report expects them)."""
+    return _expecting(metrics, {int(seed): by_env[env][condition][key] for seed, by_env in metrics["seeds"].items()
+                                if key in by_env.get(env, {}).get(condition, {})})
 
 
 def reads_task_under_shift(metrics: dict[str, Any], label: str, env: str, condition: str,
@@ -120,7 +130,8 @@ def final_returns_by_seed(policy_metrics: dict[str, Any] | None, env: str, metri
     """:func:`final_returns` as {seed: value}."""
     if not policy_metrics:
         return {}
-    return {row["seed"]: row["value"] for row in policy_metrics["results"] if row["env"] == env and row["metric"] == metric}
+    return _expecting(policy_metrics, {row["seed"]: row["value"] for row in policy_metrics["results"]
+                                       if row["env"] == env and row["metric"] == metric})
 
 
 def _cell(values: list[float], digits: int = 2) -> str:
@@ -130,6 +141,12 @@ def _cell(values: list[float], digits: int = 2) -> str:
     if len(values) < 2:
         return f"{mean:.{digits}f} ({len(values)})"
     return f"{mean:.{digits}f} ± {np.std(values, ddof=1) / math.sqrt(len(values)):.{digits}f} ({len(values)})"
+
+
+def _lacking_words(metrics: dict[str, Any] | None) -> str:
+    """`` (draft: seeds 3, 4 missing)`` where a model's scores lack seeds the report expects."""
+    lacking = sorted(set(metrics.get("expected_seeds", ())) - {int(s) for s in metrics["seeds"]}) if metrics else []
+    return f" (draft: seed{'s' * (len(lacking) != 1)} {', '.join(map(str, lacking))} missing)" if lacking else ""
 
 
 def _shares(metrics: dict[str, Any], env: str, condition: str) -> str:
@@ -170,7 +187,7 @@ def render_shift(shift: dict[tuple[str, int], dict[str, Any] | None], policies: 
                   "| no prompt | controls: right / wrong / none |",
                   "|---|---|---|---|---|---|---|---|"]
         for (stage, n), metrics in shift.items():
-            label = f"{RECIPE_NAMES[stage]}, N = {n}"
+            label = f"{RECIPE_NAMES[stage]}, N = {n}" + _lacking_words(metrics)
             own = policies.get((stage, n))
             controls = " / ".join(f"{np.mean(v):.2f}" if (v := final_returns(own, env, m)) else "—"
                                   for m in ("final_return", "final_return_wrong_prompt", "final_return_no_prompt"))

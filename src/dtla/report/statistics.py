@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -68,6 +68,8 @@ class ContrastTest:
     df: float = math.nan
     # Each arm's mean over the seeds the contrast uses (the same seeds for every arm when paired).
     arm_means: tuple[float, ...] = ()
+    # In a draft report: the seeds the params expect that the arms lack (then no verdict is given).
+    lacking: int = 0
 
     def bounds(self, low_level: float, high_level: float) -> tuple[float, float]:
         """The interval whose lower end is the one-sided ``1 − low_level`` bound and upper end the
@@ -167,6 +169,15 @@ def contrast_test(arms: Sequence[tuple[float, Mapping[int, float]]], threshold: 
     common seed (no per-seed contrast, and a Welch contrast of many arms is not offered here)."""
     common = sorted(set.intersection(*(set(values) for _, values in arms)))
     arm_seeds = tuple(len(values) for _, values in arms)
+    # A draft report's arms carry the seeds the params expect that they lack (results.SeedValues).
+    lacking = sum(len(getattr(values, "lacking", ())) for _, values in arms)
+    if lacking:
+        return replace(_contrast_test(arms, common, arm_seeds, threshold, margin, confidence), lacking=lacking)
+    return _contrast_test(arms, common, arm_seeds, threshold, margin, confidence)
+
+
+def _contrast_test(arms: Sequence[tuple[float, Mapping[int, float]]], common: list[int], arm_seeds: tuple[int, ...],
+                   threshold: float, margin: float, confidence: float) -> ContrastTest:
     if common:
         per_seed = [sum(c * values[seed] for c, values in arms) for seed in common]
         means = tuple(float(np.mean([values[seed] for seed in common])) for _, values in arms)

@@ -37,14 +37,22 @@ BAR_OVER_WRONG_PROMPT = 0.10    # right prompt >= wrong prompt + this (final ret
 BAR_OVER_NO_PROMPT = 0.05       # right prompt >= no prompt + this
 
 
+def lacking_words(values: Any) -> str:
+    """`` (3 expected seeds missing)`` for a draft's cell whose seeds the params expect are not all there."""
+    lacking = getattr(values, "lacking", 0)
+    lacking = lacking if isinstance(lacking, int) else len(lacking)
+    return f" ({lacking} expected seed{'s' if lacking != 1 else ''} missing)" if lacking else ""
+
+
 def cell(values: list[float] | None) -> str:
-    """``mean ± standard error (seeds)``; a lone seed has no error to show: ``value (1 seed)``."""
+    """``mean ± standard error (seeds)``; a lone seed has no error to show: ``value (1 seed)``; a
+    draft's cell says how many expected seeds it lacks."""
     if not values:
-        return "—"
+        return "—" + lacking_words(values)
     mean, error = mean_and_standard_error(values)
     if len(values) == 1:
-        return f"{mean:.3f} (1 seed)"
-    return f"{mean:.3f} ± {error:.3f} ({len(values)})"
+        return f"{mean:.3f} (1 seed)" + lacking_words(values)
+    return f"{mean:.3f} ± {error:.3f} ({len(values)})" + lacking_words(values)
 
 
 def paper_cell(value: tuple[float, float] | None) -> str:
@@ -199,7 +207,8 @@ def render_family(found: claims.Family) -> str:
     first = _widest(found)
     against = any(len(claim.tests) > 1 for claim in found.claims)
     ratio = any(claim.ratio is not None for claim in found.claims)
-    parts = [f'<a id="{found.key}"></a>', "", f"### Claim: {found.wording}", "",
+    note = f" ({found.note})" if found.note else ""
+    parts = [f'<a id="{found.key}"></a>', "", f"### Claim: {found.wording}{note}", "",
              "| " + " | ".join(names) + (" | against (shown)" if against else "")
              + f" | {first.quantity} ({_paper_side(first)}) | CI at the verdict's level | arms' means | seeds"
              + (" | ratio, Fieller" if ratio else "") + " | verdict (Bonferroni) | seeds needed (80% power) |",
@@ -222,6 +231,32 @@ def render_claims(families: Sequence[claims.Family]) -> str:
         return ""
     return "\n".join(["## Each claim, setting by setting", "", CLAIMS_NOTE + " The numbers come from the tables "
                       "below.", ""] + [render_family(found) for found in families])
+
+
+def render_sensitivity(by_scale: dict[float, Sequence[claims.Family]], scales_words: str = "") -> str:
+    """The margins' sensitivity: every family's verdicts counted at the margins as set and at each
+    scale of :data:`claims.MARGIN_SCALES`, then each setting whose verdict changes."""
+    if 1.0 not in by_scale or not by_scale[1.0]:
+        return ""
+    counts, changes = claims.margin_sensitivity(by_scale)
+    scales = sorted(by_scale)
+    parts = ["## The margins' sensitivity", "",
+             "Every claim family's verdicts again with every margin of `claims` in params.yaml halved and doubled "
+             "(the margins' history: [docs/statistics.md](../docs/statistics.md#when-the-margins-were-set)). A "
+             "margin decides only *no difference that matters*: a directional verdict does not depend on it.", "",
+             "| margins | " + " | ".join(claims.VERDICTS) + " |", "|:---|" + "---:|" * len(claims.VERDICTS)]
+    for scale in scales:
+        parts.append(f"| × {scale:g}{' (as set)' if scale == 1.0 else ''} | "
+                     + " | ".join(str(counts[scale][word]) for word in claims.VERDICTS) + " |")
+    parts += [""]
+    if not changes:
+        return "\n".join(parts + ["No setting's verdict changes."]) + "\n"
+    parts += [f"The {len(changes)} setting(s) whose verdict changes:", "",
+              "| claim | setting | " + " | ".join(f"× {scale:g}" for scale in scales) + " |",
+              "|:---|:---|" + ":---|" * len(scales)]
+    for change in changes:
+        parts.append(f"| {change.title} | {claims.setting_words(change.setting)} | " + " | ".join(change.verdicts) + " |")
+    return "\n".join(parts) + "\n"
 
 
 def table1_bar(values: dict[tuple[str, str, str, int], list[float]], env: str) -> list[str]:
@@ -527,26 +562,28 @@ def _table5_grid(params: Params, method: str, values: dict[tuple, list[float]] |
     return sorted(set(grid) | {key[2] for key in (values or {}) if key[0] == method})
 
 
-def best_baseline(values: dict[tuple, list[float]], env: str, n: int, metric: str) -> tuple[str, float] | None:
-    """The baseline with the highest mean at (env, N), and that mean; None if none has run."""
-    method = claims.best_baseline(values, env, n, metric)
-    return None if method is None else (method, mean_or_none(values[(method, env, n, metric)]))
+# The bars read the unbiased best checkpoint (chosen on the validation curve, re-scored on fresh
+# test episodes), as the claims do; the paper's own number is best-of-checkpoints on the same episodes.
+BAR_METRIC = "best_test_return"
 
 
 def table5_bars(values: dict[tuple, list[float]]) -> list[str]:
-    """Prompt-DTLA's and BC's bars at N = 1000 (best-checkpoint return, the paper's protocol)."""
+    """Prompt-DTLA's and BC's bars at N = 1000 on the re-scored best checkpoint (:data:`BAR_METRIC`):
+    Prompt-DTLA against *every* baseline (the smallest ratio decides), not only the best by mean."""
     n = HEADLINE_N_UNLABELLED
-    ours = mean_or_none(values.get(("prompt_dtla", "GoToDoorNew", n, "best_return")))
-    baseline = best_baseline(values, "GoToDoorNew", n, "best_return")
+    ours = mean_or_none(values.get(("prompt_dtla", "GoToDoorNew", n, BAR_METRIC)))
+    baselines = [(method, mean) for method in claims.BASELINES
+                 if (mean := mean_or_none(values.get((method, "GoToDoorNew", n, BAR_METRIC)))) is not None]
     met, numbers = None, ""
-    if ours is not None and baseline is not None:
-        met = _at_least(ours, BAR_PROMPT_DTLA_NEW) and _at_least(ours, BAR_RATIO * baseline[1])
-        numbers = (f"{ours:.3f}; best baseline {METHOD_LABELS[baseline[0]]} {baseline[1]:.3f}, "
-                   f"{_ratio(ours, baseline[1])}")
-    lines = [bar_line(f"Prompt-DTLA's best return on GoToDoorNew at N={n} ≥ {BAR_PROMPT_DTLA_NEW:.2f} and "
-                      f"≥ {BAR_RATIO}× the best baseline's", met, numbers)]
-    bc = mean_or_none(values.get(("bc", "GoToDoorRandom", n, "best_return")))
-    lines.append(bar_line(f"BC's best return on GoToDoorRandom at N={n} ≥ {BAR_BC_RANDOM:.2f}",
+    if ours is not None and len(baselines) == len(claims.BASELINES):
+        met = _at_least(ours, BAR_PROMPT_DTLA_NEW) and all(_at_least(ours, BAR_RATIO * mean) for _, mean in baselines)
+        ratios = ", ".join(f"{METHOD_LABELS[method]} {mean:.3f} ({_ratio(ours, mean)})" for method, mean in baselines)
+        smallest = max(baselines, key=lambda pair: pair[1])
+        numbers = f"{ours:.3f}; {ratios}; smallest ratio {_ratio(ours, smallest[1])} ({METHOD_LABELS[smallest[0]]})"
+    lines = [bar_line(f"Prompt-DTLA's best return, re-scored, on GoToDoorNew at N={n} ≥ {BAR_PROMPT_DTLA_NEW:.2f} and "
+                      f"≥ {BAR_RATIO}× every baseline's", met, numbers)]
+    bc = mean_or_none(values.get(("bc", "GoToDoorRandom", n, BAR_METRIC)))
+    lines.append(bar_line(f"BC's best return, re-scored, on GoToDoorRandom at N={n} ≥ {BAR_BC_RANDOM:.2f}",
                           None if bc is None else _at_least(bc, BAR_BC_RANDOM), "" if bc is None else f"{bc:.3f}"))
     return lines
 
@@ -716,18 +753,22 @@ TABLES: tuple[Callable[[list[dict[str, Any]], Params], str], ...] = (
 
 def render_tables(rows: list[dict[str, Any]], params: Params, missing: Sequence[Path] = (),
                   lams: dict[str, dict[str, list[float]]] | None = None,
-                  families: Sequence[claims.Family] | None = None) -> str:
+                  families: Sequence[claims.Family] | None = None,
+                  sensitivity: dict[float, Sequence[claims.Family]] | None = None) -> str:
     """tables.md: the claims at a glance, each claim's detail table, then every table of results,
-    and first the expected metrics files that were missing. ``lams``: the LAMs' statistics beside
+    and first, in a draft, what its inputs lack (``missing``: ``"path: what"`` each). ``lams``: the LAMs' statistics beside
     Table 1 (:func:`render_lam_codes`), read by the report stage; ``families``: the claim families
     (:func:`dtla.report.families.claim_families` of ``rows`` unless given)."""
     families = claim_families(rows, params) if families is None else families
-    sections = [render_glance(families), render_claims(families), render_table1(rows, params),
+    sections = [render_glance(families), render_claims(families), render_sensitivity(sensitivity or {}),
+                render_table1(rows, params),
                 render_lam_codes(lams or {}, params)]
     sections += [render(rows, params) for render in TABLES]
     header = ("# Results\n\nGenerated by the `report` stage from `reports/results.csv` and `params.yaml`; "
               "do not edit by hand.\n\n")
     if missing:
-        header += (f"**Missing results**: {len(missing)} metrics file(s) of the current grid were not found, so "
-                   "their cells show —:\n\n" + "".join(f"- `{path}`\n" for path in missing) + "\n")
+        header += (f"**Draft** (`python -m dtla.stages.report --draft`): the inputs are incomplete, {len(missing)} "
+                   "shortfall(s) against params.yaml. A cell short of seeds says how many expected seeds it lacks "
+                   "(— where none has a number), a bar that needs one is not evaluated, and a claim whose arms lack "
+                   "a seed has no verdict. Lacking:\n\n" + "".join(f"- `{problem}`\n" for problem in missing) + "\n")
     return header + "\n".join(s for s in sections if s)

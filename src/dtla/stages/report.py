@@ -10,16 +10,14 @@ grid never leaks in:
   code x action counts at the smallest n (from that decoder's Table 1 file);
 - the ``prompt_shift*`` metrics of every scored Prompt-DTLA model and the turned recipe's own
   policy metrics (its prompt controls; not rows of results.csv).
-What a partial run leaves out, per kind:
-- an expected file that is missing, of any kind above, is listed under "Missing results" at the
-  top of ``tables.md``, warned about on stderr and counted in the summary line; its cells show —,
-  and the LAM table, the figures and the shift rows are drawn from the seeds and models present.
-  A partial run is a run in progress (``dvc repro`` of part of the DAG), so the report renders
-  what there is and says what is not there, rather than refusing;
-- a file that is there but lacks what its reader takes (``"results"``, ``"final"``, ``"curves"``,
-  ``"code_action_counts"``, ``"seeds"``), or is not a JSON object, stops the report with a
-  :class:`~dtla.report.results.ResultsError` naming the file: it is a defect of the stage that
-  wrote it, and reading past it would drop its numbers without a word.
+The inputs must be complete (:func:`check_inputs`): from ``params.yaml`` the report knows every
+metrics file, each file's seeds, the shift study's conditions and episodes; a file that is missing,
+empty, not JSON, lacks what its reader takes, lacks an expected seed (or a seed's metric that the
+file's other seeds have), a condition, or holds fewer episodes than ``prompt_shift.episodes``
+stops the report before it writes anything, exit code 2, naming each file and what it lacks (a
+partial copy, ``dvc repro -s report`` or a direct run cannot pass for the whole). ``--draft``
+renders such a run anyway: ``tables.md`` opens with what is lacking, each cell short of an expected
+seed says how many, and a claim whose arms lack a seed gets no verdict.
 Every file is read for each seed of ``seeds`` and of ``claims.seeds`` that trains it (the
 claims' seeds in the stages ``<stage>_claims``, at the claims' cells:
 :func:`dtla.training.outputs.table1_metrics_files`, :func:`~dtla.training.outputs.policy_metrics_files`),
@@ -43,24 +41,30 @@ All are deterministic (no stage writes wall-clock);
 
 from __future__ import annotations
 
+import argparse
+import math
 import sys
 from collections import defaultdict
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from dtla.atomic import write_json, write_text
-from dtla.config import Params, Paths, load_params
+from dtla.config import ClaimsConfig, Params, Paths, load_params
+from dtla.report.claims import MARGIN_SCALES, scaled_margins
 from dtla.report.families import claim_families
 from dtla.report.figures import (
     claims_figure, figure2, figure2_series, lam_curves_figure, latent_actions_figure, series_csv,
 )
 from dtla.report.shift import render_shift, shift_families
 from dtla.report.results import (
-    code_purity, gather_results, headline_metrics, read_csv, read_metrics, table5_values, to_csv,
+    COLUMNS, ENVS, ResultsError, code_purity, gather_results, headline_metrics, lacking_row, read_csv, read_metrics,
+    table5_values, to_csv,
 )
 from dtla.report.tables import render_tables
 from dtla.stages import run_stage
 from dtla.training import outputs as out
+from dtla.training.shift import CONDITIONS
 
 RESULTS = Paths.reports / "results.csv"
 TABLES = Paths.reports / "tables.md"
@@ -163,11 +167,13 @@ def shift_inputs(params: Params) -> tuple[dict, dict, dict, int]:
     def read(path_of: Callable[[out.Replicates], Path], claims: bool, key: str) -> dict[str, Any] | None:
         """The seeds' file, with the claims' seeds' file of the same model (``claims``: the claims
         train it) merged in: one model's metrics over every seed it has."""
-        found = [read_metrics(path, key) for each in (out.REPLICATES if claims else (out.BASE,))
-                 if (path := path_of(each)).is_file()]
+        lists = out.REPLICATES if claims else (out.BASE,)
+        found = [read_metrics(path, key) for each in lists if (path := path_of(each)).is_file()]
         if not found:
             return None
         merged = dict(found[0])
+        # The seeds the model should have: a draft's claims on it give no verdict where some lack.
+        merged["expected_seeds"] = [seed for each in lists for seed in each.seeds(params)]
         for more in found[1:]:
             merged["seeds"] = {**merged["seeds"], **more["seeds"]}
             if "results" in merged:
@@ -192,27 +198,157 @@ def shift_inputs(params: Params) -> tuple[dict, dict, dict, int]:
             {key: policy(*key) for key in grid}, baselines, n)
 
 
+# --- Complete inputs, or a draft that says what is lacking -------------------------------------
+
+class IncompleteInputs(ResultsError):
+    """The report's inputs lack a file, a seed, a metric, a condition or episodes that params.yaml
+    says the run has."""
+
+
+@dataclass(frozen=True)
+class ResultsFile:
+    """A metrics file whose ``"results"`` rows the report reads, the seeds it must hold, and its
+    ``group``: the same stage in every seed list and seed (a draft takes a lacking seed's rows'
+    keys from the group's other files)."""
+
+    path: Path
+    seeds: tuple[int, ...]
+    group: tuple
+
+
+def results_files(params: Params) -> list[ResultsFile]:
+    """:func:`expected_metrics_files` with their seeds (Table 1's: one seed a file; a policy stage's:
+    its seed list), then the turned recipe's own policy metrics (its controls, read by the shift
+    section, not rows of results.csv)."""
+    table1 = [ResultsFile(out.table1_metrics(kind, seed, n, variant, each), (seed,), ("table1", kind, variant.name, n))
+              for each in out.REPLICATES for kind, variant in out.table1_models(params, each)
+              for seed in each.seeds(params) for n in out.table1_sizes(params, each)]
+    policies = [ResultsFile(out.policy_metrics(stage, n, l, variant, each), tuple(each.seeds(params)),
+                            ("policy", stage, n, l, variant.name))
+                for each in out.REPLICATES for stage, n, l, variant in out.policy_grid(params, each)]
+    listed = {file.path for file in table1 + policies}
+    own = [ResultsFile(path, tuple(params.seeds), ("own", path)) for key in out.shift_grid(params)
+           if (path := out.policy_metrics(*key)) not in listed]
+    return table1 + policies + own
+
+
+def _row_keys(rows: list[dict[str, Any]]) -> dict[int, set[tuple]]:
+    """{seed: its rows' keys without the seed and value}."""
+    keys: dict[int, set[tuple]] = defaultdict(set)
+    for row in rows:
+        keys[row.get("seed")].add(tuple((column, row.get(column)) for column in COLUMNS if column not in ("seed", "value")))
+    return keys
+
+
+def _results_shortfalls(files: list[ResultsFile]) -> tuple[list[str], list[dict[str, Any]]]:
+    """What the results files lack (``"path: what"``), and a draft's placeholder rows
+    (:func:`dtla.report.results.lacking_row`) for each expected seed's row that its group's other
+    seeds have."""
+    problems, by_file, templates = [], {}, defaultdict(set)
+    for file in files:
+        if not file.path.is_file():
+            problems.append(f"{file.path}: missing (its seeds {', '.join(map(str, file.seeds))})")
+            continue
+        rows = read_metrics(file.path, "results")["results"]
+        if not isinstance(rows, list):
+            raise ResultsError(f"{file.path}: \"results\" is a {type(rows).__name__}, not a list of rows")
+        by_file[file.path] = keys = _row_keys(rows)
+        for seed in file.seeds:
+            templates[file.group] |= keys.get(seed, set())
+    placeholders = []
+    for file in files:
+        keys = by_file.get(file.path)
+        for seed in file.seeds:
+            absent = templates[file.group] - (keys or {}).get(seed, set())
+            if file.group[0] != "own":  # the turned recipe's file is read by the shift section, not results.csv
+                placeholders += [lacking_row({**dict(key), "seed": seed}) for key in sorted(absent, key=str)]
+            if keys is None:
+                continue
+            if seed not in keys:
+                problems.append(f"{file.path}: no rows of seed {seed}")
+            elif absent:
+                what = sorted({f"{dict(key)['metric']} on {dict(key)['env']}" for key in absent})
+                problems.append(f"{file.path}: seed {seed} lacks {', '.join(what)}, which its other seeds have")
+    return problems, placeholders
+
+
+def _shift_shortfalls(params: Params) -> list[str]:
+    """What the ``prompt_shift*`` files lack: a file, a seed of its list, an env's condition
+    (:data:`dtla.training.shift.CONDITIONS`), or episodes below ``prompt_shift.episodes``."""
+    problems, episodes = [], params.prompt_shift.episodes
+    for key, each in _shift_files(params):
+        path = out.shift_metrics(*key, each)
+        if not path.is_file():
+            problems.append(f"{path}: missing (its seeds {', '.join(map(str, each.seeds(params)))})")
+            continue
+        by_seed = read_metrics(path, "seeds")["seeds"]
+        for seed in each.seeds(params):
+            if str(seed) not in by_seed:
+                problems.append(f"{path}: no scores of seed {seed}")
+                continue
+            for env in ENVS:
+                scored = by_seed[str(seed)].get(env, {})
+                absent = [condition for condition in CONDITIONS if "return" not in scored.get(condition, {})]
+                if absent:
+                    problems.append(f"{path}: seed {seed} lacks {', '.join(absent)} on {env}")
+                short = [f"{condition} ({scored[condition].get('episodes', 0)})" for condition in CONDITIONS
+                         if condition not in absent and scored[condition].get("episodes", 0) < episodes]
+                if short:
+                    problems.append(f"{path}: seed {seed} on {env} has fewer than prompt_shift.episodes = {episodes} "
+                                    f"episodes under {', '.join(short)}")
+    return problems
+
+
+def check_inputs(params: Params) -> tuple[list[str], list[dict[str, Any]]]:
+    """Every shortfall of the report's inputs against params.yaml (``"path: what"``, in the order of
+    :func:`expected_inputs`), and a draft's placeholder rows for the results rows lacking."""
+    problems, placeholders = _results_shortfalls(results_files(params))
+    problems += [f"{path}: missing" for path in lam_metrics_files(params) if not path.is_file()]
+    return problems + _shift_shortfalls(params), placeholders
+
+
+def refuse(problems: Sequence[str]) -> None:
+    """Stop the report on incomplete inputs, naming each file and what it lacks."""
+    raise IncompleteInputs(f"the report's inputs are incomplete ({len(problems)} shortfall(s)); nothing was "
+                           "written:\n  " + "\n  ".join(problems) + "\nrun the stages that write them (dvc repro), "
+                           "or pass --draft to render a draft that says what is lacking")
+
+
 @run_stage
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--draft", action="store_true",
+                        help="render from incomplete inputs: tables.md opens with what is lacking, cells short of "
+                             "seeds say so, claims that lack a seed get no verdict")
+    draft = parser.parse_args(sys.argv[1:]).draft
     params = load_params()
-    # Every input is read and checked before anything is written, so a malformed file stops the
-    # report with the outputs of the last good run untouched.
+    # Every input is read and checked before anything is written, so an incomplete or malformed
+    # input stops the report with the outputs of the last good run untouched.
+    problems, placeholders = check_inputs(params)
+    if problems and not draft:
+        refuse(problems)
     rows, _ = gather_results(expected_metrics_files(params))
-    missing = [path for path in expected_inputs(params) if not path.is_file()]
     shift, shift_policies, baselines, baseline_n = shift_inputs(params)
     lams = lam_statistics(params)
     # The per-seed figures show the seeds of seeds (one panel or curve each), the tables every seed.
     counts = {seed: by_env[FIGURE_ENV] for seed, by_env in code_counts_by_seed(params, replicates=(out.BASE,)).items()}
     curves = {seed: metrics["curves"] for seed, metrics in _by_seed(
         params, lambda seed, each: out.lam_metrics(seed, replicates=each), "curves", (out.BASE,)).items()}
-    for path in missing:
-        print(f"warning: {path} is missing; its cells in {TABLES} show —", file=sys.stderr)
+    for problem in problems:
+        print(f"warning (draft): {problem}", file=sys.stderr)
     write_text(RESULTS, to_csv(rows))
-    # Everything below is rendered from results.csv as written, so the file is their one source.
-    rows = read_csv(RESULTS.read_text())
-    # One list for the glance table, the details and the figure.
-    families = claim_families(rows, params) + shift_families(shift, shift_policies, params.claims)
-    write_text(TABLES, render_tables(rows, params, missing, lams, families) + "\n"
+    # Everything below is rendered from results.csv as written, so the file is their one source (and,
+    # in a draft, the placeholders of the rows it lacks).
+    rows = read_csv(RESULTS.read_text()) + placeholders
+    def families_at(rules: ClaimsConfig) -> list:
+        at = params.model_copy(update={"claims": rules})
+        return claim_families(rows, at) + shift_families(shift, shift_policies, rules)
+
+    # One list for the glance table, the details and the figure; again at other margins beside it.
+    families = families_at(params.claims)
+    sensitivity = {1.0: families, **{scale: families_at(scaled_margins(params.claims, scale))
+                                     for scale in MARGIN_SCALES}}
+    write_text(TABLES, render_tables(rows, params, problems, lams, families, sensitivity) + "\n"
                + render_shift(shift, shift_policies, baselines, baseline_n, params.prompt_shift.episodes))
     claims_figure(families, CLAIMS_FIGURE)
     write_json(HEADLINE, headline_metrics(rows, params.policies.table5_n_labelled, max(params.policies.n_unlabelled),
@@ -224,7 +360,7 @@ def main() -> None:
         latent_actions_figure(counts, FIGURE_ENV, Paths.figures / "latent_actions.png")
     if curves:
         lam_curves_figure(curves, Paths.figures / "lam_curves.png")
-    print(f"report: {len(rows)} result rows ({len(missing)} expected files missing) -> {RESULTS}, {TABLES}, "
+    print(f"report{' (draft)' * draft}: {len(rows) - len(placeholders)} result rows ({len(problems)} shortfalls) -> {RESULTS}, {TABLES}, "
           f"{HEADLINE}, {FIGURE2}, {CLAIMS_FIGURE} ({len(families)} claims), figures for {len(curves)} LAM seeds")
 
 
