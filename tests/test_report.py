@@ -93,30 +93,33 @@ def test_a_claim_is_paired_over_seeds_and_corrected_in_its_family():
     # [0.1, 0.2, 0.15]: mean 0.15, sd 0.05, p above 0: t = 5.196152, 1 − F = 0.017549 < 0.025 alone.
     assert lone.raw.above == pytest.approx(0.5 - math.sqrt(27) / (2 * math.sqrt(29)), abs=1e-9)
     assert lone.verdict == "reproduces"
-    # In a family of three with two clear settings, Holm multiplies the largest p by 1: still reproduces;
-    # beside two that are not clear at all, by 3: 0.052647, not resolved, and the seeds that would do.
+    # In a family of three, Bonferroni multiplies every p by 3, whatever the others are: 0.052647, not
+    # resolved, beside two clear settings (p 0) or two vague ones, with the seeds that would resolve it.
     clear = Claim("a claim", "q", (claims.difference(by_seed([0.5] * 3), by_seed([0.1] * 3), 0.0, 0.05),))
     vague = Claim("a claim", "q", (claims.difference(by_seed([0.5, 0.1, 0.3]), by_seed([0.3] * 3), 0.0, 0.05),))
     together = claims.family("k", "t", [lone, clear, clear])
-    assert [c.verdict for c in together.claims] == ["reproduces"] * 3
+    assert [c.verdict for c in together.claims] == ["not resolved", "reproduces", "reproduces"]
     apart = claims.family("k", "t", [lone, vague, vague])
     assert apart.claims[0].adjusted.above == pytest.approx(3 * lone.raw.above)
     assert apart.counts == {"reproduces": 0, "contradicted": 0, "no difference that matters": 0, "not resolved": 3}
-    # Seeds needed for the first at 80% power, at 0.025 / 3: effect 0.15, sd 0.05 (d = 3).
+    # Its interval at the verdict's level, 1 − 0.05 / 3: t(1 − 0.025 / 3, 2) = 7.6489 (scipy), 0.15 ± 7.6489 ·
+    # 0.05 / sqrt 3 = 0.15 ± 0.220805: it holds 0, as the verdict says (uncorrected, 95%: 0.15 ± 0.124209 does not).
+    assert apart.claims[0].bounds == pytest.approx((0.15 - 0.220805, 0.15 + 0.220805), abs=1e-5)
+    assert apart.claims[0].confidence == pytest.approx(1 - 0.05 / 3)
+    # Seeds needed for the first at 80% power, at 0.025 / 3: effect 0.15, sd 0.05 (d = 3); the estimate 0.15 is
+    # outside the margin 0.05, so only the directional route.
     from statsmodels.stats.power import TTestPower
     n = TTestPower().solve_power(effect_size=3.0, alpha=0.025 / 3, power=0.8, alternative="larger")
-    assert apart.claims[0].seeds_needed == str(math.ceil(n)) == "5"
-    assert apart.claims[1].seeds_needed == "> 50"  # mean 0: no effect to detect
-
-
-VERDICT_ROW = re.compile(r"\| .* \| [+-]?\d+\.\d+ \| (?:\[.*\]|no interval \(.*\)).* \| \d+ \|(?: .* \|)? \*\*(.*)\*\* \| .*\|")
+    assert apart.claims[0].seeds_needed == f"{math.ceil(n)} (holds)" == "5 (holds)"
+    # Mean 0: no direction to detect; no difference within 0.05 with sd 0.2 needs > 50 seeds.
+    assert apart.claims[1].seeds_needed == "> 50"
 
 
 def verdict_of(line: str) -> str:
-    """The verdict a detail table's row holds (and checks that it is one of the four)."""
-    match = VERDICT_ROW.fullmatch(line)
-    assert match, line
-    verdict = match.group(1)
+    """The verdict a detail table's row holds (the cell before the last, in bold; one of the four)."""
+    cells = line.strip("|").split(" | ")
+    assert cells[-2].startswith("**") and cells[-2].endswith("**"), line
+    verdict = cells[-2].strip("*")
     assert verdict in ("reproduces", "contradicted", "no difference that matters", "not resolved"), line
     return verdict
 
@@ -135,7 +138,8 @@ def test_table1_claims_and_rendering():
     found = fam.table1_families(rows, Params())
     assert [f.key for f in found] == ["insight-1-fair-prior"]  # no results without the prior: no such family
     ten, twenty = found[0].claims
-    # n = 10: 0.17 ± 0.043027 paired (above); p 0.001721, Holm over the family's two: 0.003442 < 0.025.
+    # n = 10: 0.17 ± 0.043027 paired (above); p 0.001721, Bonferroni over the family's two: 0.003442 < 0.025;
+    # its interval at 1 − 0.05 / 2: 0.17 ± t(0.9875, 2) · 0.01 = 0.17 ± 0.062053.
     # n = 20: −0.01 on every seed: the point, below 0 (and inside ±0.03: the direction first).
     assert ten.where == (("env", "GoToDoorRandom"), ("n", "10")) and ten.verdict == "reproduces"
     assert ten.adjusted.above == pytest.approx(2 * (0.5 - 17 / (2 * math.sqrt(291))))
@@ -145,19 +149,21 @@ def test_table1_claims_and_rendering():
     lines = render_family(found[0]).splitlines()
     assert lines[2] == ("### Claim: Insight #1, a LAM + decoder beats an IDM trained on the same labels "
                         "(the same network, with the prior)")
-    assert lines[4] == ("| env | n | decoder − VPT IDM accuracy (claimed: > 0) | 95% CI | seeds | verdict (Holm) "
-                        "| seeds needed (80% power) |")
-    assert lines[6] == "| GoToDoorRandom | 10 | +0.170 | [+0.127, +0.213] | 3 | **reproduces** |  |"
-    assert lines[7] == ("| GoToDoorRandom | 20 | -0.010 | [-0.010, -0.010] (every seed the same) | 3 "
-                        "| **contradicted** |  |")
+    assert lines[4] == ("| env | n | decoder − VPT IDM accuracy (claimed: > 0) | CI at the verdict's level | arms' means "
+                        "| seeds | verdict (Bonferroni) | seeds needed (80% power) |")
+    assert lines[6] == ("| GoToDoorRandom | 10 | +0.170 | 97.5% [+0.108, +0.232] | 0.980 / 0.810 | 3 | **reproduces** "
+                        "|  |")
+    assert lines[7] == ("| GoToDoorRandom | 20 | -0.010 | 97.5% [-0.010, -0.010] (every seed the same) | 0.950 / 0.960 "
+                        "| 3 | **contradicted** |  |")
     assert [verdict_of(line) for line in lines[6:]] == ["reproduces", "contradicted"]
     assert table1_bar(table1_values(rows), "GoToDoorRandom") == [
         "Bar (decoder ≥ the paper's value to two decimals at every n): not met at n = 20."]
     assert "GoToDoorNew" not in text  # no rows, no section
-    # A seed one arm lacks: the contrast uses the two both have, and the row says so.
+    # A seed one arm lacks: the contrast uses the two both have, the arms' means are over those two
+    # (0.975, 0.81), and the row says so.
     short = [r for r in rows if not (r["method"] == "vpt_idm" and r["seed"] == 2)]
     row10 = render_family(fam.table1_families(short, Params())[0]).splitlines()[6]
-    assert "| 2 common (arms: 3, 2) |" in row10
+    assert "| 0.975 / 0.810 | 2 shared (arms: 3, 2) |" in row10
 
 
 SPANS = {"r": [0.15] * 3, "c": [-0.15] * 3, "u": [-0.1, 0.0, 0.1], "n": [-0.005, 0.0, 0.005]}
@@ -209,15 +215,22 @@ def test_a_claim_without_a_setting_carries_it_in_its_statement():
     assert lone.wording == "A study's claim" and lone.where == (("setting", "shift = 2, env X"),)
     found = claims.family("study", "A study", [lone])
     assert render_family(found).splitlines()[2] == "### Claim: A study's claim"
-    # Seeds needed at 80% power, one-sided 2.5%: d = 0.1 / 0.1 = 1, 10 seeds (tests/test_statistics.py).
-    assert "| shift = 2, env X | +0.100 | [-0.148, +0.348] | 3 | **not resolved** | 10 |" in render_family(found)
+    # Seeds needed at 80% power, one-sided 2.5%: d = 0.1 / 0.1 = 1, 10 seeds (tests/test_statistics.py); the
+    # estimate is outside the margin 0.05, so no TOST route.
+    assert ("| shift = 2, env X | +0.100 | 95% [-0.148, +0.348] | 0.100 / 0.000 | 3 | **not resolved** | 10 (holds) |"
+            in render_family(found))
 
 
 def test_glance_table_is_the_families_and_opens_tables_md():
     rows = table5_rows() + seeds("prompt_dtla", "GoToDoorNew", 1000, "final_return", [0.5] * 3, n_labelled=20)
     rows += seeds("prompt_dtla", "GoToDoorNew", 1000, "final_return_wrong_prompt", [0.2, 0.3, 0.4], n_labelled=20)
     found = fam.claim_families(rows, Params())
-    assert [f.key for f in found] == ["insight-2-ratio", "insight-2-scaling", "prompt-is-used"]
+    # Insight #2 and the prompt claims again without seed 0 (the seed our recipe was chosen on), beside them.
+    assert [f.key for f in found] == ["insight-2-ratio", "insight-2-scaling", "prompt-is-used",
+                                      "insight-2-ratio-without-seed-0", "insight-2-scaling-without-seed-0",
+                                      "prompt-is-used-without-seed-0"]
+    assert found[3].title.endswith("(without seed 0, the seed our recipe was chosen on)")
+    assert [t.seeds for c in found[3].claims for t in c.tests] == [2, 2]
     text = render_tables(rows, Params(), families=found)
     lines = text.splitlines()
     start = lines.index("## The paper's claims at a glance")
@@ -228,12 +241,12 @@ def test_glance_table_is_the_families_and_opens_tables_md():
     # The prompt: per seed 0.5 − [0.2, 0.3, 0.4] = [0.3, 0.2, 0.1]: 0.2 ± 0.248414, undecided; d = 2 at
     # 2.5%: 5 seeds. No "none" prompt results.
     assert glance[2] == ("| Ours: Prompt-DTLA uses its prompt | 0 | 0 | 0 | 1 | not resolved everywhere (1 of 1) | "
-                         "right-prompt − control-prompt return at GoToDoorNew, N = 1000, wrong: **+0.200** "
-                         "[-0.048, +0.448] (claimed: > 0) | [1 setting](#prompt-is-used) |")
+                         "right-prompt − control-prompt return at GoToDoorNew, N = 1000, wrong (3 seeds): **+0.200** "
+                         "95% [-0.048, +0.448] (claimed: > 0) | [1 setting](#prompt-is-used) |")
     for f in found:  # each link leads to its detail table
         assert f'<a id="{f.key}"></a>' in text and f"](#{f.key})" in glance[found.index(f)]
-    assert "![Each claim's number to remember with its 95% interval](figures/claims.png)" in text
-    assert "Verdicts after Holm's correction within each claim (family-wise 5%)" in text
+    assert "![Each claim's number to remember with its interval at the verdict's level](figures/claims.png)" in text
+    assert "so that the chance of any wrong verdict (reproduces, contradicted or no difference) in a family is at most 5%" in text
     assert "[docs/statistics.md](../docs/statistics.md)" in text  # the claims note links the method
     assert "- Claim (" not in text  # no claim sentence: every claim is a table row
     assert render_glance([]) == ""
@@ -311,31 +324,43 @@ def test_table5_claims_and_bars_on_both_sides():
     assert claim.raw.above == pytest.approx(0.5 - 1.385641 / (2 * math.sqrt(3.92)), abs=1e-6)
     assert claim.ratio == pytest.approx((5 / 3, 0.838620, 2.494713), abs=1e-6)
     assert claim.verdict == "not resolved"
-    assert ("| 1000 | best checkpoint, re-scored | Latent Action Policy | +0.080 | [-0.168, +0.328] | 3 "
-            "| 1.67× [0.84×, 2.49×] | **not resolved** |") in render_tables(table5_rows(), Params())
+    # Shown at the verdict's levels: the lower end one-sided 97.5% (every baseline must be cleared: no
+    # correction), the upper end 98.75% (Bonferroni over the 2 baselines): 0.08 + t(0.9875, 2) · 0.057735 = 6.205347 · 0.057735 =
+    # 0.438266. The smallest ratio of means over the baselines: 0.5 / 0.3 (BC's 0.5 / 0.25 = 2).
+    assert claim.bounds == pytest.approx((-0.168414, 0.438266), abs=1e-6)
+    assert ("| 1000 | best checkpoint, re-scored | Latent Action Policy | +0.080 | 97.5% / 98.8% one-sided "
+            "[-0.168, +0.438] | 0.500 / 0.300 | 3 | 1.67× [0.84×, 2.49×]; smallest 1.67× (Latent Action Policy) "
+            "| **not resolved** |") in render_tables(table5_rows(), Params())
     # The gain 0.2 -> 0.5 per seed [0.2, 0.3, 0.4]: 0.3 ± 0.248414, p 1 − F(5.196152) = 0.017549 < 0.025.
     assert gain[0].where == (("N", "50→1000"), ("checkpoint", "best checkpoint, re-scored"))
     assert (gain[0].interval.low, gain[0].interval.high, gain[0].verdict) == (
         pytest.approx(0.051586, abs=1e-6), pytest.approx(0.548414, abs=1e-6), "reproduces")
     # Only the paper's protocol in the results: no claim reads it, so there is none.
     assert fam.table5_families(table5_rows(metrics=("best_return",)), Params()) == []
-    bars = table5_bars(values)
-    assert bars[0].endswith(": met (0.500; best baseline Latent Action Policy 0.300, 1.67×).")
-    assert bars[1] == "Bar (BC's best return on GoToDoorRandom at N=1000 ≥ 0.64): met (0.650)."
+    # The bars read the re-scored best against every baseline: without VPT-BC's they are not evaluated.
+    assert "not evaluated (results missing)" in table5_bars(values)[0]
+    vpt = seeds("vpt_bc", "GoToDoorNew", 1000, "best_test_return", [0.2] * 3, table=3, n_labelled=20)
+    bars = table5_bars(table5_values(table5_rows() + vpt, 20))
+    assert bars[0].endswith(": met (0.500; BC 0.250 (2.00×), VPT-BC 0.200 (2.50×), Latent Action Policy 0.300 (1.67×); "
+                            "smallest ratio 1.67× (Latent Action Policy)).")
+    assert bars[1] == "Bar (BC's best return, re-scored, on GoToDoorRandom at N=1000 ≥ 0.64): met (0.650)."
+    # The paper's protocol's number (best_return) alone meets no bar: it is not read.
+    assert "not evaluated" in table5_bars(table5_values(table5_rows(metrics=("best_return",)) + vpt, 20))[1]
     # Prompt-DTLA 0.39 < 0.40 (ratio 1.3 < 1.4 too); BC 0.63 < 0.64.
-    values = table5_values(table5_rows(prompt_new=(0.39,) * 3, bc_random=(0.63,) * 3), 20)
+    values = table5_values(table5_rows(prompt_new=(0.39,) * 3, bc_random=(0.63,) * 3) + vpt, 20)
     # Constant seeds: 0.39 − 0.42 = −0.03 on every seed against the LA policy: contradicted against
     # one baseline is enough; the ratio's interval is the point 1.30.
     low = table5_rows(prompt_new=(0.39,) * 3, bc_random=(0.63,) * 3)
-    assert ("| Latent Action Policy | -0.030 | [-0.030, -0.030] (every seed the same) | 3 | 1.30× [1.30×, 1.30×] "
-            "| **contradicted** |  |") in render_tables(low, Params())
+    assert ("| Latent Action Policy | -0.030 | 97.5% / 98.8% one-sided [-0.030, -0.030] (every seed the same) "
+            "| 0.390 / 0.300 | 3 | 1.30× [1.30×, 1.30×]; smallest 1.30× (Latent Action Policy) | **contradicted** |  |"
+            ) in render_tables(low, Params())
     bars = table5_bars(values)
-    assert ": not met (0.390; best baseline Latent Action Policy 0.300, 1.30×)." in bars[0]
+    assert ": not met (0.390; BC 0.250 (1.56×), VPT-BC 0.200 (1.95×), Latent Action Policy 0.300 (1.30×);" in bars[0]
     assert bars[1].endswith("not met (0.630).")
     # Exactly 1.4x and exactly 0.40 meet their bars (0.42 / 0.30 = 1.4).
-    values = table5_values(table5_rows(prompt_new=(0.42,) * 3), 20)
+    values = table5_values(table5_rows(prompt_new=(0.42,) * 3) + vpt, 20)
     assert ": met (0.420;" in table5_bars(values)[0]
-    values = table5_values(table5_rows(prompt_new=(0.41,) * 3, la_new=(0.30,) * 3), 20)
+    values = table5_values(table5_rows(prompt_new=(0.41,) * 3, la_new=(0.30,) * 3) + vpt, 20)
     assert ": not met (0.410;" in table5_bars(values)[0]  # 1.37x
     assert "not evaluated (results missing)" in table5_bars({})[0]
 
@@ -381,7 +406,7 @@ def test_tables34_claims_on_constructed_numbers():
                      for key in ("insight-1-downstream-prior", "insight-1-scaling-prior"))
     assert len(beats) == 2 and len(scales) == 1  # best checkpoint at L = 20 only: no results at L = 10
     # N = 50: +0.05 on every seed. N = 1000: per seed [0.1, 0.2, 0.3], 0.2 ± 0.248414, p 0.037090, which
-    # Holm over the family's two leaves at 0.037090 (the other's p is 0): not resolved.
+    # Bonferroni over the family's two makes 0.074180: not resolved.
     assert beats[0].where == (("L", "20"), ("N", "50"), ("env", "GoToDoorRandom"),
                               ("checkpoint", "best checkpoint, re-scored"))
     assert (beats[0].interval.low, beats[0].interval.high) == (pytest.approx(0.05), pytest.approx(0.05))
@@ -478,108 +503,7 @@ def test_figure2_marks_the_papers_values_and_a_lone_seed(tmp_path):
     assert (tmp_path / "figure2.png").stat().st_size > 1000
 
 
-# --- The report stage reads exactly the current grid's files ---------------------------------
-
-def write_metrics(path, rows, **extra):
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({"results": rows, **extra}))
-
-
-def test_report_reads_only_the_current_grid_and_names_missing_files(tmp_path, monkeypatch, capsys):
-    params = yaml.safe_load((REPO_ROOT / "params.yaml").read_text())
-    params["seeds"] = [0, 1]
-    params["claims"]["seeds"] = [2]
-    params["labelled"]["n_trajectories"] = [10, 20]
-    params["policies"]["n_unlabelled"] = [50, 1000]
-    params["policies"]["n_labelled"] = [20]
-    params["no_prior"]["lam_num_codes"] = params["no_prior"]["policy_num_codes"] = [60]
-    params["prompt_shift"]["prompt_dtla_n_unlabelled"] = [1000]
-    params["prompt_dtla"]["turned_recipe_n_unlabelled"] = [500]  # the baselines' grid has no N = 500
-    (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
-    monkeypatch.chdir(tmp_path)
-    counts = {"code_action_counts": {"GoToDoorRandom": {"0": [5, 0, 0, 0, 0, 0], "3": [0, 4, 0, 0, 0, 0]}}}
-    for seed in (0, 1):
-        for n in (10, 20):
-            write_metrics(table1_metrics("decoder", seed, n), [row("lam_decoder", n, seed, 0.9 + seed / 20)], **counts)
-            if (seed, n) != (1, 20):
-                write_metrics(table1_metrics("idm", seed, n), [row("vpt_idm", n, seed, 0.8)])
-    write_metrics(policy_metrics("bc", 1000), seeds("bc", "GoToDoorRandom", 1000, "best_return", [0.6, 0.7]))
-    curve = [{"step": 20, "reconstruction_loss": 5.0, "perplexity": 2.0, "codes_in_use": 4}]
-    write_metrics(lam_metrics(0), [], final={"codes_in_use": 4, "reconstruction_loss": 5.0}, curves=curve)
-    shift = {"seeds": {"0": {"GoToDoorNew": {"same_room": {"return": 0.5}}}}}
-    write_metrics(shift_metrics("prompt_dtla_paper", 1000), [], **shift)
-    outputs = [Path("reports/results.csv"), Path("reports/tables.md"), Path("reports/metrics/headline.json"),
-               Path("reports/plots/figure2.csv"), Path("reports/figures/figure2.png"), Path("reports/figures/claims.png")]
-
-    report_stage.main()
-    first = {path: path.read_bytes() for path in outputs}
-    tables = first[Path("reports/tables.md")].decode()
-    listed_all = re.findall(r"^- `(.*)`$", tables.split("## ")[0], flags=re.M)
-    listed = [path for path in listed_all if "/claims/" not in path]
-    # The claims' seed 2 wrote nothing: its 4 Table 1 files (decoder and IDM at n = 20, with and without
-    # the prior), its 12 policy stages (BC, VPT-BC x 2 variants, the LA policy x 2 variants and
-    # Prompt-DTLA, each at N = 50 and 1000), its 2 LAMs and its shift file are listed too.
-    claims_listed = [path for path in listed_all if "/claims/" in path]
-    assert len(claims_listed) == 4 + 12 + 2 + 1
-    assert {"reports/metrics/claims/table1/idm_no_prior_n20/seed_2.json", "reports/metrics/claims/lam/seed_2.json",
-            "reports/metrics/claims/policies/prompt_dtla_n1000.json",
-            "reports/metrics/claims/prompt_shift/prompt_dtla_n1000.json"} <= set(claims_listed)
-    # Expected and absent, in this order: Table 1's default IDM at (seed 1, n = 20), the 2 x 2 decoders of the
-    # vanilla LAM (K = 60) and the 2 x 2 plain IDMs; 17 policy stages (BC at N = 50; VPT-BC and the LA policy
-    # at 2 N x 2 variants; Prompt-DTLA at params.yaml's 5 N and the paper's recipe at 1000; both recipes without
-    # the prior at 1000); the LAMs' 1 + 2; the shift study's 2 of 3 models and the turned recipe's own file.
-    assert listed[0] == "reports/metrics/table1/idm_n20/seed_1.json"
-    assert listed[-6:] == ["reports/metrics/lam/seed_1.json", "reports/metrics/lam_no_prior/k60/seed_0.json",
-                           "reports/metrics/lam_no_prior/k60/seed_1.json",
-                           "reports/metrics/prompt_shift/prompt_dtla_n1000.json",
-                           "reports/metrics/prompt_shift/prompt_dtla_turned_n500.json",
-                           "reports/metrics/policies/prompt_dtla_turned_n500.json"]
-    assert "reports/metrics/policies/prompt_dtla_paper_n1000.json" in listed
-    assert "reports/metrics/policies/bc_n1000.json" not in listed
-    assert "reports/metrics/policies/bc_n500.json" not in listed  # no stage of the grid writes it
-    assert len(listed) == len(set(listed)) == 1 + 4 + 4 + 17 + 3 + 3
-    assert f"**Missing results**: {len(listed_all)} metrics file(s)" in tables
-    err = capsys.readouterr().err
-    assert "warning: reports/metrics/table1/idm_n20/seed_1.json is missing" in err
-    assert "warning: reports/metrics/lam/seed_1.json is missing" in err
-    assert "warning: reports/metrics/prompt_shift/prompt_dtla_n1000.json is missing" in err
-    # The LAM row: seed 0's statistics alone (seed 1 is listed above); purity (5 + 4) / 9 = 1 on both seeds.
-    assert "| 4.000 (1 seed) | 5.000 (1 seed) | 1.000 ± 0.000 (2) | — |" in tables
-    headline = json.loads(first[Path("reports/metrics/headline.json")])
-    assert headline["table1/lam"] == 0.925  # the smallest n (10): seeds 0.9 and 0.95
-    assert headline["random/bc"] is None  # a final return; BC wrote only its best
-
-    # Stale files of another grid (n = 75, seed 5, N = 500) in the same folders change nothing.
-    write_metrics(table1_metrics("decoder", 0, 75), [row("lam_decoder", 75, 0, 0.1)], **counts)
-    write_metrics(table1_metrics("idm", 5, 10), [row("vpt_idm", 10, 5, 0.1)])
-    write_metrics(policy_metrics("bc", 500), seeds("bc", "GoToDoorRandom", 500, "best_return", [0.1, 0.1]))
-    write_metrics(policy_metrics("bc", 1000).with_name("bc_n1000_old.json"),
-                  seeds("bc", "GoToDoorRandom", 1000, "best_return", [0.1, 0.1]))
-    write_metrics(lam_metrics(5), [], final={"codes_in_use": 1, "reconstruction_loss": 9.0}, curves=curve)
-    report_stage.main()
-    assert {path: path.read_bytes() for path in outputs} == first
-
-
-@pytest.mark.parametrize("path_of, payload, lacks", [
-    (lambda: lam_metrics(0), {"curves": []}, "'final'"),
-    (lambda: lam_metrics(0), {"final": {"codes_in_use": 4, "reconstruction_loss": 5.0}}, "'curves'"),
-    (lambda: table1_metrics("decoder", 0, 10), {"results": []}, "'code_action_counts'"),
-    (lambda: shift_metrics("prompt_dtla_paper", 1000), {"returns": {}}, "'seeds'"),
-    (lambda: policy_metrics("bc", 1000), {"summary": {}}, "'results'"),
-])
-def test_report_stops_on_a_file_that_lacks_what_it_reads_and_names_it(tmp_path, monkeypatch, path_of, payload, lacks):
-    params = yaml.safe_load((REPO_ROOT / "params.yaml").read_text())
-    params["seeds"] = [0]
-    (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
-    monkeypatch.chdir(tmp_path)
-    counts = {"code_action_counts": {"GoToDoorRandom": {"0": [5, 0, 0, 0, 0, 0]}}}
-    write_metrics(table1_metrics("decoder", 0, 10), [row("lam_decoder", 10, 0, 0.9)], **counts)
-    path = path_of()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(payload))
-    with pytest.raises(ResultsError, match=re.escape(f"{path}: lacks {lacks}")):
-        report_stage.main()
-    assert not Path("reports/results.csv").exists() and not Path("reports/tables.md").exists()
+# The report stage's inputs, complete or refused: tests/test_report_inputs.py.
 
 
 # --- The shift study's claims (dtla.report.shift), paired over one model's seeds --------------
