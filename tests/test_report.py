@@ -21,7 +21,9 @@ from dtla.report.results import (
     COLUMNS, ResultsError, check_row, gather_results, headline_metrics, mean_and_standard_error, read_csv,
     table1_values, table5_values, to_csv,
 )
-from dtla.report.tables import prompt_bar, render_family, render_glance, render_tables, table1_bar, table5_bars
+from dtla.report.tables import (
+    prompt_bar, render_family, render_glance, render_sensitivity, render_tables, table1_bar, table5_bars,
+)
 from dtla.stages import report as report_stage
 from dtla.training.outputs import lam_metrics, policy_metrics, shift_metrics, table1_metrics
 
@@ -556,3 +558,39 @@ def test_reads_task_from_the_prompt_under_cue_conflict():
     (family,) = [f for f in shift_families({("prompt_dtla", 1000): metrics}, {}) if f.key == "shift-reads-prompt"]
     assert [c.where for c in family.claims] == [(("model", "Prompt-DTLA, N = 1000"), ("env", "GoToDoorNew"))]
     assert reads_task_from_prompt(shift_file({"same_room": {"return": [0.7] * 3}}), "m", "GoToDoorNew") is None
+
+
+# --- The number to remember, and the margins' sensitivity --------------------------------------
+
+def test_the_headline_is_the_setting_with_the_most_seeds_then_the_papers():
+    three = claims.difference(by_seed([0.1, 0.2, 0.3]), by_seed([0.0] * 3), 0.0, 0.05)
+    ten = claims.difference(by_seed([0.1, 0.2, 0.3] * 3 + [0.2]), by_seed([0.0] * 10), 0.0, 0.05)
+    settings = [(("n", "10"),), (("n", "20"),), (("n", "50"),)]
+    # The paper's headline (n = 10) has 3 seeds; n = 20 and n = 50 have 10: the first of those.
+    found = claims.family("k", "t", [Claim("c", "q", (t,), where) for t, where in zip((three, ten, ten), settings)],
+                          headline=(("n", "10"),))
+    assert found.headline_claim.where == (("n", "20"),)
+    # Among the settings with the most seeds, the paper's headline where it is one of them.
+    found = claims.family("k", "t", [Claim("c", "q", (t,), where) for t, where in zip((three, ten, ten), settings)],
+                          headline=(("n", "50"),))
+    assert found.headline_claim.where == (("n", "50"),)
+
+
+def test_the_margins_sensitivity_table_names_the_settings_that_change():
+    # Per seed [0.01, 0, −0.01]: mean 0, SE 0.005774, a family of one. The margin as set, 0.025: TOST's halves
+    # at t = 0.025 / 0.005774 = 4.330127, p = 1/2 − 4.330127 / (2 sqrt(18.75 + 2)) = 0.0247 < 0.025: no
+    # difference; doubled, 0.05, the more so; halved, 0.0125: t = 2.165064, p = 0.081: not resolved.
+    rows = seeds("prompt_dtla", "GoToDoorNew", 1000, "final_return", [0.51, 0.50, 0.49], n_labelled=20)
+    rows += seeds("prompt_dtla", "GoToDoorNew", 1000, "final_return_wrong_prompt", [0.5] * 3, n_labelled=20)
+    params = Params(claims={"margin_return": 0.025})
+    by_scale = {1.0: fam.prompt_families(rows, params)}
+    by_scale.update({scale: fam.prompt_families(rows, params.model_copy(update={"claims": claims.scaled_margins(
+        params.claims, scale)})) for scale in claims.MARGIN_SCALES})
+    assert [by_scale[s][0].claims[0].verdict for s in (0.5, 1.0, 2.0)] == [
+        "not resolved", "no difference that matters", "no difference that matters"]
+    text = render_sensitivity(by_scale)
+    assert "| × 0.5 | 0 | 0 | 0 | 1 |" in text and "| × 1 (as set) | 0 | 0 | 1 | 0 |" in text
+    assert ("| Ours: Prompt-DTLA uses its prompt | GoToDoorNew, N = 1000, wrong | not resolved | no difference that "
+            "matters | no difference that matters |") in text
+    assert claims.scaled_margins(params.claims, 2.0).margin_return == 0.05
+    assert claims.scaled_margins(params.claims, 2.0).alpha == params.claims.alpha

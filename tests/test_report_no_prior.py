@@ -82,8 +82,9 @@ def test_table1_no_prior_columns_and_the_claim_of_each_pairing():
     found = {f.key: f.claims for f in fam.table1_families(table1_rows(), Params())}
     # No IDM with the prior: no fair claim with it. Paired over seeds: K = 60 − the plain IDM is 0.06 on
     # every seed, the point. K = 6: [−0.06, −0.07, −0.08], sd 0.01, SE 0.005774, 2 df: ± 4.302653 * 0.005774
-    # = 0.024841; p below 0 at t = 12.124356: 1 − F = 0.003376, Holm over the family's two: 0.006753 <
-    # 0.025. The paper's pairing: [0.32, 0.30, 0.31], 0.31 ± 0.024841.
+    # = 0.024841; p below 0 at t = 12.124356: 1 − F = 0.003376, Bonferroni over the family's two: 0.006753 <
+    # 0.025; shown at that level, ± t(0.9875, 2) · 0.005774 = 6.205347 · 0.005774 = 0.035829. The paper's
+    # pairing: [0.32, 0.30, 0.31], 0.31 ± 0.024841.
     assert list(found) == ["insight-1-fair-no-prior", "insight-1-papers-pairing"]
     k60, k6 = found["insight-1-fair-no-prior"]
     (papers,) = found["insight-1-papers-pairing"]
@@ -94,8 +95,9 @@ def test_table1_no_prior_columns_and_the_claim_of_each_pairing():
         pytest.approx([0.06, 0.06, 0.06, -0.07, -0.094841, -0.045159, 0.31, 0.285159, 0.334841], abs=1e-6)
     assert k6.adjusted.below == pytest.approx(2 * (0.5 - 12.124356 / (2 * math.sqrt(2 + 147))), abs=1e-6)
     assert [c.verdict for c in (k60, k6, papers)] == ["reproduces", "contradicted", "reproduces"]
-    assert "| 60 | GoToDoorRandom | 10 | +0.060 | [+0.060, +0.060] (every seed the same) | 3 | **reproduces** |  |" in text
-    assert "| 6 | GoToDoorRandom | 10 | -0.070 | [-0.095, -0.045] | 3 | **contradicted** |  |" in text
+    assert ("| 60 | GoToDoorRandom | 10 | +0.060 | 97.5% [+0.060, +0.060] (every seed the same) | 0.730 / 0.670 | 3 "
+            "| **reproduces** |  |") in text
+    assert "| 6 | GoToDoorRandom | 10 | -0.070 | 97.5% [-0.106, -0.034] | 0.600 / 0.670 | 3 | **contradicted** |  |" in text
     values = {}
     for r in table1_rows():
         values.setdefault((r["variant"], r["method"], r["env"], r["n_labelled"]), []).append(r["value"])
@@ -136,8 +138,8 @@ def test_tables34_no_prior_rows_and_downstream_claims():
     (claim,) = downstream.claims
     assert claim.where == (("K", "60"), ("L", "20"), ("N", "50"), ("env", "GoToDoorRandom"),
                            ("checkpoint", "best checkpoint, re-scored"))
-    assert ("| 60 | 20 | 50 | GoToDoorRandom | best checkpoint, re-scored | +0.200 | [-0.048, +0.448] | 3 "
-            "| **not resolved** | 5 |") in text
+    assert ("| 60 | 20 | 50 | GoToDoorRandom | best checkpoint, re-scored | +0.200 | 95% [-0.048, +0.448] | 0.400 / 0.200 "
+            "| 3 | **not resolved** | 5 (holds) |") in text
 
 
 def test_prompt_dtla_2x2_with_controls_teacher_forcing_and_the_decoder():

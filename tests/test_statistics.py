@@ -99,12 +99,54 @@ def test_fieller_interval_is_the_paired_test_inverted():
     assert st.fieller_interval({0: 1.0, 1: 2.0}, {0: -1.0, 1: 1.5})[1:] == (-math.inf, math.inf)
 
 
-def test_holm_by_hand():
-    # Sorted 0.005, 0.01, 0.03, 0.04 times 4, 3, 2, 1 = 0.02, 0.03, 0.06, 0.04, made non-decreasing:
-    # 0.02, 0.03, 0.06, 0.06; in the original order [0.03, 0.06, 0.06, 0.02].
-    assert st.holm([0.01, 0.04, 0.03, 0.005]) == pytest.approx([0.03, 0.06, 0.06, 0.02])
-    assert st.holm([0.3]) == [0.3] and st.holm([]) == []
-    assert st.holm([0.6, 0.5]) == pytest.approx([1.0, 1.0])  # capped at 1
+def test_bonferroni_by_hand():
+    # Each p times the 4 tests: [0.04, 0.16, 0.12, 0.02], capped at 1.
+    assert st.bonferroni([0.01, 0.04, 0.03, 0.005]) == pytest.approx([0.04, 0.16, 0.12, 0.02])
+    assert st.bonferroni([0.3]) == [0.3] and st.bonferroni([]) == []
+    assert st.bonferroni([0.6, 0.5]) == pytest.approx([1.0, 1.0])
+
+
+def test_tost_is_around_the_threshold_not_zero():
+    # Per seed [-0.10, -0.11, -0.09] against threshold -0.10, margin 0.05: mean -0.10, sd 0.01, SE
+    # 0.005774. TOST's halves: t = (-0.10 + 0.15) / 0.005774 = 8.660254 above -0.15 and t = -8.660254 below
+    # -0.05, each p = 1/2 − 8.660254 / (2 sqrt(75 + 2)) = 0.006537 (a t with 2 df: F(t) = 1/2 + t / (2 sqrt(t² + 2))):
+    # no difference that matters. Bounds at ±0.05 around 0 instead would put -0.10 outside them (p > 0.5).
+    test = st.paired_test([-0.10, -0.11, -0.09], -0.10, 0.05)
+    half = 0.5 - 8.660254 / (2 * math.sqrt(77))
+    assert (test.p_over_low, test.p_under_high) == pytest.approx((half, half), abs=1e-6)
+    assert test.p_within == pytest.approx(0.006537, abs=1e-6)
+    assert st.verdict(st.all_of([test]), 0.025) == "no difference that matters"
+    # Unpaired the same: Welch against the threshold's band. a − b = -0.10 with both arms' sd 0.01.
+    welch = st.welch_test([0.40, 0.41, 0.39], [0.50, 0.51, 0.49], -0.10, 0.05)
+    assert welch.p_within < 0.025 and st.verdict(st.all_of([welch]), 0.025) == "no difference that matters"
+
+
+def test_the_no_difference_halves_of_several_contrasts_are_corrected():
+    # Two contrasts: every one above −margin (largest p_over_low 0.001) and some below +margin, a union
+    # of two one-sided tests: Bonferroni, 2 · 0.015 = 0.03 > 0.025, so not resolved; uncorrected, 0.015
+    # would read "no difference".
+    near = st.all_of([make(0.3, 0.7, 0.001, 0.015), make(0.3, 0.7, 0.001, 0.9)])
+    assert near.within == pytest.approx(0.03)
+    assert st.verdict(near, 0.025) == "not resolved"
+    # One contrast: no correction, 0.015 < 0.025.
+    assert st.verdict(st.all_of([make(0.3, 0.7, 0.001, 0.015)]), 0.025) == "no difference that matters"
+
+
+def test_tost_power_and_seeds_needed_by_hand():
+    # Effect 0 inside a margin of one sd, each half at 2.5%: the lower bound on TOST's power with n seeds
+    # is 2 · (1 − F_nct(t_{0.975, n−1}; n − 1, sqrt n)) − 1, the two halves symmetric. Normal approximation:
+    # n ≈ (z_0.975 + z_0.9)² = (1.959964 + 1.281552)² = 10.5, plus the t's: 13 (power 0.812; 12: 0.780).
+    def power(n: int) -> float:
+        return 2 * (1 - stats.nct.cdf(stats.t.ppf(0.975, n - 1), n - 1, math.sqrt(n))) - 1
+
+    assert st.tost_power(0.0, 0.05, 0.05, 13, 0.025, 0.025) == pytest.approx(power(13))
+    assert power(13) >= 0.8 > power(12)
+    assert st.tost_seeds_needed(0.0, 0.05, 0.05, 0.025, 0.025, 0.8, 50) == 13
+    # Outside the margin, or no spread: no TOST route.
+    assert st.tost_seeds_needed(0.06, 0.05, 0.05, 0.025, 0.025, 0.8, 50) is None
+    assert st.tost_seeds_needed(0.0, 0.05, math.nan, 0.025, 0.025, 0.8, 50) is None
+    # A stricter level needs more seeds.
+    assert st.tost_seeds_needed(0.0, 0.05, 0.05, 0.025 / 10, 0.025 / 10, 0.8, 50) > 13
 
 
 def test_the_four_verdicts_and_their_precedence():
@@ -147,7 +189,7 @@ def test_intersection_union_over_baselines():
     assert st.verdict(st.all_of([decisive, contradicted]), 0.025) == "contradicted"
     assert st.all_of([make(0.9, 0.02), make(0.9, 0.02)]).below == pytest.approx(0.04)  # not < 0.025
     # No difference that matters: every one above −margin (largest: 0.01) and one below +margin
-    # (Bonferroni: 2 * 0.003).
+    # (Bonferroni: 2 * 0.003 = 0.006), the larger of the two.
     near = st.all_of([make(0.3, 0.7, 0.01, 0.003), make(0.3, 0.7, 0.001, 0.9)])
     assert near.within == pytest.approx(0.01)
     # One test: its own p-values, TOST's the larger half.
@@ -172,3 +214,44 @@ def test_seeds_needed_against_the_noncentral_t():
     assert st.seeds_needed(0.0, 0.1, 0.025, 0.8, 50) is None
     assert st.seeds_needed(0.1, math.nan, 0.025, 0.8, 50) is None
     assert st.seeds_needed(0.05, 0.1, 0.025, 0.8, 30) is None  # 34 > 30
+
+
+def test_every_list_is_read_at_alpha_over_2k_so_any_wrong_verdict_is_at_most_alpha():
+    # docs/statistics.md, "Family-wise error control": with each one-sided test of all three lists at
+    # alpha / (2 k), a setting errs only by a true null rejected at that level (at the threshold itself,
+    # by one of two), so a family of k errs anywhere with probability at most k · 2 · alpha / (2 k) = alpha.
+    # The level each list is read at, in a family of k = 4: 0.05 / 8 = 0.00625, just below decides and
+    # just above does not, for holds, does not hold and no difference alike.
+    from dtla.report import claims
+    from dtla.report.claims import Claim
+
+    edge = 0.05 / 8
+    for below_edge, word in ((0.99 * edge, None), (1.01 * edge, "not resolved")):
+        for side, decided in (("above", "reproduces"), ("below", "contradicted"), ("within", "no difference that matters")):
+            p = {"above": (below_edge, 1 - below_edge, 0.5, 0.5), "below": (1 - below_edge, below_edge, 0.5, 0.5),
+                 "within": (0.5, 0.5, below_edge, below_edge)}[side]
+            found = claims.family("f", "t", [Claim("c", "q", (make(*p),))] + [Claim("c", "q", (make(0.5, 0.5),))] * 3)
+            assert found.claims[0].verdict == (word or decided), (side, below_edge)
+            assert found.claims[0].test_level == pytest.approx(edge)
+
+
+def test_a_verdict_is_where_its_interval_at_the_verdict_level_lies():
+    # Families of 4 one-contrast settings, some at the threshold, some at its margin, some far: every
+    # verdict is where Claim.bounds lies (above, below, inside the margin, across), which the 95% interval
+    # alone would not say: 10 seeds, sd 0.02 or 0.08, margin 0.05.
+    from dtla.report import claims
+    from dtla.report.claims import Claim
+
+    rng = np.random.default_rng(0)
+    seen = set()
+    for _ in range(25):
+        found = claims.family("f", "t", [Claim("c", "q", (st.paired_test(rng.normal(theta, sd, 10), 0.0, 0.05),))
+                                         for theta, sd in zip(rng.choice([0.0, 0.01, 0.03, 0.05, -0.02, -0.06], 4),
+                                                              rng.choice([0.02, 0.08], 4))])
+        assert all(claims.interval_agrees(claim) for claim in found.claims)
+        seen |= {claim.verdict for claim in found.claims}
+    assert seen == {"reproduces", "contradicted", "no difference that matters", "not resolved"}
+    # A wrong verdict would disagree: the same interval read at 95% beside a Bonferroni verdict.
+    lone = Claim("c", "q", (st.paired_test([0.10, 0.15, 0.20], 0.0, 0.05),))  # 95%: [+0.026, +0.274]
+    wide = claims.family("f", "t", [lone] * 4).claims[0]
+    assert wide.verdict == "not resolved" and wide.bounds[0] < 0 < lone.interval.low
