@@ -165,8 +165,9 @@ def render_shift(shift: dict[tuple[str, int], dict[str, Any] | None], policies: 
     metrics at ``baseline_n``) and a table of where the episodes went; then the claims."""
     lines = ["## Distribution shift: does Prompt-DTLA read its task or go where its prompt went?", "",
              f"Final models, {episodes} episodes per env and condition (the same start states for every model and "
-             "condition; on GoToDoorRandom of the held-out tasks that a turned prompt can show: one of their turns is "
-             "held out too), return mean ± standard error over seeds (seeds in brackets). Prompts are held-out "
+             "condition; on GoToDoorRandom only of the held-out tasks that a turned prompt can show, one of whose turns is "
+             "held out too: a subset of the tasks, so its rows are not on the same tasks as the baselines' reference "
+             "row and the *controls*, which are scored on every held-out task), return mean ± standard error over seeds (seeds in brackets). Prompts are held-out "
              "demonstrations (GoToDoorNew's for GoToDoorNew but in (e)), never one that starts at its episode's "
              "start (the agent's cell and heading; the rule of Table 5's prompts too): (a) the episode's own task; "
              "(b) another room whose door of the target's colour is on the same wall; (c) on another wall; (d) the "

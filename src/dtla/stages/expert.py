@@ -165,8 +165,9 @@ def main() -> None:
     for result in results:
         summary = ", ".join(f"{name}: success {m['success_rate']:.3f}, {m['fraction_of_optimal']:.3f} of optimal"
                             for name, m in result.metrics.items())
-        print(f"expert seed {result.seed} (PPO seed {result.ppo_seed}, attempt {len(result.missed_attempts) + 1}): "
-              f"{config.total_env_steps} env steps in {result.seconds:.0f} s; {summary}")
+        attempts = len(result.missed_attempts) + 1
+        print(f"expert seed {result.seed} (PPO seed {result.ppo_seed}, attempt {attempts}): {config.total_env_steps} "
+              f"env steps per attempt, {attempts} attempt{'s' * (attempts > 1)} in {result.seconds:.0f} s; {summary}")
 
 
 if __name__ == "__main__":
