@@ -1,7 +1,9 @@
-# The paper's own budgets (Table 2, appendix A.2; reference notes) for bigger hardware:
+# The paper's whole recipe at its own budgets (Table 2, appendix A.2; reference notes), for bigger hardware:
 #   cp params-paper.yaml params.yaml && dvc repro        (device: auto picks CUDA when present)
-# Only step counts, the evaluation schedule and the paper's recipe (no augmentation, Table 2's
-# transformer learning rate) differ from params.yaml; tests/test_params_paper.py checks the rest.
+# What differs from params.yaml: the step counts and the evaluation schedule; the paper's recipe
+# (no augmentation, stitching within one task, Table 2's transformer learning rate), so that
+# prompt_dtla is the paper's recipe here, as prompt_dtla_paper is; a 20M-step PPO expert; and one
+# worker per stage. tests/test_params_paper.py checks that nothing else does.
 
 seeds:                    # one run of each learned stage per seed (paper: three seeds)
 - 0
@@ -21,7 +23,7 @@ claims:                   # where the report's claims are decided (more replicat
   - 1000
   prompt_shift_n_unlabelled:   # N of their Prompt-DTLA that the shift study scores too
   - 1000
-  alpha: 0.05             # family-wise error rate within a claim family (Holm); each one-sided test at alpha / 2
+  alpha: 0.05             # family-wise error rate within a claim family (Bonferroni): each one-sided test at alpha / (2 k)
   power: 0.8              # "seeds needed": the seeds per arm that resolve an open setting at this power
   max_seeds_needed: 50    # beyond it, "> 50"
   # The smallest difference that matters of each claim family, fixed before the results are seen:

@@ -20,7 +20,7 @@ claims:                   # where the report's claims are decided (more replicat
   - 1000
   prompt_shift_n_unlabelled:   # N of their Prompt-DTLA that the shift study scores too
   - 1000
-  alpha: 0.05             # family-wise error rate within a claim family (Holm); each one-sided test at alpha / 2
+  alpha: 0.05             # family-wise error rate within a claim family (Bonferroni): each one-sided test at alpha / (2 k)
   power: 0.8              # "seeds needed": the seeds per arm that resolve an open setting at this power
   max_seeds_needed: 50    # beyond it, "> 50"
   # The smallest difference that matters of each claim family, fixed before the results are seen:

@@ -26,11 +26,11 @@ from dtla.report import claims
 from dtla.report.paper import PAPER_TABLE1, PAPER_TABLE5
 from dtla.report.results import (
     HEADLINE_METHODS, HEADLINE_N_UNLABELLED, PROMPT_CONTROLS, TABLE5_METHODS, aggregate, mean_and_standard_error,
-    mean_or_none, read_csv, table5_values,
+    mean_or_none, read_csv, table1_values, table5_values,
 )
 from dtla.report import shift
 from dtla.report.shift import condition_values
-from dtla.report.tables import METHOD_LABELS
+from dtla.report.tables import METHOD_LABELS, table1_bar
 
 README = (REPO_ROOT / "README.md").read_text()
 DEVIATIONS = (REPO_ROOT / "docs" / "deviations.md").read_text()
@@ -186,9 +186,12 @@ def test_the_stage_shares_quoted_are_the_benchmark():
     share = sum(stage["wall_s"] for stage in prompt_dtla) / sum(stage["wall_s"] for stage in stages)
     assert len(prompt_dtla) == 11 and "The eleven Prompt-DTLA stages" in text
     assert f"take {100 * share:.0f}% of the stages' sum" in text
-    assert max(stage["peak_rss_mib"] for stage in stages) / 1024 < 4.5 and "no stage exceeds 4.5 GiB" in text
+    # The peaks quoted are the benchmark's, whatever the machine (no bound pinned).
+    peak = max(stages, key=lambda stage: stage["peak_rss_mib"])
+    assert f"the largest peak of resident memory is {peak['peak_rss_mib'] / 1024:.2f} GiB" in text
+    assert ("_claims" in peak["name"]) == ("(a claims' stage:" in text)
     others = [stage for stage in stages if "_claims" not in stage["name"]]
-    assert max(stage["peak_rss_mib"] for stage in others) / 1024 < 2.7 and "no other stage 2.7 GiB" in text
+    assert f"and of the other stages {max(stage['peak_rss_mib'] for stage in others) / 1024:.2f} GiB" in text
 
 
 def test_the_claims_stages_cost_quoted_is_the_benchmark():
@@ -306,8 +309,11 @@ def test_the_table1_line_is_results_csv():
 
     assert (f"decodes {span('GoToDoorRandom')} (GoToDoorRandom) and {span('GoToDoorNew')} (GoToDoorNew) of "
             f"held-out true actions over n in {{{', '.join(map(str, ns))}}}") in text
+    # "At or above the paper's values at every n to two decimals" is Table 1's bar, met on both envs.
     paper = [by_method["lam_decoder"][0] for by_method in PAPER_TABLE1.values()]
-    assert f"above the paper's {min(paper):.2f}-{max(paper):.2f}" in text
+    met = all(table1_bar(table1_values(RESULTS), env) == ["Bar (decoder ≥ the paper's value to two decimals at every n): "
+                                                          "met."] for env in ENVS)
+    assert (f"at or above the paper's {min(paper):.2f}-{max(paper):.2f} at every n to two decimals" in text) == met
     # The IDM's mean is the decoder's to within the gap quoted, at every env and n.
     gap = max(abs(means[("vpt_idm", env, n)] - means[("lam_decoder", env, n)]) for _, env, n in values)
     assert f"comes within {gap:.3f} of it at every n" in text
@@ -413,12 +419,13 @@ class ClaimRow(NamedTuple):
     estimate: float
     interval: tuple[float, float] | None  # None: no interval
     verdict: str
+    seeds: int  # the seeds the contrast rests on
 
 
 def claim_table_rows() -> list[ClaimRow]:
     """Every row of tables.md's claim tables: each under a heading ``### Claim: <wording>`` below its
     family's anchor, its columns the setting's (and, for a claim of several contrasts, the one that
-    binds), then the quantity, its 95% interval, its seeds, the verdict after Holm's correction and the
+    binds), then the quantity, its interval, its seeds, the verdict after the family's correction and the
     seeds needed (each checked: an interval, a seed count, one of the four verdicts, and a number of
     seeds exactly where not resolved)."""
     def number(text: str) -> float:
@@ -436,16 +443,22 @@ def claim_table_rows() -> list[ClaimRow]:
                 header = cells
                 continue
             column = {name: i for i, name in enumerate(header)}
-            ci, verdict = column["95% CI"], cells[column["verdict (Holm)"]]
+            # The interval's column ("95% CI", or "CI at the verdict's level" with its level), the verdict's
+            # ("verdict (Holm)" or "verdict (Bonferroni)"): the report's words for its correction.
+            ci = next(i for i, name in enumerate(header) if name.endswith("CI") or name.startswith("CI "))
+            verdict = cells[next(i for i, name in enumerate(header) if name.startswith("verdict"))]
             needed = cells[column["seeds needed (80% power)"]]
             match = VERDICT.fullmatch(verdict)
-            assert match and re.fullmatch(r"\[.*\].*|no interval \(.*\)", cells[ci]), line
+            interval_cell = re.sub(r"^[\d.]+%( / [\d.]+% one-sided)? ", "", cells[ci])
+            assert match and re.fullmatch(r"\[.*\].*|no interval \(.*\)", interval_cell), line
             assert re.fullmatch(r"\d+( .*)?", cells[column["seeds"]]), line
             assert bool(needed) == (match.group(1) == "not resolved"), line
-            bounds = re.match(r"\[(\S+), (\S+)\]", cells[ci])
+            bounds = re.match(r"\[(\S+), (\S+)\]", interval_cell)
             interval = (number(bounds.group(1)), number(bounds.group(2))) if bounds else None
-            found.append(ClaimRow(family, wording, dict(zip(header[:ci - 1], cells)), number(cells[ci - 1]), interval,
-                                  match.group(1)))
+            where = {name.replace("against (shown)", "against (binding)"): cell
+                     for name, cell in zip(header[:ci - 1], cells)}
+            found.append(ClaimRow(family, wording, where, number(cells[ci - 1]), interval, match.group(1),
+                                  int(cells[column["seeds"]].split()[0])))
     return found
 
 
@@ -475,66 +488,136 @@ def test_the_verdict_counts_quoted_are_those_of_tables_md():
               for name in ("reproduces", "contradicted", "no difference that matters", "not resolved")}
     assert sum(counts.values()) == len(verdicts)
     decided = len(verdicts) - counts["not resolved"]
-    assert (f"Of its {len(verdicts)} claim settings, {decided} are decided after the correction "
-            f"({counts['reproduces']} reproduce, {counts['contradicted']} contradicted, "
+    assert (f"Of its {len(verdicts)} claim settings, {decided} are decided after the correction within each claim's "
+            f"family ({counts['reproduces']} reproduce, {counts['contradicted']} contradicted, "
             f"{counts['no difference that matters']} no difference that matters) and {counts['not resolved']} "
             "are not resolved") in words("reports/tables.md (glance)")
 
 
+def family_rows(key: str) -> list[ClaimRow]:
+    """The claim rows of the family whose detail table has the anchor ``key``."""
+    rows = [row for row in claim_table_rows() if row.family == key]
+    assert rows, key
+    return rows
+
+
+def decided(rows: list[ClaimRow]) -> set[str]:
+    return {row.verdict for row in rows} - {"not resolved"}
+
+
+def n_span(values: set[str]) -> str:
+    ordered = sorted(values, key=float)
+    return ordered[0] if len(ordered) == 1 else f"{ordered[0]}-{ordered[-1]}"
+
+
 def test_the_verdicts_quoted_are_those_of_tables_md():
-    # Insight #1 with a fair baseline: no difference that matters at every setting.
-    fair = [(where, verdict) for wording, where, verdict in claim_rows() if wording == claims.FAIR_WITH_PRIOR]
-    assert fair and {verdict for _, verdict in fair} == {"no difference that matters"}
+    # Each verdict sentence of the README is what the claim tables give, whatever they give: a sentence
+    # that no longer holds must go (or change), and one the files support must be the files' words.
     table1 = words("reports/results.csv (table 1)")
-    assert "Insight #1 shows no difference that matters under a fair baseline" in table1
-    assert f"within the claim's margin of {PARAMS['claims']['margin_accuracy']:.2f}" in table1
-    with_prior = {verdict for wording, _, verdict in claim_rows() if wording.startswith(claims.TABLES34)}
-    without = {verdict for wording, _, verdict in claim_rows()
-               if wording.startswith("Insight #1 downstream without the prior")}
-    assert with_prior == without == {"not resolved", "contradicted"}
-    assert {where["L"] for wording, where, verdict in claim_rows() if verdict == "contradicted"
-            and wording.startswith(("Insight #1 downstream", claims.TABLES34))} == {"20"}
-    assert ("Insight #1 downstream is contradicted where it is decided, at L = 20, with the prior or without it, "
-            "and not resolved elsewhere" in words("reports/metrics/policies (idm_label_accuracy)"))
+    fair = family_rows("insight-1-fair-prior")
+    assert ("Insight #1 shows no difference that matters under a fair baseline" in table1) == (
+        {row.verdict for row in fair} == {"no difference that matters"})
+    margin = PARAMS["claims"]["margin_accuracy"]
+    inside = all(row.interval and -margin < row.interval[0] and row.interval[1] < margin for row in fair)
+    assert (f"every interval lies within the claim's margin of {margin:.2f}" in table1) == inside
+    # Downstream: the decided verdicts with the prior and without it, and where.
+    downstream = [row for key in ("insight-1-downstream-prior", "insight-1-scaling-prior",
+                                  "insight-1-downstream-no-prior", "insight-1-scaling-no-prior")
+                  for row in family_rows(key)]
+    with_prior, without = (decided([row for row in downstream if row.family.endswith(end)])
+                           for end in ("-prior", "-no-prior"))
+    if with_prior == without and len(with_prior) == 1 and any(row.verdict == "not resolved" for row in downstream):
+        (word,) = with_prior
+        ls = sorted({row.where["L"] for row in downstream if row.verdict == word}, key=int)
+        phrase = (f"Insight #1 downstream is {word} where it is decided, at L = {', '.join(ls)}, with the prior or "
+                  "without it, and not resolved elsewhere")
+        assert phrase in words("reports/metrics/policies (idm_label_accuracy)"), phrase
+    else:
+        assert "Insight #1 downstream is" not in README, (with_prior, without)
+    # Without the prior on either side: where it is decided, and never reproduced.
     no_prior = words("reports/results.csv (table 1, no prior)")
-    unfair = [(where, verdict) for wording, where, verdict in claim_rows() if "without the prior on either side" in wording]
-    assert {verdict for _, verdict in unfair} == {"contradicted", "not resolved"}
-    assert all(float(where["n"]) >= 20 for where, verdict in unfair if verdict == "contradicted")
-    assert "contradicted at n = 20-75 where decided, never reproduced" in no_prior
-    likely = [(where["env"], where["n"], verdict) for wording, where, verdict in claim_rows()
-              if "as the paper likely paired them" in wording]
-    assert {verdict for _, _, verdict in likely} == {"reproduces", "not resolved"}
-    assert {(env, n) for env, n, verdict in likely if verdict == "reproduces"} == {
-        ("GoToDoorRandom", "20"), ("GoToDoorNew", "20"), ("GoToDoorNew", "50")}
-    assert ("the paper's likely pairing reproduces at n = 20 (10 seeds) and on GoToDoorNew at n = 50, and is not "
-            "resolved elsewhere after the correction") in no_prior
+    unfair = family_rows("insight-1-fair-no-prior")
+    if decided(unfair) == {"contradicted"}:
+        ns = {row.where["n"] for row in unfair if row.verdict == "contradicted"}
+        assert f"contradicted at n = {n_span(ns)} where decided, never reproduced" in no_prior
+    else:
+        assert "where decided, never reproduced" not in no_prior, decided(unfair)
+    # The paper's likely pairing: where it reproduces (both envs at an n, or one env), else not resolved.
+    likely = family_rows("insight-1-papers-pairing")
+    if decided(likely) == {"reproduces"}:
+        cells = {(row.where["env"], row.where["n"]): row for row in likely if row.verdict == "reproduces"}
+        both = sorted({n for _, n in cells if all((env, n) in cells for env in ENVS)}, key=int)
+        alone = sorted((env, n) for env, n in cells if n not in both)
+        parts = [f"n = {n} ({cells[(ENVS[0], n)].seeds} seeds)" for n in both] + [
+            f"on {env} at n = {n}" for env, n in alone]
+        phrase = f"the paper's likely pairing reproduces at {' and '.join(parts)}, and is not resolved elsewhere"
+        assert phrase in no_prior, phrase
+    else:
+        assert "the paper's likely pairing reproduces" not in no_prior, decided(likely)
     text = words("reports/tables.md (claims)")
-    assert claim_verdicts("by over 40%", N="1000") == ["reproduces", "reproduces"]
-    assert "Insight #2's ratio reproduces in this run" in text
-    ratios = [row for row in claim_table_rows() if row.family == "insight-2-ratio" and row.where["N"] == "1000"]
+    ratios = [row for row in family_rows("insight-2-ratio") if row.where["N"] == "1000"]
+    reproduces = {row.verdict for row in ratios} == {"reproduces"}
+    assert ("Insight #2's ratio reproduces in this run" in text) == reproduces
     assert [row.where["checkpoint"] for row in ratios] == ["best checkpoint, re-scored", "final checkpoint"]
-    assert all(row.estimate > 0 and row.interval[0] > 0 for row in ratios)
-    assert ("Its mean is over 1.4x every baseline's on the final checkpoint, and so is the paired interval of "
-            "Prompt-DTLA − 1.4 × baseline against every baseline at once, on the re-scored best checkpoint and on "
-            "the final one") in text
+    above = all(row.estimate > 0 and row.interval[0] > 0 for row in ratios)
+    assert ("and so is the paired interval of Prompt-DTLA − 1.4 × baseline against every baseline at once, on the "
+            "re-scored best checkpoint and on the final one" in text) == above
     # Every baseline's mean below Prompt-DTLA's / 1.4 on GoToDoorNew's final checkpoint.
     ours = table5_mean("prompt_dtla", "GoToDoorNew", "final_return", 1000)
-    assert all(table5_mean(method, "GoToDoorNew", "final_return", 1000) * 1.4 < ours
+    over = all(table5_mean(method, "GoToDoorNew", "final_return", 1000) * 1.4 < ours
                for method in ("bc", "vpt_bc", "la_policy"))
-    assert claim_verdicts("Prompt-DTLA scales with N", N="50→1000") == ["reproduces", "reproduces"]
-    assert "the gain from N = 50 to 1,000 reproduces on the re-scored best checkpoint and the final one" in text
+    assert ("Its mean is over 1.4x every baseline's on the final checkpoint" in text) == over
+    scales = [row for row in family_rows("insight-2-scaling") if row.where["N"] == "50→1000"]
+    assert ("the gain from N = 50 to 1,000 reproduces on the re-scored best checkpoint and the final one" in text) == (
+        [row.verdict for row in scales] == ["reproduces", "reproduces"])
     # At the smallest N: no better than the best baseline (by more than 0.05, the seeds' noise), and
-    # the prompt claim unresolved; N // min_trajectories_per_task tasks.
+    # the prompt claim unresolved or no difference; N // min_trajectories_per_task tasks.
     small = [n for n in PARAMS["policies"]["n_unlabelled"] if n <= 100]
-    for n in small:
-        for env in ENVS:
-            for metric in ("best_return", "final_return"):
-                baseline = max(table5_mean(method, env, metric, n) for method in ("bc", "vpt_bc", "la_policy"))
-                assert table5_mean("prompt_dtla", env, metric, n) <= baseline + 0.05, (n, env, metric)
-        assert set(claim_verdicts("uses its prompt", N=str(n))) <= {"not resolved", "no difference that matters"}, n
+    no_better = all(table5_mean("prompt_dtla", env, metric, n) <= max(
+        table5_mean(method, env, metric, n) for method in ("bc", "vpt_bc", "la_policy")) + 0.05
+        for n in small for env in ENVS for metric in ("best_return", "final_return"))
+    unshown = {row.verdict for row in family_rows("prompt-is-used") if int(row.where["N"]) <= 100} <= {
+        "not resolved", "no difference that matters"}
     tasks = [n // PARAMS["policies"]["min_trajectories_per_task"] for n in small]
-    assert f"at N <= {max(small)} ({min(tasks)}-{max(tasks)} tasks) it is no better than the baselines and its " \
-           "prompt makes no difference" in text
+    assert (f"at N <= {max(small)} ({min(tasks)}-{max(tasks)} tasks) it is no better than the baselines and no "
+            "effect of its prompt is shown (the prompt claim: no difference that matters or not resolved there)"
+            in text) == (no_better and unshown)
+    # "It goes where its prompt went": the cue-conflict claim is not reproduced for our recipe.
+    reads = [row for row in family_rows("shift-reads-prompt") if row.where["model"].startswith("Prompt-DTLA, N = ")]
+    if decided(reads) == {"contradicted"}:
+        where = sorted({(row.where["model"], row.seeds) for row in reads if row.verdict == "contradicted"})
+        ns = " and ".join(f"N = {int(model.split('N = ')[1]):,}, {seeds} seeds" for model, seeds in where)
+        assert f"the claim that it reads its task from the prompt is contradicted where it is decided ({ns}), never " \
+               "reproduced" in text, ns
+    else:
+        assert "the claim that it reads its task from the prompt is" not in text, decided(reads)
+    assert "Prompt-DTLA reads its prompt" not in README
+
+
+def test_the_baselines_share_of_the_optimum_is_results_csv():
+    final = [table5_mean(method, "GoToDoorNew", "final_fraction_of_optimal") for method in ("bc", "vpt_bc", "la_policy")]
+    assert f"Our baselines' final checkpoints reach {min(final):.2f}-{max(final):.2f} of the optimum on GoToDoorNew" in (
+        " ".join(README.split()))
+
+
+def test_params_paper_is_described_as_what_it_differs_in():
+    # params-paper.yaml's differences from params.yaml, each named where the README and the file describe it.
+    default, paper = (yaml.safe_load((REPO_ROOT / name).read_text()) for name in ("params.yaml", "params-paper.yaml"))
+    readme = words("params-paper.yaml")
+    header = " ".join(line.lstrip("# ") for line in (REPO_ROOT / "params-paper.yaml").read_text().splitlines()
+                      if line.startswith("#"))
+    named = {("prompt_dtla", "stitch_across_tasks"): "stitching within one task",
+             ("prompt_dtla", "learning_rate"): "Table 2's transformer learning rate",
+             ("prompt_dtla", "augmentation"): "no augmentation",
+             ("expert", "total_env_steps"): f"{paper['expert']['total_env_steps'] // 1_000_000}M-step PPO expert"}
+    for (section, key), phrase in named.items():
+        assert paper[section][key] != default[section][key], (section, key)
+        assert phrase in readme and phrase in header, phrase
+    workers = {section for section, values in paper.items() if isinstance(values, dict)
+               and values.get("num_workers") != default[section].get("num_workers")}
+    assert workers and all(paper[section]["num_workers"] == 1 for section in workers)
+    assert "one worker per stage" in readme and "one worker per stage" in header
+    assert "the paper's whole recipe at its" in readme and "The paper's whole recipe at its" in header
 
 
 def test_the_shift_paragraph_is_the_claim_tables():
@@ -543,16 +626,16 @@ def test_the_shift_paragraph_is_the_claim_tables():
     ours = [(where, verdict) for where, _, verdict in rows if where["model"].startswith("Prompt-DTLA, N = ")]
     assert {where["model"] for where, _ in ours} == {"Prompt-DTLA, N = 1000", "Prompt-DTLA, N = 10000"}
     assert {where["env"] for where, _ in ours} == set(ENVS)
-    assert {verdict for where, verdict in ours} == {"contradicted"}
     assert all(estimate < shift.READS_TASK_MARGIN for where, estimate, _ in rows
                if where["model"].startswith("Prompt-DTLA, N = "))
-    assert "contradicted at N = 1,000 and N = 10,000 on every setting after the correction" in text
+    assert ("contradicted at N = 1,000 and N = 10,000 on every setting after the correction" in text) == (
+        {verdict for where, verdict in ours} == {"contradicted"})
     turned = [(where, estimate, verdict) for where, estimate, verdict in rows
               if where["model"].startswith("Prompt-DTLA, turned")]
-    assert turned and all(verdict == "not resolved" and where["against (binding)"] == "no prompt"
-                          for where, _, verdict in turned)
+    blind = bool(turned) and all(verdict == "not resolved" and where["against (binding)"] == "no prompt"
+                                 for where, _, verdict in turned)
     assert (f"(not resolved: under shift it scores within {max(abs(estimate) for _, estimate, _ in turned):.2f} "
-            "of its own no-prompt return)") in text
+            "of its own no-prompt return)" in text) == blind
 
 
 def test_the_replicates_page_moved_verdicts_are_tables_md():
@@ -626,14 +709,17 @@ def test_the_shift_lines_are_its_metrics():
     assert {row.where["against (binding)"] for row in blind} == {"no prompt"}
     assert f"it scores within {max(abs(row.estimate) for row in blind):.2f} of its own no-prompt return" in text
     (keeps,) = [row for row in claim_table_rows() if row.family == "shift-turned-keeps"]
-    assert keeps.verdict.startswith("not resolved") and (
-        f"keeps our recipe's result, {keeps.estimate:+.3f} [{keeps.interval[0]:+.3f}, {keeps.interval[1]:+.3f}]") in text
-    assert {row.verdict for row in blind} == {"not resolved"}
+    assert (f"\"keeps our recipe's result\" is {keeps.verdict}: {keeps.estimate:+.3f} [{keeps.interval[0]:+.3f}, "
+            f"{keeps.interval[1]:+.3f}], paired over the {keeps.seeds} seeds both recipes have") in text
+    (word,) = {row.verdict for row in blind}
+    assert f"so its \"reads its task under shift\" is {word}" in text
     ours = [row for row in claim_table_rows() if row.family == "shift-reads-task" and row.where["model"] == "Prompt-DTLA, N = 1000"]
-    assert {row.verdict for row in ours} == {"contradicted"}
     drops = [-row.estimate for row in ours]
     assert f"its means {min(drops):.2f}-{max(drops):.2f} below its same-room return at N = 1,000" in text
-    assert "our recipe's \"reads its task\" is contradicted at N = 1,000 and N = 10,000" in text
+    ours_all = [row for row in claim_table_rows() if row.family == "shift-reads-task"
+                and row.where["model"] in ("Prompt-DTLA, N = 1000", "Prompt-DTLA, N = 10000")]
+    assert ("our recipe's \"reads its task\" is contradicted at N = 1,000 and N = 10,000" in text) == (
+        {row.verdict for row in ours_all} == {"contradicted"})
 
 
 def test_the_held_out_rule_lines_are_results_csv():

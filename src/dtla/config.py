@@ -390,9 +390,9 @@ class ClaimsConfig(Section):
     n_unlabelled: list[Annotated[int, Field(ge=2)]] = [50, 1000]
     # The N of prompt_dtla whose distribution-shift scores (stage prompt_shift) the claim seeds join.
     prompt_shift_n_unlabelled: list[Annotated[int, Field(ge=2)]] = [1000]
-    # Family-wise error rate of the verdicts within one claim family (Holm): each one-sided test at
-    # alpha / 2, the two halves of a two-sided test, so that a verdict before correction is where
-    # the 1 - alpha (95%) interval shown lies.
+    # Family-wise error rate of the verdicts within one claim family of k settings: each one-sided
+    # test at alpha / (2 k) (Bonferroni), so that any wrong verdict in the family has probability at
+    # most alpha and a verdict is where the 1 - alpha / k interval shown lies (docs/statistics.md).
     alpha: Annotated[float, Field(gt=0.0, lt=0.5)] = 0.05
     # The power at which "seeds needed" would resolve an open setting (80%: Colas et al. 2018).
     power: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.8
