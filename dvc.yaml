@@ -1803,6 +1803,10 @@ stages:
       - reports/metrics/claims
       - src/dtla/report
       - src/dtla/training/outputs.py
+      - src/dtla/training/shift.py        # its CONDITIONS: what each shift file must hold
+      - src/dtla/training/augmentation.py
+      - src/dtla/training/evaluation.py
+      - src/dtla/training/rollout.py
       - src/dtla/stages/report.py
       - src/dtla/atomic.py
       - src/dtla/config.py

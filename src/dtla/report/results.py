@@ -302,5 +302,6 @@ def headline_metrics(rows: list[dict[str, Any]], table5_n_labelled: int, n_unlab
         accuracies = [row["value"] for row in rows if (row["variant"], row["table"], row["method"], row["env"],
                                                        row["n_labelled"], row["metric"]) == (
                           DEFAULT_VARIANT, 1, method, "GoToDoorRandom", table1_n_labelled, "accuracy")]
-        means[f"table1/{short_method}"] = mean_or_none(accuracies)
+        # A draft's lacking seed (nan) leaves the mean out, as mean_or_none does for a cell.
+        means[f"table1/{short_method}"] = None if any(map(math.isnan, accuracies)) else mean_or_none(accuracies)
     return {key: None if value is None else round(value, 4) for key, value in means.items()}
