@@ -48,7 +48,7 @@ def test_only_what_both_runs_hold_and_only_the_chosen_n():
 def test_a_verdict_that_moved_is_named():
     # Prompt-DTLA's right prompt at 0.70 +- 0.01; the wrong prompt as good before (per seed −0.03, +0.03,
     # 0: an interval across 0, not resolved), 0.30 worse after (per seed 0.27, 0.33, 0.30, its interval
-    # above 0 even after Holm over the family's four: reproduces).
+    # above 0 even after Bonferroni over the family's four: reproduces).
     def prompt_rows(wrong: float) -> list[dict]:
         found = []
         for env in ("GoToDoorRandom", "GoToDoorNew"):

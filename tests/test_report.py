@@ -227,12 +227,14 @@ def test_glance_table_is_the_families_and_opens_tables_md():
     rows = table5_rows() + seeds("prompt_dtla", "GoToDoorNew", 1000, "final_return", [0.5] * 3, n_labelled=20)
     rows += seeds("prompt_dtla", "GoToDoorNew", 1000, "final_return_wrong_prompt", [0.2, 0.3, 0.4], n_labelled=20)
     found = fam.claim_families(rows, Params())
+    assert [f.key for f in found] == ["insight-2-ratio", "insight-2-scaling", "prompt-is-used"]
     # Insight #2 and the prompt claims again without seed 0 (the seed our recipe was chosen on), beside them.
-    assert [f.key for f in found] == ["insight-2-ratio", "insight-2-scaling", "prompt-is-used",
-                                      "insight-2-ratio-without-seed-0", "insight-2-scaling-without-seed-0",
+    again = fam.without_tuning_seed(rows, Params())
+    assert [f.key for f in again] == ["insight-2-ratio-without-seed-0", "insight-2-scaling-without-seed-0",
                                       "prompt-is-used-without-seed-0"]
-    assert found[3].title.endswith("(without seed 0, the seed our recipe was chosen on)")
-    assert [t.seeds for c in found[3].claims for t in c.tests] == [2, 2]
+    assert again[0].title.endswith("(without seed 0, the seed our recipe was chosen on)")
+    assert [t.seeds for c in again[0].claims for t in c.tests] == [2, 2]
+    assert render_family(again[0]).splitlines()[2].endswith("(without seed 0, the seed our recipe was chosen on)")
     text = render_tables(rows, Params(), families=found)
     lines = text.splitlines()
     start = lines.index("## The paper's claims at a glance")

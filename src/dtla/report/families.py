@@ -125,7 +125,8 @@ TUNING_SEED = 0
 def without_tuning_seed(rows: list[dict[str, Any]], params: Params) -> list[Family]:
     """Insight #2 and the prompt-is-used claims again on every seed but :data:`TUNING_SEED`, beside
     the full set: a verdict that holds only with the seed its recipe was chosen on says so. Each is a
-    family of its own (corrected within itself)."""
+    family of its own (corrected within itself). Not one of :data:`FAMILY_BUILDERS`: the report stage
+    shows them after those (a comparison of two runs' verdicts leaves them out)."""
     seeds = sorted({row["seed"] for row in rows if row["seed"] is not None} - {TUNING_SEED})
     rest = [row for row in rows if row["seed"] != TUNING_SEED]
     if not seeds:
@@ -137,7 +138,7 @@ def without_tuning_seed(rows: list[dict[str, Any]], params: Params) -> list[Fami
 
 # The builders, in the order of reports/tables.md; each returns the families its results allow.
 FAMILY_BUILDERS: Sequence[Callable[[list[dict[str, Any]], Params], list[Family]]] = (
-    table1_families, tables34_families, table5_families, prompt_families, without_tuning_seed,
+    table1_families, tables34_families, table5_families, prompt_families,
 )
 
 

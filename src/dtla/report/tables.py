@@ -2,7 +2,7 @@
 each paper table, our mean +- standard error over seeds beside the paper's value
 (:mod:`dtla.report.paper`).
 
-What a claim computes (its quantity, paired 95% interval over seeds, verdict after Holm) is
+What a claim computes (its quantity, paired interval over seeds, verdict after the correction) is
 :mod:`dtla.report.claims`, which claims make a family :mod:`dtla.report.families`; here they are
 only formatted: one glance row per family, one table row per claim. Each table is one render
 function registered in :data:`TABLES` (rows of results.csv and the params in, Markdown out);

@@ -26,7 +26,7 @@ figures show the seeds of ``seeds``.
 Writes
 - ``reports/results.csv`` (tidy: one row per seed, see :mod:`dtla.report.results`);
 - ``reports/tables.md`` (the paper's claims at a glance, then each claim's table of settings with
-  its paired 95% interval over seeds and verdict after Holm's correction within its family
+  its paired interval over seeds at the level of its verdict and the verdict after Bonferroni's correction within its family
   (:mod:`dtla.report.claims`, :mod:`dtla.report.families`, :mod:`dtla.report.statistics`),
   then Tables 1-5 and the prompt controls, the paper's values beside ours, each bar met or not;
   Table 2 from ``params.yaml``) and ``reports/figures/claims.png`` (each claim's number to remember
@@ -52,7 +52,7 @@ from typing import Any, Callable, Sequence
 from dtla.atomic import write_json, write_text
 from dtla.config import ClaimsConfig, Params, Paths, load_params
 from dtla.report.claims import MARGIN_SCALES, scaled_margins
-from dtla.report.families import claim_families
+from dtla.report.families import claim_families, without_tuning_seed
 from dtla.report.figures import (
     claims_figure, figure2, figure2_series, lam_curves_figure, latent_actions_figure, series_csv,
 )
@@ -342,7 +342,7 @@ def main() -> None:
     rows = read_csv(RESULTS.read_text()) + placeholders
     def families_at(rules: ClaimsConfig) -> list:
         at = params.model_copy(update={"claims": rules})
-        return claim_families(rows, at) + shift_families(shift, shift_policies, rules)
+        return claim_families(rows, at) + without_tuning_seed(rows, at) + shift_families(shift, shift_policies, rules)
 
     # One list for the glance table, the details and the figure; again at other margins beside it.
     families = families_at(params.claims)
