@@ -245,7 +245,7 @@ def test_glance_table_is_the_families_and_opens_tables_md():
     # The prompt: per seed 0.5 − [0.2, 0.3, 0.4] = [0.3, 0.2, 0.1]: 0.2 ± 0.248414, undecided; d = 2 at
     # 2.5%: 5 seeds. No "none" prompt results.
     assert glance[2] == ("| Ours: Prompt-DTLA uses its prompt | 0 | 0 | 0 | 1 | not resolved everywhere (1 of 1) | "
-                         "right-prompt − control-prompt return at GoToDoorNew, N = 1000, wrong (3 seeds): **+0.200** "
+                         "right-prompt − control-prompt return at GoToDoorNew, N = 1000, wrong (seeds: 3): **+0.200** "
                          "95% [-0.048, +0.448] (claimed: > 0) | [1 setting](#prompt-is-used) |")
     for f in found:  # each link leads to its detail table
         assert f'<a id="{f.key}"></a>' in text and f"](#{f.key})" in glance[found.index(f)]

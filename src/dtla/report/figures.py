@@ -207,9 +207,8 @@ def claims_figure(families: Sequence[Family], path: Path) -> None:
                 "" if math.isfinite(interval.low) else f" (no interval: {interval.seeds} seed{'s' * (interval.seeds != 1)})")
         ax.set_title(f"{claim.quantity}, {setting_words(claim.where)} ({claim.interval.seeds} seeds, "
                      f"{100 * claim.confidence:.3g}% interval){same}", fontsize=7, loc="left", pad=2)
-    fig.suptitle("The paper's claims: the number to remember, its interval over seeds (paired) at the level of its "
-                 "verdict, the claim's side shaded beyond the dashed line; verdicts after Bonferroni within each claim",
-                 fontsize=9)
+    fig.suptitle("Each claim's number to remember: its paired interval over seeds at the level of its verdict "
+                 "(Bonferroni within the claim), the claim's side shaded", fontsize=9)
     fig.subplots_adjust(left=0.37, right=0.81, top=1 - 0.5 / (0.62 * rows + 0.9), bottom=0.35 / (0.62 * rows + 0.9),
                         hspace=1.6)
     _save(fig, path)

@@ -185,7 +185,7 @@ def render_glance(families: Sequence[claims.Family]) -> str:
     for found in families:
         claim = found.headline_claim
         ratio = f", ratio {ratio_words(claim)}" if claim.ratio else ""
-        number = (f"{claim.quantity} at {claims.setting_words(claim.where)} ({seeds_words(claim)} seeds): "
+        number = (f"{claim.quantity} at {claims.setting_words(claim.where)} (seeds: {seeds_words(claim)}): "
                   f"**{_number(claim.interval.estimate)}** {confidence_words(claim)} {interval_words(claim)}{ratio} "
                   f"({_paper_side(claim)})")
         counts = found.counts
