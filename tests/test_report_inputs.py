@@ -151,7 +151,7 @@ def test_a_complete_run_renders_and_reads_only_the_grid(inputs):
     ("a condition removed", lambda p: out.shift_metrics("prompt_dtla_paper", 1000), "condition",
      "seed 1 lacks cue_conflict on GoToDoorNew"),
     ("fewer episodes", lambda p: out.shift_metrics("prompt_dtla", 1000, out.CLAIMS), "episodes",
-     "seed 2 on GoToDoorRandom has fewer than prompt_shift.episodes = 500 episodes under turned (499)"),
+     "250 episodes per env and condition, not prompt_shift.episodes = 500"),
     # A file that lacks what its reader takes: a defect of its stage.
     ("no final", lambda p: out.lam_metrics(0), {"curves": []}, "lacks 'final'"),
     ("no curves", lambda p: out.lam_metrics(0), {"final": {"codes_in_use": 4, "reconstruction_loss": 5.0}},
@@ -188,7 +188,7 @@ def test_an_incomplete_input_stops_the_report_before_it_writes(inputs, capsys, c
     elif spoil == "condition":
         edit(path, lambda m: m["seeds"]["1"]["GoToDoorNew"].pop("cue_conflict"))
     else:
-        edit(path, lambda m: m["seeds"]["2"]["GoToDoorRandom"]["turned"].update(episodes=499))
+        edit(path, lambda m: m.update(episodes=250))
     err = refused(capsys)
     assert f"{path}: {lacking}" in err, err
     # A malformed file is a defect of its stage (no draft reads it); a shortfall offers the draft.

@@ -158,10 +158,11 @@ def lam_statistics(params: Params) -> dict[str, dict[str, list[float]]]:
     return statistics
 
 
-def shift_inputs(params: Params) -> tuple[dict, dict, dict, int]:
+def shift_inputs(params: Params, draft: bool = False) -> tuple[dict, dict, dict, int]:
     """The ``prompt_shift*`` metrics of every scored model, the same models' policy-stage metrics
     (their standard controls), and the baselines' at the turned recipe's first N (None: missing,
-    or not a stage of the grid, so that a stale file of another grid is never read)."""
+    or not a stage of the grid, so that a stale file of another grid is never read). In a ``draft``,
+    each model's metrics carry the seeds it should have (``"expected_seeds"``)."""
     results = set(expected_metrics_files(params))
 
     def read(path_of: Callable[[out.Replicates], Path], claims: bool, key: str) -> dict[str, Any] | None:
@@ -172,8 +173,8 @@ def shift_inputs(params: Params) -> tuple[dict, dict, dict, int]:
         if not found:
             return None
         merged = dict(found[0])
-        # The seeds the model should have: a draft's claims on it give no verdict where some lack.
-        merged["expected_seeds"] = [seed for each in lists for seed in each.seeds(params)]
+        if draft:  # the seeds the model should have: a draft's claims on it give no verdict where some lack
+            merged["expected_seeds"] = [seed for each in lists for seed in each.seeds(params)]
         for more in found[1:]:
             merged["seeds"] = {**merged["seeds"], **more["seeds"]}
             if "results" in merged:
@@ -274,28 +275,28 @@ def _results_shortfalls(files: list[ResultsFile]) -> tuple[list[str], list[dict[
 
 def _shift_shortfalls(params: Params) -> list[str]:
     """What the ``prompt_shift*`` files lack: a file, a seed of its list, an env's condition
-    (:data:`dtla.training.shift.CONDITIONS`), or episodes below ``prompt_shift.episodes``."""
+    (:data:`dtla.training.shift.CONDITIONS`), or the episodes of ``prompt_shift.episodes`` (the file's
+    ``"episodes"``, what its stage played per env and condition; a condition whose prompt pool is
+    too small plays fewer, by the stage's rule, and says so in its own ``"episodes"``)."""
     problems, episodes = [], params.prompt_shift.episodes
     for key, each in _shift_files(params):
         path = out.shift_metrics(*key, each)
         if not path.is_file():
             problems.append(f"{path}: missing (its seeds {', '.join(map(str, each.seeds(params)))})")
             continue
-        by_seed = read_metrics(path, "seeds")["seeds"]
+        payload = read_metrics(path, "seeds")
+        if payload.get("episodes") != episodes:
+            problems.append(f"{path}: {payload.get('episodes')} episodes per env and condition, not "
+                            f"prompt_shift.episodes = {episodes}")
+        by_seed = payload["seeds"]
         for seed in each.seeds(params):
             if str(seed) not in by_seed:
                 problems.append(f"{path}: no scores of seed {seed}")
                 continue
             for env in ENVS:
-                scored = by_seed[str(seed)].get(env, {})
-                absent = [condition for condition in CONDITIONS if "return" not in scored.get(condition, {})]
+                absent = [condition for condition in CONDITIONS if condition not in by_seed[str(seed)].get(env, {})]
                 if absent:
                     problems.append(f"{path}: seed {seed} lacks {', '.join(absent)} on {env}")
-                short = [f"{condition} ({scored[condition].get('episodes', 0)})" for condition in CONDITIONS
-                         if condition not in absent and scored[condition].get("episodes", 0) < episodes]
-                if short:
-                    problems.append(f"{path}: seed {seed} on {env} has fewer than prompt_shift.episodes = {episodes} "
-                                    f"episodes under {', '.join(short)}")
     return problems
 
 
@@ -328,7 +329,7 @@ def main() -> None:
     if problems and not draft:
         refuse(problems)
     rows, _ = gather_results(expected_metrics_files(params))
-    shift, shift_policies, baselines, baseline_n = shift_inputs(params)
+    shift, shift_policies, baselines, baseline_n = shift_inputs(params, draft)
     lams = lam_statistics(params)
     # The per-seed figures show the seeds of seeds (one panel or curve each), the tables every seed.
     counts = {seed: by_env[FIGURE_ENV] for seed, by_env in code_counts_by_seed(params, replicates=(out.BASE,)).items()}
