@@ -42,6 +42,8 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any, Iterable
 
+from dtla.data.trajectories import DataError
+
 COLUMNS = ("table", "method", "env", "n_labelled", "n_unlabelled", "seed", "metric", "value", "variant")
 METHODS = ("lam_decoder", "vpt_idm", "bc", "vpt_bc", "la_policy", "prompt_dtla", "prompt_dtla_paper")
 ENVS = ("GoToDoorRandom", "GoToDoorNew")
@@ -67,8 +69,10 @@ def is_variant(name: Any) -> bool:
     return name in (DEFAULT_VARIANT, NO_PRIOR_IDM) or (isinstance(name, str) and bool(_NO_PRIOR_LAM.fullmatch(name)))
 
 
-class ResultsError(ValueError):
-    """A result row does not follow the fixed names of results.csv."""
+class ResultsError(DataError):
+    """A result row does not follow the fixed names of results.csv, or a metrics file the report
+    reads is malformed or incomplete: a bad input file, so a stage exits with code 2 naming it
+    (:func:`dtla.stages.run_stage`)."""
 
 
 def check_row(row: dict[str, Any], source: str) -> dict[str, Any]:

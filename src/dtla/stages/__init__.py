@@ -8,12 +8,10 @@ from typing import Callable
 
 from dtla.config import ParamsError
 from dtla.data.trajectories import DataError
-from dtla.report.results import ResultsError
 
 
 def run_stage(main: Callable[[], None]) -> Callable[[], None]:
-    """Turn a bad param, a bad input file or a report's incomplete inputs into a clear message on
-    stderr and exit code 2.
+    """Turn a bad param or a bad input file into one clear line on stderr and exit code 2.
 
     Stages validate the whole ``params.yaml`` and their inputs before any work, so such an
     error leaves every existing output untouched.
@@ -23,7 +21,7 @@ def run_stage(main: Callable[[], None]) -> Callable[[], None]:
     def wrapper() -> None:
         try:
             main()
-        except (ParamsError, DataError, ResultsError) as error:
+        except (ParamsError, DataError) as error:
             print(f"error: {error}", file=sys.stderr)
             sys.exit(2)
 
