@@ -596,3 +596,23 @@ def test_the_margins_sensitivity_table_names_the_settings_that_change():
             "matters | no difference that matters |") in text
     assert claims.scaled_margins(params.claims, 2.0).margin_return == 0.05
     assert claims.scaled_margins(params.claims, 2.0).alpha == params.claims.alpha
+
+
+def test_the_error_rate_stated_is_the_one_applied():
+    # The glance header, docs/statistics.md and the correction say the same: each one-sided test at
+    # alpha / (2 k), any wrong verdict in a family at most alpha (tests/test_statistics.py checks the levels).
+    from dtla.report.tables import glance_note
+
+    note = glance_note(0.05)
+    assert "each one-sided test at 2.5% / k for a family of k settings" in note
+    assert "the chance of any wrong verdict (reproduces, contradicted or no difference) in a family is at most 5%" in note
+    assert "1 − 5% / k" in note
+    docs = " ".join((REPO_ROOT / "docs" / "statistics.md").read_text().split())
+    assert "each one-sided test at **`alpha / (2 k)`**" in docs
+    assert ("the chance of any wrong verdict in a family — a wrong *reproduces*, a wrong *contradicted* or a wrong "
+            "*no difference that matters*, over all three lists together — is at most `claims.alpha` = 5%") in docs
+    assert "`1 − alpha / k` two-sided" in docs
+    found = claims.family("k", "t", [Claim("c", "q", (claims.difference(by_seed([0.1, 0.2, 0.3]), by_seed([0.0] * 3),
+                                                                         0.0, 0.05),))] * 4)
+    assert found.claims[0].test_level == pytest.approx(0.05 / 8) and found.claims[0].confidence == pytest.approx(1 - 0.05 / 4)
+    assert glance_note(0.05) in render_glance([found])

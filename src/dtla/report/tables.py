@@ -156,13 +156,13 @@ def _widest(found: claims.Family) -> Claim:
     return max(found.claims, key=lambda claim: len(claim.tests))
 
 
-GLANCE_NOTE = (
-    "Verdicts corrected by Bonferroni within each claim (family): each one-sided test at 2.5% / k for a family of "
-    "k settings, so that the chance of any wrong verdict (reproduces, contradicted or no difference) in a family is "
-    "at most 5%; each interval at that level (1 − 5% / k), paired over seeds, so a verdict is where its interval "
-    "lies ([how](../docs/statistics.md)). The number to remember is the setting with the most seeds (the paper's "
-    "headline setting among those where it is one)."
-)
+def glance_note(alpha: float) -> str:
+    """The glance table's statement of the error rate it controls (docs/statistics.md says why it holds)."""
+    return (f"Verdicts corrected by Bonferroni within each claim (family): each one-sided test at {alpha / 2:.1%} / k "
+            f"for a family of k settings, so that the chance of any wrong verdict (reproduces, contradicted or no "
+            f"difference) in a family is at most {alpha:.0%}; each interval at that level (1 − {alpha:.0%} / k), paired "
+            "over seeds, so a verdict is where its interval lies ([how](../docs/statistics.md)). The number to remember "
+            "is the setting with the most seeds (the paper's headline setting among those where it is one).")
 
 
 def render_glance(families: Sequence[claims.Family]) -> str:
@@ -175,7 +175,7 @@ def render_glance(families: Sequence[claims.Family]) -> str:
     parts = [
         "## The paper's claims at a glance",
         "",
-        GLANCE_NOTE,
+        glance_note(2 * families[0].claims[0].level),
         "",
         "| claim | reproduces | contradicted | no difference that matters | not resolved | "
         + ("no verdict (seeds missing) | " if lacking else "") + "where | "
