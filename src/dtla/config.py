@@ -102,9 +102,9 @@ class ExpertConfig(Section):
     min_success_rate: Fraction = 0.99
     min_fraction_of_optimal: Fraction = 0.97
     # A seed whose expert misses the bar trains again from a PPO seed of its own, up to this many
-    # runs in all (stages/expert.py: attempt_seed). At 500k steps 8 of the 18 PPO runs that gave
-    # seeds 0-7 their experts cleared the bar (docs/deviations.md): at that rate a seed misses ten
-    # times in a row with probability 0.3%.
+    # runs in all (stages/expert.py: attempt_seed). At 500k steps 10 of the 25 PPO runs that gave
+    # seeds 0-9 their experts cleared the bar (reports/metrics/[claims/]expert.json, missed_attempts):
+    # at that rate a seed misses ten times in a row with probability 0.6^10 = 0.6%.
     max_attempts: Annotated[int, Field(ge=1, le=20)] = 10
     # The seeds' experts train side by side in this many processes (one thread each).
     num_workers: Workers = "auto"
@@ -389,9 +389,9 @@ class ClaimsConfig(Section):
     n_unlabelled: list[Annotated[int, Field(ge=2)]] = [50, 1000]
     # The N of prompt_dtla whose distribution-shift scores (stage prompt_shift) the claim seeds join.
     prompt_shift_n_unlabelled: list[Annotated[int, Field(ge=2)]] = [1000]
-    # Family-wise error rate of the verdicts within one claim family (Holm): each one-sided test at
-    # alpha / 2, the two halves of a two-sided test, so that a verdict before correction is where
-    # the 1 - alpha (95%) interval shown lies.
+    # Family-wise error rate of the verdicts within one claim family of k settings: each one-sided
+    # test at alpha / (2 k) (Bonferroni), so that any wrong verdict in the family has probability at
+    # most alpha and a verdict is where the 1 - alpha / k interval shown lies (docs/statistics.md).
     alpha: Annotated[float, Field(gt=0.0, lt=0.5)] = 0.05
     # The power at which "seeds needed" would resolve an open setting (80%: Colas et al. 2018).
     power: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.8

@@ -9,6 +9,7 @@ table, the detail tables and ``reports/figures/claims.png`` are all rendered fro
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any, Callable, Sequence
 
 from dtla.config import Params
@@ -35,7 +36,8 @@ def table1_families(rows: list[dict[str, Any]], params: Params) -> list[Family]:
     rules = params.claims
     pairings = claims.table1_pairings(params.no_prior.lam_num_codes)
     grid = [(env, n) for env in ENVS for n in sorted({n for (_, _, e, n) in values if e == env})]
-    first_n = (("env", ENVS[0]), ("n", str(min(params.labelled.n_trajectories))))
+    # The paper's Table 1 is its GoToDoorRandom data: the headline's env where the seeds tie.
+    first_n = (("env", ENVS[0]),)
     first_k = (("K", str(params.no_prior.lam_num_codes[0])),) if params.no_prior.lam_num_codes else ()
     specs = [
         ("insight-1-fair-prior", "Insight #1 (Table 1), the fair pairing with the prior", claims.FAIR_WITH_PRIOR, ()),
@@ -113,6 +115,25 @@ def prompt_families(rows: list[dict[str, Any]], params: Params) -> list[Family]:
     headline = (("env", "GoToDoorNew"), ("N", str(max(params.policies.n_unlabelled))), ("prompt", "wrong"))
     family = claims.family("prompt-is-used", "Ours: Prompt-DTLA uses its prompt", found, headline, params.claims)
     return [family] if family else []
+
+
+# The seed our recipe's learning rate and update budget were chosen on (docs/deviations.md,
+# Prompt-DTLA): the claims those choices touch are shown again without it.
+TUNING_SEED = 0
+
+
+def without_tuning_seed(rows: list[dict[str, Any]], params: Params) -> list[Family]:
+    """Insight #2 and the prompt-is-used claims again on every seed but :data:`TUNING_SEED`, beside
+    the full set: a verdict that holds only with the seed its recipe was chosen on says so. Each is a
+    family of its own (corrected within itself). Not one of :data:`FAMILY_BUILDERS`: the report stage
+    shows them after those (a comparison of two runs' verdicts leaves them out)."""
+    seeds = sorted({row["seed"] for row in rows if row["seed"] is not None} - {TUNING_SEED})
+    rest = [row for row in rows if row["seed"] != TUNING_SEED]
+    if not seeds:
+        return []
+    words = f"without seed {TUNING_SEED}, the seed our recipe was chosen on"
+    return [replace(found, key=f"{found.key}-without-seed-{TUNING_SEED}", title=f"{found.title} ({words})", note=words)
+            for build in (table5_families, prompt_families) for found in build(rest, params)]
 
 
 # The builders, in the order of reports/tables.md; each returns the families its results allow.

@@ -2,7 +2,7 @@
 each paper table, our mean +- standard error over seeds beside the paper's value
 (:mod:`dtla.report.paper`).
 
-What a claim computes (its quantity, paired 95% interval over seeds, verdict after Holm) is
+What a claim computes (its quantity, paired interval over seeds, verdict after the correction) is
 :mod:`dtla.report.claims`, which claims make a family :mod:`dtla.report.families`; here they are
 only formatted: one glance row per family, one table row per claim. Each table is one render
 function registered in :data:`TABLES` (rows of results.csv and the params in, Markdown out);
@@ -37,14 +37,22 @@ BAR_OVER_WRONG_PROMPT = 0.10    # right prompt >= wrong prompt + this (final ret
 BAR_OVER_NO_PROMPT = 0.05       # right prompt >= no prompt + this
 
 
+def lacking_words(values: Any) -> str:
+    """`` (3 expected seeds missing)`` for a draft's cell whose seeds the params expect are not all there."""
+    lacking = getattr(values, "lacking", 0)
+    lacking = lacking if isinstance(lacking, int) else len(lacking)
+    return f" ({lacking} expected seed{'s' if lacking != 1 else ''} missing)" if lacking else ""
+
+
 def cell(values: list[float] | None) -> str:
-    """``mean ± standard error (seeds)``; a lone seed has no error to show: ``value (1 seed)``."""
+    """``mean ± standard error (seeds)``; a lone seed has no error to show: ``value (1 seed)``; a
+    draft's cell says how many expected seeds it lacks."""
     if not values:
-        return "—"
+        return "—" + lacking_words(values)
     mean, error = mean_and_standard_error(values)
     if len(values) == 1:
-        return f"{mean:.3f} (1 seed)"
-    return f"{mean:.3f} ± {error:.3f} ({len(values)})"
+        return f"{mean:.3f} (1 seed)" + lacking_words(values)
+    return f"{mean:.3f} ± {error:.3f} ({len(values)})" + lacking_words(values)
 
 
 def paper_cell(value: tuple[float, float] | None) -> str:
@@ -58,13 +66,16 @@ CLAIMS_NOTE = (
     "*unpaired*, only where the arms share no seed); \"over 1.4× the baseline\" is the contrast PD − 1.4 · B > 0 "
     "against *each* baseline at once (an intersection-union test; the row shows the one that binds), its ratio "
     "beside it with Fieller's paired interval. Claims read unbiased numbers only: the best checkpoint re-scored on "
-    "fresh test episodes, or the final checkpoint. The intervals shown are 95% per setting. Each setting is tested "
-    "three ways (one-sided, at 2.5%: above its threshold, below it, within the family's margin of it by TOST), each "
-    "list corrected by Holm within its family (family-wise 5%), and its verdict read from the corrected p-values: "
-    "**reproduces**, **contradicted**, **no difference that matters** (within the margin set in advance, "
-    "`claims` in params.yaml), else **not resolved**, with the seeds per arm that would resolve it at 80% power from "
-    "the observed spread and effect. Method and reasons: [docs/statistics.md](../docs/statistics.md) "
-    "(`src/dtla/report/statistics.py`)."
+    "fresh test episodes, or the final checkpoint. Each setting is tested three ways (one-sided: above its "
+    "threshold, below it, within the family's margin of it by TOST), each list corrected by Bonferroni within its "
+    "family of k settings (each test at 2.5% / k), so that the chance of any wrong verdict in a family is at most "
+    "5%. The interval shown is at that level (the *CI* column names it: 1 − 5% / k), so a verdict is where its "
+    "interval lies: **reproduces** above the threshold, **contradicted** below it, **no difference that matters** "
+    "inside the margin set in `claims` in params.yaml, else **not resolved**, with the seeds per arm that would "
+    "resolve it at 80% power from the observed spread and effect, by the cheaper route (a direction, or no "
+    "difference by TOST). A row marked ‡ is a claim of several contrasts whose shown interval does not alone "
+    "show its verdict (another contrast decides it). *arms' means* are over the seeds the contrast uses. "
+    "Method and reasons: [docs/statistics.md](../docs/statistics.md) (`src/dtla/report/statistics.py`)."
 )
 
 
@@ -72,35 +83,63 @@ def _number(value: float) -> str:
     return f"{value:+.3f}"
 
 
+def confidence_words(claim: Claim) -> str:
+    """The level of the interval shown: ``99.5%``, and for a claim of several contrasts the upper end's too."""
+    def percent(value: float) -> str:
+        return f"{100 * value:.3g}%"
+
+    low_level, high_level = claim.test_level, claim.test_level / len(claim.tests)
+    if low_level == high_level:
+        return percent(1 - 2 * low_level)
+    return f"{percent(1 - low_level)} / {percent(1 - high_level)} one-sided"
+
+
 def interval_words(claim: Claim) -> str:
-    """``[low, high]``, ``[+0.000, +0.000] (every seed the same)`` or ``no interval (1 seed)``; an
-    unpaired interval says so."""
+    """``[low, high]`` at the verdict's level (:attr:`Claim.bounds`), ``[+0.000, +0.000] (every seed
+    the same)`` or ``no interval (1 seed)``; an unpaired interval says so; ‡ where a claim of several
+    contrasts is not decided by the interval shown (:func:`claims.interval_agrees`)."""
     interval = claim.interval
-    if interval.low == -float("inf"):
+    low, high = claim.bounds
+    if low == -float("inf"):
         return f"no interval ({interval.seeds} seed{'s' if interval.seeds != 1 else ''})"
-    spread = f"[{_number(interval.low)}, {_number(interval.high)}]"
+    spread = f"[{_number(low)}, {_number(high)}]"
     if not interval.paired:
         spread += " unpaired (Welch)"
-    return spread + (" (every seed the same)" if interval.low == interval.high else "")
+    if low == high:
+        spread += " (every seed the same)"
+    return spread + ("" if claims.interval_agrees(claim) else " ‡")
 
 
 def seeds_words(claim: Claim) -> str:
-    """The seeds a row rests on: ``3``; ``2 of 3, 2`` where an arm lacks a seed another has (the
-    contrast uses the common ones); ``3 + 3 unpaired``."""
+    """The seeds a row rests on: ``3``; ``3 shared (arms: 10, 3)`` where an arm lacks a seed another
+    has (the contrast and the arms' means use the shared ones); ``3 + 3 unpaired``; in a draft, the
+    seeds the params expect that the arms lack."""
     interval = claim.interval
+    lacking = f"; {claim.lacking} expected seed(s) missing" if claim.lacking else ""
     if not interval.paired:
-        return " + ".join(str(k) for k in interval.arm_seeds) + " unpaired"
+        return " + ".join(str(k) for k in interval.arm_seeds) + " unpaired" + lacking
     if max(interval.arm_seeds) > interval.seeds:
-        return f"{interval.seeds} common (arms: {', '.join(str(k) for k in interval.arm_seeds)})"
-    return str(interval.seeds)
+        return f"{interval.seeds} shared (arms: {', '.join(str(k) for k in interval.arm_seeds)}){lacking}"
+    return str(interval.seeds) + lacking
+
+
+def arm_means_words(claim: Claim) -> str:
+    """The shown contrast's arms' means over the seeds it uses: ``0.625 / 0.650``."""
+    return " / ".join(f"{mean:.3f}" for mean in claim.interval.arm_means)
 
 
 def ratio_words(claim: Claim) -> str:
+    """``1.72× [1.50×, 2.01×]`` (the binding contrast's ratio, Fieller's interval at the verdict's level),
+    and against several baselines the smallest ratio of means: ``; smallest 1.64× (BC)``."""
     if claim.ratio is None:
         return ""
     estimate, low, high = claim.ratio
     spread = f"[{low:.2f}×, {high:.2f}×]" if low != -float("inf") else "unbounded"
-    return f"{estimate:.2f}× {spread}"
+    words = f"{estimate:.2f}× {spread}"
+    if len(claim.ratios) > 1:
+        label, smallest = min(claim.ratios, key=lambda pair: pair[1])
+        words += f"; smallest {smallest:.2f}× ({label})"
+    return words
 
 
 def _paper_side(claim: Claim) -> str:
@@ -117,52 +156,69 @@ def _widest(found: claims.Family) -> Claim:
     return max(found.claims, key=lambda claim: len(claim.tests))
 
 
+def glance_note(alpha: float) -> str:
+    """The glance table's statement of the error rate it controls (docs/statistics.md says why it holds)."""
+    return (f"Verdicts corrected by Bonferroni within each claim (family): each one-sided test at {alpha / 2:.1%} / k "
+            f"for a family of k settings, so that the chance of any wrong verdict (reproduces, contradicted or no "
+            f"difference) in a family is at most {alpha:.0%}; each interval at that level (1 − {alpha:.0%} / k), paired "
+            "over seeds, so a verdict is where its interval lies ([how](../docs/statistics.md)). The number to remember "
+            "is the setting with the most seeds (the paper's headline setting among those where it is one).")
+
+
 def render_glance(families: Sequence[claims.Family]) -> str:
     """The claims at a glance: a row per claim family, its four verdicts counted over its settings
-    (after Holm within the family), where each holds, the number to remember with its 95% interval,
-    and a link to its detail table."""
+    (after correction within the family), where each holds, the number to remember with its
+    interval at the verdict's level, and a link to its detail table."""
     if not families:
         return ""
+    lacking = any(claims.NO_VERDICT in found.counts for found in families)
     parts = [
         "## The paper's claims at a glance",
         "",
-        "Verdicts after Holm's correction within each claim (family-wise 5%); intervals 95% per setting, paired "
-        "over seeds ([how](../docs/statistics.md)).",
+        glance_note(2 * families[0].claims[0].level),
         "",
-        "| claim | reproduces | contradicted | no difference that matters | not resolved | where | "
-        "the number to remember, 95% CI | details |",
-        "|:---|---:|---:|---:|---:|:---|:---|:---|",
+        "| claim | reproduces | contradicted | no difference that matters | not resolved | "
+        + ("no verdict (seeds missing) | " if lacking else "") + "where | "
+        "the number to remember, CI at the verdict's level | details |",
+        "|:---|---:|---:|---:|---:|" + ("---:|" if lacking else "") + ":---|:---|:---|",
     ]
     for found in families:
         claim = found.headline_claim
         ratio = f", ratio {ratio_words(claim)}" if claim.ratio else ""
-        number = (f"{claim.quantity} at {claims.setting_words(claim.where)}: "
-                  f"**{_number(claim.interval.estimate)}** {interval_words(claim)}{ratio} ({_paper_side(claim)})")
-        counts = " | ".join(str(count) for count in found.counts.values())
-        parts.append(f"| {found.title} | {counts} | {claims.verdict_summary(found)} | {number} | [{len(found.claims)} "
-                     f"setting{'s' if len(found.claims) != 1 else ''}](#{found.key}) |")
-    parts += ["", "![Each claim's number to remember with its 95% interval](figures/claims.png)"]
+        number = (f"{claim.quantity} at {claims.setting_words(claim.where)} (seeds: {seeds_words(claim)}): "
+                  f"**{_number(claim.interval.estimate)}** {confidence_words(claim)} {interval_words(claim)}{ratio} "
+                  f"({_paper_side(claim)})")
+        counts = found.counts
+        cells = [str(counts[word]) for word in claims.VERDICTS] + ([str(counts.get(claims.NO_VERDICT, 0))]
+                                                                   if lacking else [])
+        parts.append(f"| {found.title} | {' | '.join(cells)} | {claims.verdict_summary(found)} | {number} | "
+                     f"[{len(found.claims)} setting{'s' if len(found.claims) != 1 else ''}](#{found.key}) |")
+    parts += ["", "![Each claim's number to remember with its interval at the verdict's level](figures/claims.png)"]
     return "\n".join(parts) + "\n"
 
 
 def render_family(found: claims.Family) -> str:
     """A claim family's detail table: its wording once, in the heading; a row per setting with the
-    quantity, its 95% interval (paired unless marked), its seeds, the verdict after correction, and
-    where it is not resolved the seeds per arm that would resolve it. A claim of several contrasts
-    names the one shown (the one that binds); a ratio claim shows the ratio beside its contrast."""
+    quantity, its interval at the verdict's level (paired unless marked), the arms' means on the
+    same seeds, its seeds, the verdict after correction, and where it is not resolved the seeds per
+    arm that would resolve it and by which route. A claim of several contrasts names the one shown
+    (the one that decides); a ratio claim shows the ratio beside its contrast."""
     names = [name for name, _ in found.claims[0].where]
     first = _widest(found)
     against = any(len(claim.tests) > 1 for claim in found.claims)
     ratio = any(claim.ratio is not None for claim in found.claims)
-    parts = [f'<a id="{found.key}"></a>', "", f"### Claim: {found.wording}", "",
-             "| " + " | ".join(names) + (" | against (binding)" if against else "")
-             + f" | {first.quantity} ({_paper_side(first)}) | 95% CI | seeds" + (" | ratio, Fieller 95%" if ratio else "")
-             + " | verdict (Holm) | seeds needed (80% power) |",
-             "|" + ":---|" * (len(names) + against) + "---:|:---|---:|" + ("---:|" if ratio else "") + ":---|---:|"]
+    note = f" ({found.note})" if found.note else ""
+    parts = [f'<a id="{found.key}"></a>', "", f"### Claim: {found.wording}{note}", "",
+             "| " + " | ".join(names) + (" | against (shown)" if against else "")
+             + f" | {first.quantity} ({_paper_side(first)}) | CI at the verdict's level | arms' means | seeds"
+             + (" | ratio, Fieller" if ratio else "") + " | verdict (Bonferroni) | seeds needed (80% power) |",
+             "|" + ":---|" * (len(names) + against) + "---:|:---|:---|:---|" + ("---:|" if ratio else "")
+             + ":---|---:|"]
     for claim in found.claims:
         where = dict(claim.where)
         cells = [where.get(name, "") for name in names] + ([claim.against_shown] if against else [])
-        cells += [_number(claim.interval.estimate), interval_words(claim), seeds_words(claim)]
+        cells += [_number(claim.interval.estimate), f"{confidence_words(claim)} {interval_words(claim)}",
+                  arm_means_words(claim), seeds_words(claim)]
         cells += [ratio_words(claim)] if ratio else []
         cells += [f"**{claim.verdict}**", claim.seeds_needed]
         parts.append("| " + " | ".join(cells) + " |")
@@ -175,6 +231,32 @@ def render_claims(families: Sequence[claims.Family]) -> str:
         return ""
     return "\n".join(["## Each claim, setting by setting", "", CLAIMS_NOTE + " The numbers come from the tables "
                       "below.", ""] + [render_family(found) for found in families])
+
+
+def render_sensitivity(by_scale: dict[float, Sequence[claims.Family]], scales_words: str = "") -> str:
+    """The margins' sensitivity: every family's verdicts counted at the margins as set and at each
+    scale of :data:`claims.MARGIN_SCALES`, then each setting whose verdict changes."""
+    if 1.0 not in by_scale or not by_scale[1.0]:
+        return ""
+    counts, changes = claims.margin_sensitivity(by_scale)
+    scales = sorted(by_scale)
+    parts = ["## The margins' sensitivity", "",
+             "Every claim family's verdicts again with every margin of `claims` in params.yaml halved and doubled "
+             "(the margins' history: [docs/statistics.md](../docs/statistics.md#when-the-margins-were-set)). A "
+             "margin decides only *no difference that matters*: a directional verdict does not depend on it.", "",
+             "| margins | " + " | ".join(claims.VERDICTS) + " |", "|:---|" + "---:|" * len(claims.VERDICTS)]
+    for scale in scales:
+        parts.append(f"| × {scale:g}{' (as set)' if scale == 1.0 else ''} | "
+                     + " | ".join(str(counts[scale][word]) for word in claims.VERDICTS) + " |")
+    parts += [""]
+    if not changes:
+        return "\n".join(parts + ["No setting's verdict changes."]) + "\n"
+    parts += [f"The {len(changes)} setting(s) whose verdict changes:", "",
+              "| claim | setting | " + " | ".join(f"× {scale:g}" for scale in scales) + " |",
+              "|:---|:---|" + ":---|" * len(scales)]
+    for change in changes:
+        parts.append(f"| {change.title} | {claims.setting_words(change.setting)} | " + " | ".join(change.verdicts) + " |")
+    return "\n".join(parts) + "\n"
 
 
 def table1_bar(values: dict[tuple[str, str, str, int], list[float]], env: str) -> list[str]:
@@ -480,26 +562,28 @@ def _table5_grid(params: Params, method: str, values: dict[tuple, list[float]] |
     return sorted(set(grid) | {key[2] for key in (values or {}) if key[0] == method})
 
 
-def best_baseline(values: dict[tuple, list[float]], env: str, n: int, metric: str) -> tuple[str, float] | None:
-    """The baseline with the highest mean at (env, N), and that mean; None if none has run."""
-    method = claims.best_baseline(values, env, n, metric)
-    return None if method is None else (method, mean_or_none(values[(method, env, n, metric)]))
+# The bars read the unbiased best checkpoint (chosen on the validation curve, re-scored on fresh
+# test episodes), as the claims do; the paper's own number is best-of-checkpoints on the same episodes.
+BAR_METRIC = "best_test_return"
 
 
 def table5_bars(values: dict[tuple, list[float]]) -> list[str]:
-    """Prompt-DTLA's and BC's bars at N = 1000 (best-checkpoint return, the paper's protocol)."""
+    """Prompt-DTLA's and BC's bars at N = 1000 on the re-scored best checkpoint (:data:`BAR_METRIC`):
+    Prompt-DTLA against *every* baseline (the smallest ratio decides), not only the best by mean."""
     n = HEADLINE_N_UNLABELLED
-    ours = mean_or_none(values.get(("prompt_dtla", "GoToDoorNew", n, "best_return")))
-    baseline = best_baseline(values, "GoToDoorNew", n, "best_return")
+    ours = mean_or_none(values.get(("prompt_dtla", "GoToDoorNew", n, BAR_METRIC)))
+    baselines = [(method, mean) for method in claims.BASELINES
+                 if (mean := mean_or_none(values.get((method, "GoToDoorNew", n, BAR_METRIC)))) is not None]
     met, numbers = None, ""
-    if ours is not None and baseline is not None:
-        met = _at_least(ours, BAR_PROMPT_DTLA_NEW) and _at_least(ours, BAR_RATIO * baseline[1])
-        numbers = (f"{ours:.3f}; best baseline {METHOD_LABELS[baseline[0]]} {baseline[1]:.3f}, "
-                   f"{_ratio(ours, baseline[1])}")
-    lines = [bar_line(f"Prompt-DTLA's best return on GoToDoorNew at N={n} ≥ {BAR_PROMPT_DTLA_NEW:.2f} and "
-                      f"≥ {BAR_RATIO}× the best baseline's", met, numbers)]
-    bc = mean_or_none(values.get(("bc", "GoToDoorRandom", n, "best_return")))
-    lines.append(bar_line(f"BC's best return on GoToDoorRandom at N={n} ≥ {BAR_BC_RANDOM:.2f}",
+    if ours is not None and len(baselines) == len(claims.BASELINES):
+        met = _at_least(ours, BAR_PROMPT_DTLA_NEW) and all(_at_least(ours, BAR_RATIO * mean) for _, mean in baselines)
+        ratios = ", ".join(f"{METHOD_LABELS[method]} {mean:.3f} ({_ratio(ours, mean)})" for method, mean in baselines)
+        smallest = max(baselines, key=lambda pair: pair[1])
+        numbers = f"{ours:.3f}; {ratios}; smallest ratio {_ratio(ours, smallest[1])} ({METHOD_LABELS[smallest[0]]})"
+    lines = [bar_line(f"Prompt-DTLA's best return, re-scored, on GoToDoorNew at N={n} ≥ {BAR_PROMPT_DTLA_NEW:.2f} and "
+                      f"≥ {BAR_RATIO}× every baseline's", met, numbers)]
+    bc = mean_or_none(values.get(("bc", "GoToDoorRandom", n, BAR_METRIC)))
+    lines.append(bar_line(f"BC's best return, re-scored, on GoToDoorRandom at N={n} ≥ {BAR_BC_RANDOM:.2f}",
                           None if bc is None else _at_least(bc, BAR_BC_RANDOM), "" if bc is None else f"{bc:.3f}"))
     return lines
 
@@ -669,18 +753,22 @@ TABLES: tuple[Callable[[list[dict[str, Any]], Params], str], ...] = (
 
 def render_tables(rows: list[dict[str, Any]], params: Params, missing: Sequence[Path] = (),
                   lams: dict[str, dict[str, list[float]]] | None = None,
-                  families: Sequence[claims.Family] | None = None) -> str:
+                  families: Sequence[claims.Family] | None = None,
+                  sensitivity: dict[float, Sequence[claims.Family]] | None = None) -> str:
     """tables.md: the claims at a glance, each claim's detail table, then every table of results,
-    and first the expected metrics files that were missing. ``lams``: the LAMs' statistics beside
+    and first, in a draft, what its inputs lack (``missing``: ``"path: what"`` each). ``lams``: the LAMs' statistics beside
     Table 1 (:func:`render_lam_codes`), read by the report stage; ``families``: the claim families
     (:func:`dtla.report.families.claim_families` of ``rows`` unless given)."""
     families = claim_families(rows, params) if families is None else families
-    sections = [render_glance(families), render_claims(families), render_table1(rows, params),
+    sections = [render_glance(families), render_claims(families), render_sensitivity(sensitivity or {}),
+                render_table1(rows, params),
                 render_lam_codes(lams or {}, params)]
     sections += [render(rows, params) for render in TABLES]
     header = ("# Results\n\nGenerated by the `report` stage from `reports/results.csv` and `params.yaml`; "
               "do not edit by hand.\n\n")
     if missing:
-        header += (f"**Missing results**: {len(missing)} metrics file(s) of the current grid were not found, so "
-                   "their cells show —:\n\n" + "".join(f"- `{path}`\n" for path in missing) + "\n")
+        header += (f"**Draft** (`python -m dtla.stages.report --draft`): the inputs are incomplete, {len(missing)} "
+                   "shortfall(s) against params.yaml. A cell short of seeds says how many expected seeds it lacks "
+                   "(— where none has a number), a bar that needs one is not evaluated, and a claim whose arms lack "
+                   "a seed has no verdict. Lacking:\n\n" + "".join(f"- `{problem}`\n" for problem in missing) + "\n")
     return header + "\n".join(s for s in sections if s)
