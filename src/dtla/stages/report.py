@@ -224,8 +224,8 @@ def results_files(params: Params) -> list[ResultsFile]:
     its seed list), then the turned recipe's own policy metrics (its controls, read by the shift
     section, not rows of results.csv)."""
     table1 = [ResultsFile(out.table1_metrics(kind, seed, n, variant, each), (seed,), ("table1", kind, variant.name, n))
-              for each in out.REPLICATES for kind, variant in out.table1_models(params, each)
-              for seed in each.seeds(params) for n in out.table1_sizes(params, each)]
+              for each in out.REPLICATES for kind, variant in out.table1_models(params)
+              for seed in each.seeds(params) for n in out.table1_sizes(params)]
     policies = [ResultsFile(out.policy_metrics(stage, n, l, variant, each), tuple(each.seeds(params)),
                             ("policy", stage, n, l, variant.name))
                 for each in out.REPLICATES for stage, n, l, variant in out.policy_grid(params, each)]
