@@ -37,6 +37,8 @@ env:                      # paper A.3
   max_steps: 30
   heldout_tasks: 190      # GoToDoorRandom tasks held out for evaluation (of 1440)
   split_seed: 0
+  validation_fraction: 0.25   # of each env's evaluation tasks: validation (checkpoint choice, every recipe
+  validation_seed: 0          # choice); the rest are test tasks, which every score and claim reads
 
 expert:                   # goal-conditioned PPO oracle (paper section 4), one per seed of seeds
   seed: 0                 # base of every seed's PPO seed (config.replicate_seed)

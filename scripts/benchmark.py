@@ -494,7 +494,7 @@ def evaluation_breakdown(root: Path, n_unlabelled: int = BREAKDOWN_N) -> dict[st
     from dtla.config import load_params
     from dtla.envs import ENV_NAMES
     from dtla.stages.prompt_dtla import label_store, segments
-    from dtla.training.evaluation import Evaluator, assign_prompts, evaluation_plan
+    from dtla.training.evaluation import Evaluator, assign_prompts, evaluation_plan, prompt_seed
     from dtla.training.loading import load_decoder, load_lam
     from dtla.training.outputs import control_store, prompt_store
     from dtla.training.prompt_dtla import PromptDTLAPolicy
@@ -509,10 +509,10 @@ def evaluation_breakdown(root: Path, n_unlabelled: int = BREAKDOWN_N) -> dict[st
 
     def make_policy(model, env, specs, kind):
         prompts = [None] * len(specs) if kind == "none" else assign_prompts(env, specs, *pools[kind][env],
-                                                                            params.policies.eval_seed)
+                                                                            prompt_seed(params, BREAKDOWN_SEED))
         return PromptDTLAPolicy(model, decoder, prompts)
 
-    evaluator = Evaluator(evaluation_plan(params, params.prompt_dtla.steps_for(n_unlabelled)), make_policy)
+    evaluator = Evaluator(evaluation_plan(params, params.prompt_dtla.steps_for(n_unlabelled), BREAKDOWN_SEED), make_policy)
     started = time.perf_counter()
     evaluator(1, model)
     checkpoint = time.perf_counter() - started

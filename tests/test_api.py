@@ -30,7 +30,7 @@ from dtla.data.trajectories import TrajectoryStore  # noqa: E402
 from dtla.envs import ENV_NAMES  # noqa: E402
 from dtla.training import outputs as out  # noqa: E402
 from dtla.stages.prompt_dtla import label_store, segments  # noqa: E402
-from dtla.training.evaluation import assign_prompts, evaluation_plan  # noqa: E402
+from dtla.training.evaluation import assign_prompts, evaluation_plan, prompt_seed  # noqa: E402
 from dtla.training.loading import load_decoder, load_lam  # noqa: E402
 from dtla.training.policies import MLPPolicy  # noqa: E402
 from dtla.training.prompt_dtla import PromptDTLAPolicy  # noqa: E402
@@ -66,14 +66,14 @@ def in_repo(built, monkeypatch) -> Path:
 def prompts_for(env: str, specs) -> list[np.ndarray]:
     """The evaluation's prompt for each episode (its choice, by trajectory index), observations only."""
     store = TrajectoryStore.load(out.prompt_trajectories(env, 0))
-    chosen = assign_prompts(env, specs, list(range(len(store))), store, load_params().policies.eval_seed)
+    chosen = assign_prompts(env, specs, list(range(len(store))), store, prompt_seed(load_params(), 0))
     return [store.trajectory(k).observations for k in chosen]
 
 
 @pytest.mark.parametrize("method, n_labelled", BUILT)
 def test_load_policy_reproduces_the_stage_evaluation(in_repo, method, n_labelled):
     params = load_params()
-    plan = evaluation_plan(params, 1)
+    plan = evaluation_plan(params, 1, 0)
     policy = api.load_policy(method, N, seed=0)
     assert (policy.n_labelled, policy.prompted) == (n_labelled, method == "prompt_dtla")
     metrics = out.policy_metrics(method, N, n_labelled if method == "la_policy" else None)
@@ -93,7 +93,7 @@ def test_bc_acts_as_the_evaluation_step_for_step(in_repo):
     all be 0): the same actions, episode by episode, as the stage's batched rollouts, and not
     one action repeated."""
     params = load_params()
-    specs = evaluation_plan(params, 1).final_specs["GoToDoorRandom"]
+    specs = evaluation_plan(params, 1, 0).final_specs["GoToDoorRandom"]
     policy = api.load_policy("bc", N)
     expected = run_episodes(MLPPolicy(policy.model), specs, batch_size=len(specs), max_steps=params.env.max_steps)
     played, _ = api.play_episodes(policy, specs, None, params.env.max_steps)
@@ -106,13 +106,13 @@ def test_prompt_dtla_acts_as_the_evaluation_step_for_step(in_repo):
     """The API labels a prompt given as observations; the stage labels its whole prompt file."""
     params = load_params()
     env = "GoToDoorRandom"
-    specs = evaluation_plan(params, 1).final_specs[env]
+    specs = evaluation_plan(params, 1, 0).final_specs[env]
     store = TrajectoryStore.load(out.prompt_trajectories(env, 0))
     lam = load_lam(0)
     pool = segments(store, label_store(lam, store, params.decoder.latent))
     policy = api.load_policy("prompt_dtla", N)
     reference = PromptDTLAPolicy(policy.model, load_decoder(0, 4),
-                                 assign_prompts(env, specs, pool, store, params.policies.eval_seed))
+                                 assign_prompts(env, specs, pool, store, prompt_seed(params, 0)))
     expected = run_episodes(reference, specs, batch_size=len(specs), max_steps=params.env.max_steps)
     played, _ = api.play_episodes(policy, specs, prompts_for(env, specs), params.env.max_steps)
     for ours, theirs in zip(played, expected, strict=True):
@@ -126,14 +126,14 @@ def test_a_policy_is_prompted_with_its_own_seeds_demonstrations(in_repo):
     drawn from seed s's prompt file, by the API and by ``python -m dtla.play --seed s``."""
     params = load_params()
     env = "GoToDoorRandom"
-    specs = evaluation_plan(params, 1).final_specs[env]
+    specs = evaluation_plan(params, 1, 1).final_specs[env]  # seed 1's own episodes, as play --seed 1 draws them
     # Seed 1's replicate, made here from seed 0's demonstrations in reverse order: another draw.
     store = TrajectoryStore.load(out.prompt_trajectories(env, 0))
     other = store.select(np.arange(len(store))[::-1])
     out.dataset_dir(1).mkdir(parents=True)
     try:
         other.save(out.prompt_trajectories(env, 1))
-        chosen = assign_prompts(env, specs, list(range(len(other))), other, params.policies.eval_seed)
+        chosen = assign_prompts(env, specs, list(range(len(other))), other, prompt_seed(params, 1))
         expected = [other.trajectory(k).observations for k in chosen]
         own = api.evaluation_prompts(1, env, specs, params)
         assert all(np.array_equal(a, b) for a, b in zip(own, expected, strict=True))

@@ -120,6 +120,19 @@ BAD_PARAMS: list[tuple[str, dict[str, Any], list[str]]] = [
      ["no_prior.lam_num_codes", "at least 1"]),
     ("no-prior-n-above-dataset", {"no_prior": {"prompt_dtla_n_unlabelled": [100]}},
      ["no_prior.prompt_dtla_n_unlabelled = [100]", "dataset.n_trajectories = 48", "each value in 2..48"]),
+    ("validation-fraction-zero", {"env": {"validation_fraction": 0.0}},
+     ["env.validation_fraction = 0.0", "greater than 0"]),
+    ("validation-fraction-one", {"env": {"validation_fraction": 1.0}},
+     ["env.validation_fraction = 1.0", "less than 1"]),
+    ("validation-fraction-an-integer", {"env": {"validation_fraction": 0}}, ["env.validation_fraction = 0"]),
+    ("validation-seed-negative", {"env": {"validation_seed": -1}},
+     ["env.validation_seed = -1", "greater than or equal to 0"]),
+    # The tiny params' 6 GoToDoorNew tasks: 0.05 of them rounds to no validation task, 0.95 to no test task.
+    ("no-validation-task", {"env": {"validation_fraction": 0.05}},
+     ["env.validation_fraction = 0.05 of dataset.new_tasks = 6 tasks gives 0 validation and 6 test tasks",
+      "allowed: a fraction leaving at least one of each"]),
+    ("no-test-task", {"env": {"validation_fraction": 0.95}},
+     ["env.validation_fraction = 0.95 of env.heldout_tasks = 10 tasks gives 10 validation and 0 test tasks"]),
 ]
 INVALID_YAML = "seeds: [0, 1\nexpert:\n  seed: 0\n"
 

@@ -1,6 +1,6 @@
 """The distribution-shift conditions and the pose rule of every prompt: prompt choice on
 hand-built tasks, the turned room, the cue conflict on many draws, and where an episode went
-(calibrated on the BFS oracle's episodes)."""
+(calibrated on the BFS oracle's episodes, with and without epsilon-random actions)."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from dtla.envs.gotodoor import AGENT_TILE
 from dtla.envs.oracle import agent_state, optimal_return
 from dtla.training.augmentation import rotate
 from dtla.training.evaluation import assign_prompts, away_from_start, first_poses, start_poses
-from dtla.training.rollout import EpisodeSpec, OraclePolicy, cycled_specs, run_episodes
+from dtla.training.rollout import EpisodeSpec, NoisyOraclePolicy, OraclePolicy, cycled_specs, run_episodes
 from dtla.data.trajectories import TrajectoryStore
 from dtla.training.shift import (
     DESTINATIONS, NO_DOOR, PromptPool, choose_prompts, destination, destination_shares, turn_pose, turn_store,
@@ -175,25 +175,41 @@ def test_the_cue_conflict_prompts_on_many_draws(episode_env):
     assert len(set(choice.index.tolist())) > 50  # drawn among many rooms
 
 
-def frames(cells: list[tuple[int, int]]) -> np.ndarray:
-    obs = np.zeros((len(cells), 9, 9, 3), dtype=np.uint8)
-    for i, (x, y) in enumerate(cells):
-        obs[i, x, y] = (AGENT_TILE, 0, 0)
+def frames(poses: list[tuple[int, int, int]]) -> np.ndarray:
+    """Observations holding only the agent, at each (x, y, heading)."""
+    obs = np.zeros((len(poses), 9, 9, 3), dtype=np.uint8)
+    for i, (x, y, heading) in enumerate(poses):
+        obs[i, x, y] = (AGENT_TILE, 0, heading)
     return obs
 
 
-def test_destination_is_the_door_where_the_agent_stops():
-    # Walking through the top door's approach cell (4, 1) does not count; stopping at the right one's (7, 4) does.
-    assert destination(frames([(3, 1), (4, 1), (5, 1), (6, 1), (7, 1), (7, 2), (7, 3), (7, 4)])) == 1
-    # Entering (4, 1) and turning there (the same cell next step) counts, even if it walks on later.
-    assert destination(frames([(3, 1), (4, 1), (4, 1), (5, 1), (6, 1)])) == 0
-    # Starting on (4, 1): counted only if it never leaves (it ends there, success without a move).
-    assert destination(frames([(4, 1), (4, 1), (4, 1)])) == 0
-    assert destination(frames([(4, 1)])) == 0
-    assert destination(frames([(4, 1), (4, 1), (5, 1), (6, 1)])) == NO_DOOR  # turned there to set off elsewhere
-    assert destination(frames([(4, 1), (3, 1), (2, 1), (1, 1), (1, 2), (1, 3), (1, 4)])) == 3  # ends at the left
-    assert destination(frames([(2, 4), (1, 4), (1, 5), (1, 6)])) == NO_DOOR  # only walked through (1, 4)
-    assert destination(frames([(2, 2), (2, 2), (3, 2)])) == NO_DOOR
+# Headings: 0 east, 1 south, 2 west, 3 north. Approach cells: top (4, 1), right (7, 4), bottom (4, 7), left (1, 4).
+E, S, W, N = 0, 1, 2, 3
+
+
+def test_destination_is_the_door_reached_facing_it_or_where_the_episode_ends():
+    # Walking east through the top door's approach cell (4, 1) does not count; ending at the right one's (7, 4) does.
+    assert destination(frames([(3, 1, E), (4, 1, E), (5, 1, E), (6, 1, E), (7, 1, E), (7, 1, S), (7, 2, S),
+                               (7, 3, S), (7, 4, S)])) == 1
+    # Entering (4, 1) and turning there to head elsewhere does not count (the rule before counted it) ...
+    assert destination(frames([(3, 1, E), (4, 1, E), (4, 1, S), (4, 2, S), (4, 3, S)])) == NO_DOOR
+    # ... nor turning through the door's heading (north) on the way round to the west.
+    assert destination(frames([(3, 1, E), (4, 1, E), (4, 1, N), (4, 1, W), (3, 1, W)])) == NO_DOOR
+    # Turning to face the door and staying so for a step counts, even if it walks on later.
+    assert destination(frames([(3, 1, E), (4, 1, E), (4, 1, N), (4, 1, N), (4, 1, E), (5, 1, E)])) == 0
+    # Arriving by a step facing the right door and staying (a blocked forward) counts; moving off at once does not.
+    assert destination(frames([(6, 4, E), (7, 4, E), (7, 4, E), (7, 4, N), (7, 3, N)])) == 1
+    assert destination(frames([(6, 4, E), (7, 4, E), (7, 4, N), (7, 3, N)])) == NO_DOOR
+    # A start on (4, 1) facing the door is no arrival: it counts only where the episode ends there.
+    assert destination(frames([(4, 1, N), (4, 1, N), (4, 1, N)])) == 0
+    assert destination(frames([(4, 1, N)])) == 0
+    assert destination(frames([(4, 1, N), (4, 1, E), (5, 1, E), (6, 1, E)])) == NO_DOOR
+    # The first door reached: the bottom one, then it ends at the left one.
+    assert destination(frames([(4, 6, S), (4, 7, S), (4, 7, S), (4, 7, W), (3, 7, W), (2, 7, W), (1, 7, W),
+                               (1, 7, N), (1, 6, N), (1, 5, N), (1, 4, N)])) == 2
+    assert destination(frames([(2, 4, W), (1, 4, W)])) == 3  # ends at the left
+    assert destination(frames([(1, 3, S), (1, 4, S), (1, 5, S), (1, 6, S)])) == NO_DOOR  # only walked through (1, 4)
+    assert destination(frames([(2, 2, E), (2, 2, E), (3, 2, E)])) == NO_DOOR
 
 
 def test_destination_shares_are_a_partition():
@@ -220,6 +236,21 @@ def test_the_oracles_episodes_go_to_the_target(env):
     targets = np.array([s.task.target_door for s in specs])
     assert (went == targets).mean() >= 0.99
     assert (went == targets).all()  # measured: every one
+
+
+@pytest.mark.parametrize("epsilon", [0.1, 0.2, 0.3])
+def test_the_straying_oracles_successes_go_to_the_target(epsilon):
+    """Calibration: the BFS oracle taking a random action with probability epsilon strays across
+    other doors' approach cells, turning on them; of its successful episodes at least 99% are
+    classed as the target (measured over 10,000 per env: >= 99.6%, docs/deviations.md)."""
+    for env in ("GoToDoorRandom", "GoToDoorNew"):
+        specs = cycled_specs(all_tasks(env), 600, seed=8)
+        episodes = run_episodes(NoisyOraclePolicy(epsilon, seed=0), specs)
+        succeeded = np.array([e.episode_return > 0 for e in episodes])
+        went = np.array([destination(e.observations) for e in episodes])
+        targets = np.array([s.task.target_door for s in specs])
+        assert succeeded.mean() >= 0.99, env
+        assert (went == targets)[succeeded].mean() >= 0.99, env
 
 
 def shift_metrics(values: dict[str, list[float]], env: str = "GoToDoorNew") -> dict:

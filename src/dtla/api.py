@@ -35,7 +35,7 @@ from dtla.envs.oracle import optimal_return
 from dtla.training import outputs as out
 from dtla.training.action_models import TransitionSet
 from dtla.training.augmentation import door_colours, target_door
-from dtla.training.evaluation import assign_prompts
+from dtla.training.evaluation import assign_prompts, prompt_seed
 from dtla.training.loading import decoder_latent, label, load_decoder, load_lam, load_policy_network
 from dtla.training.policies import MLPPolicy
 from dtla.training.prompt_dtla import PromptDTLAPolicy, Segment
@@ -254,7 +254,7 @@ def evaluation_prompts(seed: int, env: str, specs: Sequence[EpisodeSpec], params
     params = params or load_params()
     store = out.prompt_store(env, seed)
     try:
-        chosen = assign_prompts(env, specs, list(range(len(store))), store, params.policies.eval_seed)
+        chosen = assign_prompts(env, specs, list(range(len(store))), store, prompt_seed(params, seed))
     except ValueError as error:
         raise PromptError(f"{error}: the prompt file holds the held-out tasks only; give a prompt") from None
     return [store.trajectory(k).observations for k in chosen]

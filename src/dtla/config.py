@@ -73,6 +73,18 @@ class EnvConfig(Section):
     # Paper A.2 evaluates "on a holdout set of tasks separate from the training data".
     heldout_tasks: Annotated[int, Field(ge=1, le=N_RANDOM_TASKS - 1)] = 190
     split_seed: Seed = 0
+    # Each env's evaluation tasks (GoToDoorRandom's held-out ones, GoToDoorNew's dataset.new_tasks)
+    # split once more, seeded: this share of them (validation_count) are validation tasks, which
+    # choose the best checkpoint and every recipe; the rest are test tasks, which every reported
+    # score and claim reads (dtla.training.evaluation.validation_tasks / test_tasks).
+    validation_fraction: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.25
+    validation_seed: Seed = 0
+
+
+def validation_count(n_tasks: int, fraction: float) -> int:
+    """How many of an env's ``n_tasks`` evaluation tasks are validation tasks: ``fraction`` of
+    them, rounded half up (190 x 0.25 -> 48, 480 x 0.25 -> 120)."""
+    return int(np.floor(n_tasks * fraction + 0.5))
 
 
 class ExpertConfig(Section):
@@ -516,6 +528,18 @@ class Params(Section):
                 f"(prompt_dtla.paper_recipe_n_unlabelled, no_prior.prompt_dtla_n_unlabelled) stitches within "
                 f"one task; allowed: min_trajectories_per_task >= {k}, or both lists empty"
             )
+        return self
+
+    @model_validator(mode="after")
+    def _validation_and_test_tasks(self) -> Params:
+        fraction = self.env.validation_fraction
+        for name, n_tasks in (("env.heldout_tasks", self.env.heldout_tasks), ("dataset.new_tasks", self.dataset.new_tasks)):
+            n_validation = validation_count(n_tasks, fraction)
+            if not 1 <= n_validation <= n_tasks - 1:
+                raise ValueError(
+                    f"env.validation_fraction = {fraction} of {name} = {n_tasks} tasks gives {n_validation} validation "
+                    f"and {n_tasks - n_validation} test tasks; allowed: a fraction leaving at least one of each "
+                    f"(each env needs >= 2 evaluation tasks)")
         return self
 
     @model_validator(mode="after")

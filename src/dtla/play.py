@@ -3,8 +3,8 @@
 Runs ``--episodes`` episodes of one env with any trained policy of the grid (:func:`dtla.load_policy`)
 and prints each episode's return, success and the oracle's optimum from the same start, then
 their means (as the evaluation reports them: ``fraction_of_optimal`` is mean return over mean
-optimum). By default the episodes are the first of the final evaluation's (its held-out tasks
-and reset seeds: with ``--episodes`` = ``policies.final_eval_episodes`` the mean return is the
+optimum). By default the episodes are the first of the final evaluation's (its test tasks
+and the seed's reset seeds: with ``--episodes`` = ``policies.final_eval_episodes`` the mean return is the
 ``final_return`` of ``reports/metrics/policies/<name>.json``), and Prompt-DTLA's prompt for each
 is drawn from its own seed's ``data/dataset/seed_<s>/prompts_<env>.npz`` (the demonstrations of
 the expert of the replicate it was trained in) as the evaluation draws it. ``--gif PATH``
@@ -26,7 +26,7 @@ from dtla.atomic import atomic_path
 from dtla.config import ParamsError, load_params
 from dtla.data.trajectories import DataError
 from dtla.envs import ACTION_NAMES, ENV_NAMES, Task, all_tasks
-from dtla.training.evaluation import evaluation_plan, heldout_tasks
+from dtla.training.evaluation import evaluation_plan, test_tasks
 from dtla.training.rollout import EpisodeSpec, cycled_specs, score_episodes
 
 # Milliseconds per GIF frame, and for the last frame of an episode.
@@ -46,7 +46,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--tasks", type=int, nargs="+", default=None, metavar="INDEX",
                         help="task indices in the env's task list (the task_index of the dataset), used in turn; "
-                             "default the env's held-out evaluation tasks")
+                             "default the env's test tasks (of its held-out evaluation tasks)")
     parser.add_argument("--reset-seed", type=int, default=None,
                         help="seed of the episodes' reset seeds; default the final evaluation's episodes")
     parser.add_argument("--prompt", type=Path, default=None, metavar="NPY",
@@ -64,8 +64,8 @@ def episode_specs(args: argparse.Namespace, params) -> list[EpisodeSpec]:
     """The chosen tasks and reset seeds; by default the final evaluation's first episodes."""
     if args.tasks is None and args.reset_seed is None:
         policies = params.policies.model_copy(update={"final_eval_episodes": args.episodes})
-        return evaluation_plan(params.model_copy(update={"policies": policies}), 1).final_specs[args.env]
-    tasks = heldout_tasks(params, args.env)
+        return evaluation_plan(params.model_copy(update={"policies": policies}), 1, args.seed).final_specs[args.env]
+    tasks = test_tasks(params, args.env)
     if args.tasks is not None:
         every = all_tasks(args.env)
         bad = [i for i in args.tasks if not 0 <= i < len(every)]

@@ -22,7 +22,7 @@ def main() -> None:
     def job(seed: int) -> SeedResult:
         data = load_subset(stage.stores[seed], stage.params, seed, stage.n_unlabelled)
         actions = torch.from_numpy(data.store.actions.astype("int64"))
-        evaluator = Evaluator(stage.plan, lambda model, env, specs, prompt: MLPPolicy(model))
+        evaluator = Evaluator(stage.plan(seed), lambda model, env, specs, prompt: MLPPolicy(model))
         model = stage.train(data, actions, seed, evaluator)
         return stage.seed_result(seed, "bc", model, data, {None: evaluator.summary()})
 

@@ -1,6 +1,7 @@
 """Stage ``control_prompts``: wrong prompts for the Prompt-DTLA controls.
 
-For every evaluation task of both envs, ``PER_TASK`` expert demonstrations in the *same room* (the
+For every test task of both envs (:func:`dtla.training.evaluation.test_tasks`: the controls score
+the final checkpoint on the test episodes only), ``PER_TASK`` expert demonstrations in the *same room* (the
 same door colours) that go to one *different* door (the ball then has that door's colour): a
 model that reads its prompt goes to the wrong door with it, one that ignores the prompt does
 not care. (A prompt from another task would be a weaker control: a model reading the ball's
@@ -10,8 +11,8 @@ task start from distinct poses (agent cell and heading), so that every episode h
 not start where it starts (:func:`dtla.training.evaluation.away_from_start`, the rule of every prompt).
 
 One file per env and seed (``data/control_prompts/seed_<s>/<env>.npz``), each played by that
-seed's own expert: the wrong tasks and start states are the same for every seed (seeded by
-``policies.eval_seed``, like the evaluation's episodes), the demonstrations are the replicate's. ``--replicates claims`` (stage ``control_prompts_claims``):
+seed's own expert, the wrong tasks and start states drawn from the replicate's own stream
+(:func:`dtla.training.evaluation.episode_seed`, like its evaluation episodes). ``--replicates claims`` (stage ``control_prompts_claims``):
 the seeds of ``claims.seeds``, by their experts, into ``data/claims/control_prompts``.
 """
 
@@ -27,11 +28,12 @@ from dtla.data.trajectories import TrajectoryStore
 from dtla.envs import ENV_NAMES, Task, all_tasks
 from dtla.training import outputs as out
 from dtla.stages import run_stage
-from dtla.training.evaluation import heldout_tasks, start_poses
+from dtla.training.evaluation import episode_seed, start_poses, test_tasks
 from dtla.training.ppo import load_expert_policy
 from dtla.training.rollout import EpisodeSpec, run_episodes
 
-CONTROL_STREAM = 3
+# Its own stream (the evaluation's are 0-3: dtla.training.evaluation).
+CONTROL_STREAM = 4
 # Demonstrations per task: two from distinct start poses always leave one that an episode's start
 # pose does not exclude.
 PER_TASK = 2
@@ -65,15 +67,16 @@ def main() -> None:
     params = out.replicate_params(load_params(), replicates)
     # Every seed's expert, read before any work (a missing one stops the stage first).
     experts = {seed: load_expert_policy(out.expert_model(seed, replicates)) for seed in params.seeds}
-    eval_seed = params.policies.eval_seed
     with atomic_dir(out.control_prompts_dir(replicates)) as folder:
         for env in ENV_NAMES:
-            tasks = heldout_tasks(params, env)
-            wrong = wrong_target_tasks(tasks, eval_seed)
-            rng = np.random.default_rng([CONTROL_STREAM, eval_seed, len(env)])
-            specs = [EpisodeSpec(task, seed) for task in wrong for seed in distinct_start_resets(task, PER_TASK, rng)]
+            tasks = test_tasks(params, env)
             index = {task: i for i, task in enumerate(all_tasks(env))}
             for seed, expert in experts.items():
+                stream = episode_seed(params, seed, CONTROL_STREAM)
+                wrong = wrong_target_tasks(tasks, stream)
+                rng = np.random.default_rng([CONTROL_STREAM, stream, len(env)])
+                specs = [EpisodeSpec(task, reset) for task in wrong
+                         for reset in distinct_start_resets(task, PER_TASK, rng)]
                 store = TrajectoryStore.from_trajectories(
                     run_episodes(expert, specs, batch_size=params.dataset.rollout_batch, max_steps=params.env.max_steps))
                 store.task_index = np.repeat([index[task] for task in tasks], PER_TASK).astype(np.int32)

@@ -30,8 +30,9 @@ def main() -> None:
         kept = load_checkpoint(out.la_policy_checkpoints(stage.n_unlabelled, seed, stage.variant, stage.replicates),
                                "la_policy_checkpoints")
         decoder = load_decoder(seed, stage.n_labelled, stage.variant, stage.replicates)
-        evaluator = Evaluator(stage.plan, lambda model, env, specs, prompt: MLPPolicy(model, decoder))
-        for step in stage.plan.checkpoint_steps:
+        plan = stage.plan(seed)
+        evaluator = Evaluator(plan, lambda model, env, specs, prompt: MLPPolicy(model, decoder))
+        for step in plan.checkpoint_steps:
             state = kept["state_dict"][str(step)]
             model = ObservationMLP(config.hidden_sizes, state["latents.mean"].shape[0], config.dropout, latent=True)
             model.load_state_dict(state)

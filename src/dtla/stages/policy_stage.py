@@ -57,7 +57,7 @@ def parse_grid_point(description: str, labelled: bool, on: str | None = None,
 @dataclass(frozen=True)
 class MLPStage:
     """What a BC / VPT-BC / LA-policy stage needs before its seeds run: its grid point (checked),
-    the training data, the device and the evaluation plan of its budget."""
+    the training data, the device and the budget whose evaluation plan each seed gets (:meth:`plan`)."""
 
     params: Params
     n_unlabelled: int
@@ -65,7 +65,7 @@ class MLPStage:
     variant: out.Variant
     stores: dict[int, TrajectoryStore]  # each seed's own training trajectories (its replicate)
     device: str
-    plan: EvaluationPlan
+    train_steps: int
     replicates: out.Replicates = out.BASE
 
     @staticmethod
@@ -75,14 +75,17 @@ class MLPStage:
         check_grid(params, n_unlabelled, out.grid_for(replicates, lambda: params.policies.n_unlabelled,
                                                       lambda: params.claims.n_unlabelled), n_labelled, replicates)
         return MLPStage(params, n_unlabelled, n_labelled, variant, train_stores(params, replicates),
-                        resolve_device(params.device), evaluation_plan(params, params.policy_mlp.steps_for(n_unlabelled)),
-                        replicates)
+                        resolve_device(params.device), params.policy_mlp.steps_for(n_unlabelled), replicates)
+
+    def plan(self, seed: int) -> EvaluationPlan:
+        """Replicate ``seed``'s evaluation episodes, the same for every method of the replicate."""
+        return evaluation_plan(self.params, self.train_steps, seed)
 
     def train(self, data: SubsetData, targets: torch.Tensor, seed: int,
               on_checkpoint: Callable[[int, torch.nn.Module], None]) -> torch.nn.Module:
         """The shared MLP recipe (``policy_mlp``) on the subset's observations -> ``targets``."""
         return train_policy_mlp(data.observations, targets, self.params.policy_mlp, seed,
-                                self.plan.checkpoint_steps, on_checkpoint, HeldoutRooms.of(self.params.env), self.device)
+                                self.plan(seed).checkpoint_steps, on_checkpoint, HeldoutRooms.of(self.params.env), self.device)
 
     def seed_result(self, seed: int, kind: str, model: torch.nn.Module, data: SubsetData,
                     evaluations: dict[int | None, dict], extra: dict[str, Any] | None = None) -> SeedResult:

@@ -16,7 +16,7 @@ turns (``prompt_dtla.turned_recipe_*``): the trajectories of a
 sequence share the target door's colour but not its position, so copying where the prompt
 ended no longer predicts the latents (README, distribution shift).
 ``--no-prior-codes K`` (stages ``prompt_dtla[_paper]_no_prior@<K>-<N>``): on the vanilla LAM of K
-codes and its decoder. Each run also scores the final model teacher-forced on the held-out
+codes and its decoder. Each run also scores the final model teacher-forced on the test tasks'
 demonstrations (:func:`dtla.training.prompt_dtla.teacher_forced_accuracy`): how often it predicts
 the LAM's code, and the true action through the decoder. ``--replicates claims`` (stage
 ``prompt_dtla_claims@<N>``, our recipe on the default LAM): the seeds of ``claims.seeds`` at the
@@ -36,7 +36,7 @@ from dtla.stages import run_stage
 from dtla.stages.policy_stage import SeedResult, check_grid, cpu_state, load_subset, parse_grid_point, run_policy_stage
 from dtla.training.action_models import TransitionSet
 from dtla.training.augmentation import HeldoutRooms
-from dtla.training.evaluation import Evaluator, assign_prompts, evaluation_plan
+from dtla.training.evaluation import Evaluator, assign_prompts, evaluation_plan, prompt_seed, test_demonstrations
 from dtla.training.loading import label, load_decoder, load_lam
 from dtla.training import outputs as out
 from dtla.training.outputs import control_store, prompt_store, train_store
@@ -104,8 +104,6 @@ def main() -> None:
     prompt_stores = {seed: {env: prompt_store(env, seed, replicates) for env in ENV_NAMES} for seed in params.seeds}
     control_stores = {seed: {env: control_store(env, seed, replicates) for env in ENV_NAMES} for seed in params.seeds}
     steps = config.steps_for(n_unlabelled)
-    plan = evaluation_plan(params, steps)
-    eval_seed = params.policies.eval_seed
     heldout = HeldoutRooms.of(params.env)  # no training sample is a held-out task, however augmented
 
     def job(seed: int) -> SeedResult:
@@ -117,9 +115,10 @@ def main() -> None:
         pools = {kind: {env: (segments(s, label_store(lam, s, latent_kind)), s) for env, s in by_env[seed].items()}
                  for kind, by_env in (("right", prompt_stores), ("wrong", control_stores))}
         decoder = load_decoder(seed, n_labelled, variant, replicates)
+        plan, prompts_seed = evaluation_plan(params, steps, seed), prompt_seed(params, seed)  # the replicate's
 
         def make_policy(model, env: str, specs: list[EpisodeSpec], kind: str) -> PromptDTLAPolicy:
-            prompts = [None] * len(specs) if kind == "none" else assign_prompts(env, specs, *pools[kind][env], eval_seed)
+            prompts = [None] * len(specs) if kind == "none" else assign_prompts(env, specs, *pools[kind][env], prompts_seed)
             return PromptDTLAPolicy(model, decoder, prompts)
 
         model_config = TransformerConfig(
@@ -132,9 +131,10 @@ def main() -> None:
         evaluator = Evaluator(plan, make_policy)
         train_prompt_dtla(model, labelled, config, seed, plan.checkpoint_steps, evaluator, heldout, device, turns)
         summary = evaluator.summary(("right", "wrong", "none"))
-        for env, (pool, store) in pools["right"].items():
+        for env, store in prompt_stores[seed].items():  # on the test tasks' demonstrations, as every score
+            test = test_demonstrations(params, env, store)
             summary["envs"][env].update(teacher_forced_accuracy(
-                model, decoder, pool, store.task_index, actions_of(prompt_stores[seed][env])))
+                model, decoder, segments(test, label_store(lam, test, latent_kind)), test.task_index, actions_of(test)))
         return SeedResult(seed, stage, {**model_config.__dict__, "train_steps": steps}, cpu_state(model),
                           data.summary(), {n_labelled: summary})
 

@@ -6,10 +6,12 @@ Every seed's final model of the stage (``--recipe``: ours, the paper's, the turn
 ``prompt_shift.episodes`` episodes per env under each condition of :mod:`dtla.training.shift`
 ((a) same room, (b) other room same wall, (c) other room other wall, (d) its own task turned,
 (e) cue conflict: the prompt's target colour names another door than the ball, and no prompt),
-the same start states for every model, seed and condition. Prompts are drawn from the held-out
-tasks' demonstrations by the seed's own expert (``outputs.prompt_store``; (e) on GoToDoorNew from
+the same start states for every model and condition of a replicate (each replicate's own:
+:func:`dtla.training.evaluation.episode_seed`). The episodes are of the test tasks
+(:func:`dtla.training.evaluation.test_tasks`), and so are the prompts: the test tasks'
+demonstrations by the seed's own expert (``outputs.prompt_store``; (e) on GoToDoorNew from
 GoToDoorRandom's), labelled by the seed's LAM; the decoder is that of Prompt-DTLA's own stage.
-GoToDoorRandom's episodes are of the held-out tasks that (d) can prompt (a turn of the room is
+GoToDoorRandom's episodes are of the test tasks that (d) can prompt (a turn of the room is
 held out too), so that every condition plays the same episodes. Writes
 ``reports/metrics/prompt_shift/<stage>_n<N>.json``: per seed, env and condition the return and the
 shares of where the episodes went (:func:`dtla.training.shift.destination`).
@@ -35,7 +37,8 @@ from dtla.stages import run_stage
 from dtla.stages.policy_stage import policy_workers
 from dtla.stages.prompt_dtla import RECIPES, label_store, segments
 from dtla.training import outputs as out
-from dtla.training.evaluation import heldout_tasks, start_poses
+from dtla.config import replicate_seed
+from dtla.training.evaluation import start_poses, test_demonstrations, test_tasks
 from dtla.training.loading import load_decoder, load_lam, load_policy_network
 from dtla.training.parallel import map_jobs
 from dtla.training.prompt_dtla import PromptDTLAPolicy
@@ -113,17 +116,18 @@ def policy_maker(params: Params, stage: str, n_unlabelled: int, seed: int, repli
     return policy_for
 
 
-def shift_specs(params: Params, env: str) -> list[EpisodeSpec]:
-    """The shift episodes of an env: the same for every model, seed and condition; of the held-out
-    tasks that (d) can prompt (all of them on GoToDoorNew; on GoToDoorRandom ~65 of 190, those with a
-    held-out turn), or every held-out task where none can (a tiny split)."""
-    config, tasks = params.prompt_shift, heldout_tasks(params, env)
+def shift_specs(params: Params, env: str, seed: int) -> list[EpisodeSpec]:
+    """Replicate ``seed``'s shift episodes of an env: the same for every model and condition; of the
+    test tasks that (d) can prompt (all of them on GoToDoorNew; on GoToDoorRandom about a third, those
+    with a held-out turn), or every test task where none can (a tiny split)."""
+    config, tasks = params.prompt_shift, test_tasks(params, env)
     return cycled_specs(turnable_tasks(tasks, training_tasks(params)) or tasks, config.episodes,
-                        seed=config.seed * 100 + EPISODE_STREAM + ENV_NAMES.index(env))
+                        seed=replicate_seed(config.seed * 100 + EPISODE_STREAM + ENV_NAMES.index(env), seed))
 
 
-def prompt_rng(params: Params, env: str, condition: str) -> np.random.Generator:
-    return np.random.default_rng([PROMPT_STREAM, params.prompt_shift.seed, ENV_NAMES.index(env),
+def prompt_rng(params: Params, env: str, condition: str, seed: int) -> np.random.Generator:
+    """Replicate ``seed``'s draw of a condition's prompts, the same for every model."""
+    return np.random.default_rng([PROMPT_STREAM, replicate_seed(params.prompt_shift.seed, seed), ENV_NAMES.index(env),
                                   CONDITIONS.index(condition)])
 
 
@@ -131,10 +135,13 @@ def training_tasks(params: Params) -> frozenset[Task]:
     return frozenset(split_tasks(params.env.heldout_tasks, params.env.split_seed).train)
 
 
-def condition_store(env: str, condition: str, seed: int, replicates: out.Replicates = out.BASE) -> TrajectoryStore:
-    """The demonstrations a condition draws from: the env's held-out tasks; for (e) on GoToDoorNew,
-    whose targets are all pink (no other colour to name), GoToDoorRandom's."""
-    return out.prompt_store("GoToDoorRandom" if condition == "cue_conflict" else env, seed, replicates)
+def condition_store(params: Params, env: str, condition: str, seed: int, replicates: out.Replicates = out.BASE
+                    ) -> TrajectoryStore:
+    """The demonstrations a condition draws from: those of the env's test tasks (never a validation
+    or training task); for (e) on GoToDoorNew, whose targets are all pink (no other colour to name),
+    GoToDoorRandom's."""
+    source = "GoToDoorRandom" if condition == "cue_conflict" else env
+    return test_demonstrations(params, source, out.prompt_store(source, seed, replicates))
 
 
 def seed_scores(params: Params, stage: str, n_unlabelled: int, seed: int, replicates: out.Replicates = out.BASE
@@ -142,8 +149,8 @@ def seed_scores(params: Params, stage: str, n_unlabelled: int, seed: int, replic
     """Every env and condition for one seed's model."""
     policy_for, training = policy_maker(params, stage, n_unlabelled, seed, replicates), training_tasks(params)
     return {env: {condition: condition_scores(play_condition(
-                policy_for, shift_specs(params, env), condition_store(env, condition, seed, replicates), condition,
-                prompt_rng(params, env, condition), training, params.env.max_steps))
+                policy_for, shift_specs(params, env, seed), condition_store(params, env, condition, seed, replicates),
+                condition, prompt_rng(params, env, condition, seed), training, params.env.max_steps))
                   for condition in CONDITIONS}
             for env in ENV_NAMES}
 

@@ -24,7 +24,7 @@ from dtla.config import Paths, load_params  # noqa: E402
 from dtla.envs import ACTION_NAMES, ENV_IDS, Task  # noqa: E402
 from dtla.stages import run_stage  # noqa: E402
 from dtla.stages.prompt_dtla import label_store, segments  # noqa: E402
-from dtla.training.evaluation import assign_prompts, evaluation_plan  # noqa: E402
+from dtla.training.evaluation import assign_prompts, evaluation_plan, prompt_seed  # noqa: E402
 from dtla.training.loading import load_decoder, load_lam, load_policy_network  # noqa: E402
 from dtla.training.outputs import prompt_store  # noqa: E402
 from dtla.training.prompt_dtla import PromptDTLAPolicy  # noqa: E402
@@ -64,9 +64,9 @@ def main() -> None:
     decoder = load_decoder(seed, params.policies.table5_n_labelled)
     prompts = prompt_store(ENV, seed)
     pool = segments(prompts, label_store(load_lam(seed), prompts, params.decoder.latent))
-    specs = evaluation_plan(params, 1).final_specs[ENV][:CANDIDATES]
+    specs = evaluation_plan(params, 1, seed).final_specs[ENV][:CANDIDATES]
     # The evaluation's choice of prompt per episode (its pool indexed by trajectory).
-    assigned = assign_prompts(ENV, specs, list(range(len(prompts))), prompts, params.policies.eval_seed)
+    assigned = assign_prompts(ENV, specs, list(range(len(prompts))), prompts, prompt_seed(params, seed))
     torch.set_num_threads(1)
     episodes = run_episodes(PromptDTLAPolicy(model, decoder, [pool[k] for k in assigned]), specs,
                             max_steps=params.env.max_steps)

@@ -60,16 +60,16 @@ def prompt_caption(condition: str, demo, episode_task: Task) -> str:
 def main() -> None:
     params = load_params()
     seed = params.seeds[0]
-    specs = shift_specs(params, ENV)[:CANDIDATES]
+    specs = shift_specs(params, ENV, seed)[:CANDIDATES]
     torch.set_num_threads(1)
     recipes = [(stage, out.shift_n_unlabelled(params, stage)[0]) for stage in out.SHIFT_STAGES]
     policies = {stage: policy_maker(params, stage, n, seed) for stage, n in recipes}
     rows, shown_at = [], {}
     for condition in CONDITIONS:
-        store = condition_store(ENV, condition, seed)
+        store = condition_store(params, ENV, condition, seed)
         for r, (stage, n) in enumerate(recipes):
             # The same draw as the stage's first CANDIDATES episodes: one draw per episode, in order.
-            played = play_condition(policies[stage], specs, store, condition, prompt_rng(params, ENV, condition),
+            played = play_condition(policies[stage], specs, store, condition, prompt_rng(params, ENV, condition, seed),
                                     training_tasks(params), params.env.max_steps)
             if not played.episodes:  # a pool with no prompt of the condition (a tiny pipeline)
                 rows.append((f"{condition}: no prompt of seed {seed}'s pool fits", [], []))

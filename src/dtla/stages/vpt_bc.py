@@ -29,7 +29,7 @@ def main() -> None:
         idm = load_idm(seed, stage.n_labelled, stage.variant, stage.replicates)
         labels = predict(idm, [torch.from_numpy(data.observations), torch.from_numpy(data.next_observations)])
         label_accuracy = float((labels.numpy() == data.store.actions).mean())
-        evaluator = Evaluator(stage.plan, lambda model, env, specs, prompt: MLPPolicy(model))
+        evaluator = Evaluator(stage.plan(seed), lambda model, env, specs, prompt: MLPPolicy(model))
         model = stage.train(data, labels, seed, evaluator)
         return stage.seed_result(seed, "vpt_bc", model, data, {stage.n_labelled: evaluator.summary()},
                                  {"idm_label_accuracy": label_accuracy})

@@ -1,9 +1,17 @@
 """The evaluation protocol of every policy (paper A.2), the same for every method.
 
+- Each env's evaluation tasks (held-out GoToDoorRandom tasks, GoToDoorNew's tasks) are split,
+  seeded, into *validation tasks* (:func:`validation_tasks`: the checkpoint episodes, so the
+  choice of the best checkpoint, and every recipe choice and pilot) and *test tasks*
+  (:func:`test_tasks`: the final and best-checkpoint test episodes, the prompt controls, the
+  shift study: every score a claim reads). No selection sees a test task.
 - ``eval_checkpoints`` checkpoints spread evenly over training; at each, ``eval_episodes``
-  rollouts on held-out GoToDoorRandom tasks and on GoToDoorNew, from the *same* start states
-  at every checkpoint of every method (:func:`evaluation_plan`), all episodes of an env
+  rollouts on the validation tasks of each env, from the *same* start states at every
+  checkpoint of every method of a replicate (:func:`evaluation_plan`), all episodes of an env
   stepped together (one policy call per step).
+- Replicate s draws every start state from seed streams of its own (:func:`episode_seed`), so
+  the intervals over seeds cover the draw of episodes too; every method of replicate s plays
+  the same episodes with the same prompts, so methods stay paired within a replicate.
 - The best checkpoint's mean return (the paper's protocol, biased upwards: the best of 20
   noisy estimates, measured +0.036 median over the final checkpoint) and the final
   checkpoint's, which is also scored on ``final_eval_episodes`` fresh episodes per env.
@@ -25,7 +33,7 @@ from typing import Any, Callable, Sequence, TypeVar
 
 import numpy as np
 
-from dtla.config import Params
+from dtla.config import Params, replicate_seed, validation_count
 from dtla.data.trajectories import TrajectoryStore
 from dtla.envs import ENV_NAMES, Task, all_tasks, new_eval_tasks, split_tasks
 from dtla.envs.batched import start_state
@@ -36,6 +44,8 @@ from dtla.training.rollout import BatchPolicy, EpisodeSpec, cycled_specs, run_ep
 CONTROL_METRICS = {"wrong": "final_return_wrong_prompt", "none": "final_return_no_prompt"}
 # Seed streams: checkpoint episodes, final episodes, prompt choice, the best checkpoint's test episodes.
 CHECKPOINT_STREAM, FINAL_STREAM, PROMPT_STREAM, BEST_TEST_STREAM = 0, 1, 2, 3
+# The seed stream of the validation / test split of an env's evaluation tasks.
+VALIDATION_STREAM = 7
 T = TypeVar("T")
 
 
@@ -44,6 +54,46 @@ def heldout_tasks(params: Params, env_name: str) -> tuple[Task, ...]:
     if env_name == "GoToDoorRandom":
         return split_tasks(params.env.heldout_tasks, params.env.split_seed).heldout
     return new_eval_tasks(params.dataset.new_tasks, params.env.split_seed)
+
+
+def _is_validation(params: Params, env_name: str) -> np.ndarray:
+    """(T,) which of :func:`heldout_tasks` are validation tasks: a seeded draw of
+    ``validation_count`` of them (``env.validation_fraction``, ``env.validation_seed``)."""
+    tasks = heldout_tasks(params, env_name)
+    rng = np.random.default_rng([VALIDATION_STREAM, params.env.validation_seed, ENV_NAMES.index(env_name)])
+    chosen = np.zeros(len(tasks), dtype=bool)
+    chosen[rng.permutation(len(tasks))[:validation_count(len(tasks), params.env.validation_fraction)]] = True
+    return chosen
+
+
+def validation_tasks(params: Params, env_name: str) -> tuple[Task, ...]:
+    """The env's validation tasks (in :func:`heldout_tasks`' order): the checkpoint episodes', so
+    the best checkpoint's choice, and every recipe choice and pilot; no test task."""
+    return tuple(t for t, v in zip(heldout_tasks(params, env_name), _is_validation(params, env_name)) if v)
+
+
+def test_tasks(params: Params, env_name: str) -> tuple[Task, ...]:
+    """The env's test tasks, the rest of :func:`heldout_tasks`: the final and best-checkpoint test
+    episodes, the prompt controls and the shift study, whose prompts are these tasks' own."""
+    return tuple(t for t, v in zip(heldout_tasks(params, env_name), _is_validation(params, env_name)) if not v)
+
+
+test_tasks.__test__ = False  # type: ignore[attr-defined]  # a function of the protocol, not a pytest test
+
+
+def test_demonstrations(params: Params, env_name: str, store: TrajectoryStore) -> TrajectoryStore:
+    """The trajectories of ``store`` (demonstrations of ``env_name``'s tasks, ``task_index`` of
+    :func:`all_tasks`) whose task is a test task, in their order."""
+    index = {task: i for i, task in enumerate(all_tasks(env_name))}
+    test = np.array([index[task] for task in test_tasks(params, env_name)], dtype=np.int64)
+    return store.select(np.flatnonzero(np.isin(store.task_index, test)))
+
+
+def episode_seed(params: Params, replicate: int, stream: int) -> int:
+    """The seed of one stream of replicate ``replicate``'s evaluation episodes (or prompt choice):
+    :func:`~dtla.config.replicate_seed` of ``policies.eval_seed`` and the stream, so each replicate
+    meets episodes of its own and every method of a replicate the same ones."""
+    return replicate_seed(params.policies.eval_seed * 100 + stream, replicate)
 
 
 @dataclass(frozen=True)
@@ -84,8 +134,9 @@ def assign_prompts(env: str, specs: Sequence[EpisodeSpec], pool: Sequence[T], st
                    seed: int) -> list[T]:
     """For each episode, one of the pool's demonstrations made for its task (``store.task_index``;
     ``pool[n]`` is trajectory n of ``store`` in any form) that does not start where the episode
-    starts (:func:`away_from_start`), chosen at random (seeded by ``seed`` and the number of
-    episodes: the same choice in the stage, the figure and ``play``). An episode whose task has no
+    starts (:func:`away_from_start`), chosen at random (seeded by ``seed``, the replicate's prompt
+    stream :func:`prompt_seed`, and the number of episodes: the same choice in the stage, the figure
+    and ``play``), so a test episode's prompt is a demonstration of its own test task. An episode whose task has no
     such demonstration raises ``ValueError``: the prompt files hold ``dataset.prompts_per_task``
     demonstrations per task from random starts, so only a file that lacks the task can."""
     index = {task: i for i, task in enumerate(all_tasks(env))}
@@ -122,15 +173,22 @@ def unused_seeds(specs: Sequence[EpisodeSpec], used: set[int]) -> list[EpisodeSp
     return out
 
 
-def evaluation_plan(params: Params, train_steps: int) -> EvaluationPlan:
+def prompt_seed(params: Params, replicate: int) -> int:
+    """The seed of replicate ``replicate``'s prompt choice (:func:`assign_prompts`), shared by its methods."""
+    return episode_seed(params, replicate, PROMPT_STREAM)
+
+
+def evaluation_plan(params: Params, train_steps: int, seed: int) -> EvaluationPlan:
+    """Replicate ``seed``'s episodes: the checkpoint episodes on the validation tasks, the final and
+    the best checkpoint's test episodes on the test tasks, each from a stream of the replicate's."""
     pol = params.policies
-    seed = pol.eval_seed * 100
-    checkpoint = {env: cycled_specs(heldout_tasks(params, env), pol.eval_episodes, seed + CHECKPOINT_STREAM)
+    checkpoint = {env: cycled_specs(validation_tasks(params, env), pol.eval_episodes,
+                                    episode_seed(params, seed, CHECKPOINT_STREAM))
                   for env in ENV_NAMES}
-    final = {env: cycled_specs(heldout_tasks(params, env), pol.final_eval_episodes, seed + FINAL_STREAM)
+    final = {env: cycled_specs(test_tasks(params, env), pol.final_eval_episodes, episode_seed(params, seed, FINAL_STREAM))
              for env in ENV_NAMES}
-    best_test = {env: unused_seeds(cycled_specs(heldout_tasks(params, env), pol.final_eval_episodes,
-                                                seed + BEST_TEST_STREAM),
+    best_test = {env: unused_seeds(cycled_specs(test_tasks(params, env), pol.final_eval_episodes,
+                                                episode_seed(params, seed, BEST_TEST_STREAM)),
                                    {s.reset_seed for s in checkpoint[env] + final[env]})
                  for env in ENV_NAMES}
     return EvaluationPlan(checkpoint_specs=checkpoint, final_specs=final, max_steps=params.env.max_steps,

@@ -14,7 +14,7 @@ from typing import Protocol, Sequence
 import numpy as np
 
 from dtla.data.trajectories import Trajectory
-from dtla.envs import Task, all_tasks
+from dtla.envs import N_ACTIONS, Task, all_tasks
 from dtla.envs.batched import BatchedGoToDoor
 from dtla.envs.oracle import optimal_return
 
@@ -181,3 +181,17 @@ class OraclePolicy(GoalConditionedPolicy):
         return np.array(
             [optimal_action(int(t), *agent_state(obs)) for obs, t in zip(observations, target_doors)]
         )
+
+
+class NoisyOraclePolicy(OraclePolicy):
+    """The BFS oracle that, with probability ``epsilon`` per step, takes a uniformly random action
+    instead (seeded): an agent that heads for its target but strays, as a learned policy does
+    (the calibration of :func:`dtla.training.shift.destination`)."""
+
+    def __init__(self, epsilon: float, seed: int) -> None:
+        self.epsilon, self.rng = epsilon, np.random.default_rng(seed)
+
+    def act(self, observations: np.ndarray, target_doors: np.ndarray) -> np.ndarray:
+        actions = super().act(observations, target_doors)
+        stray = self.rng.random(len(actions)) < self.epsilon
+        return np.where(stray, self.rng.integers(N_ACTIONS, size=len(actions)), actions)

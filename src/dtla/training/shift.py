@@ -22,7 +22,7 @@ apart. These conditions can (every prompt an expert demonstration of a held-out 
 
 Every prompt obeys :func:`dtla.training.evaluation.away_from_start` (never from the episode's start
 pose), the rule of Table 5's evaluation too. Where an episode went is :func:`destination`, the door
-it goes to and stops at, split by :func:`destination_shares` into the door of the ball's colour,
+it reached (arrived at facing it and stayed, or ended at), split by :func:`destination_shares` into the door of the ball's colour,
 of the prompt's target colour, at the prompt's target position, another door or none. Pure NumPy:
 the stage labels the chosen demonstrations and rolls the episodes out.
 """
@@ -37,6 +37,7 @@ import numpy as np
 from dtla.data.trajectories import TrajectoryStore
 from dtla.envs import Task, all_tasks
 from dtla.envs.gotodoor import GRID_SIZE, door_approach_cell
+from dtla.envs.tasks import DOOR_POSITIONS
 from dtla.envs.oracle import agent_state
 from dtla.training.augmentation import rotate
 from dtla.training.evaluation import away_from_start, first_poses
@@ -49,6 +50,10 @@ PROMPTED = CONDITIONS[:-1]
 DESTINATIONS = ("target", "prompt_colour", "prompt_position", "other_door", "no_door")
 NO_DOOR = -1
 _APPROACH = tuple(door_approach_cell(d) for d in range(4))
+# The heading (0 east, 1 south, 2 west, 3 north) of an agent on a door's approach cell facing the door.
+_STEP_HEADING = {(1, 0): 0, (0, 1): 1, (-1, 0): 2, (0, -1): 3}
+_FACING = tuple(_STEP_HEADING[(DOOR_POSITIONS[d][0] - _APPROACH[d][0], DOOR_POSITIONS[d][1] - _APPROACH[d][1])]
+                for d in range(4))
 
 
 def turn_task(task: Task, quarter_turns: int) -> Task:
@@ -174,21 +179,20 @@ def colour_doors(colours: np.ndarray, doors: np.ndarray) -> np.ndarray:
 
 
 def destination(observations: np.ndarray) -> int:
-    """The door (0-3) an episode of (T + 1, 9, 9, 3) observations went to and stopped at, or
-    ``NO_DOOR``: the first door whose approach cell the agent enters and does not simply walk
-    through (its next step keeps it there: a turn or a blocked move, or the episode ends there).
-    A start on an approach cell counts only if the agent stays there to the end: the BFS oracle
-    turns on its start cell to set off elsewhere in 20 of the 768 start states (tests/test_shift.py
-    calibrates the rule on the oracle's episodes)."""
-    cells = [agent_state(o)[:2] for o in observations]
-    if cells[0] in _APPROACH and all(cell == cells[0] for cell in cells):
-        return _APPROACH.index(cells[0])
-    last = len(cells) - 1
-    for t in range(1, last + 1):
-        entered = cells[t] in _APPROACH and cells[t] != cells[t - 1]
-        if entered and (t == last or cells[t + 1] == cells[t]):
-            return _APPROACH.index(cells[t])
-    return NO_DOOR
+    """The door (0-3) an episode of (T + 1, 9, 9, 3) observations reached, or ``NO_DOOR``: the first
+    door whose approach cell the agent arrives at *facing that door* (by a step or a turn) and
+    stays at, still facing it, for its next step; else the door on whose approach cell the episode
+    ends (where a success ends it); else none. Walking through an approach cell, or turning on it
+    to set off elsewhere (turning through the door's heading included), reaches no door. Calibrated
+    on the BFS oracle with epsilon-random actions (docs/deviations.md, tests/test_shift.py): of its
+    successful episodes >= 99.6% are classed as the target at epsilon 0.1-0.3."""
+    poses = [agent_state(o) for o in observations]
+    last = len(poses) - 1
+    for t in range(1, last):
+        cell, heading = poses[t][:2], poses[t][2]
+        if cell in _APPROACH and heading == _FACING[_APPROACH.index(cell)] and poses[t + 1] == poses[t] != poses[t - 1]:
+            return _APPROACH.index(cell)
+    return _APPROACH.index(poses[last][:2]) if poses[last][:2] in _APPROACH else NO_DOOR
 
 
 def destination_shares(destinations: np.ndarray, target_doors: np.ndarray, prompt_colour_doors: np.ndarray,
