@@ -148,9 +148,9 @@ def render_shift(shift: dict[tuple[str, int], dict[str, Any] | None], policies: 
     metrics at ``baseline_n``) and a table of where the episodes went; then the claims."""
     lines = ["## Distribution shift: does Prompt-DTLA read its task or go where its prompt went?", "",
              f"Final models, {episodes} episodes per env and condition (the same start states for every model and "
-             "condition; on GoToDoorRandom of the held-out tasks that a turned prompt can show: one of their turns is "
-             "held out too), return mean ± standard error over seeds (seeds in brackets). Prompts are held-out "
-             "demonstrations (GoToDoorNew's for GoToDoorNew but in (e)), never one that starts at its episode's "
+             "condition of a seed, each seed's own; of the test tasks, on GoToDoorRandom those that a turned prompt can "
+             "show: one of their turns is held out too), return mean ± standard error over seeds (seeds in brackets). "
+             "Prompts are the test tasks' demonstrations (GoToDoorNew's for GoToDoorNew but in (e)), never one that starts at its episode's "
              "start (the agent's cell and heading; the rule of Table 5's prompts too): (a) the episode's own task; "
              "(b) another room whose door of the target's colour is on the same wall; (c) on another wall; (d) the "
              "episode's own task turned by 1-3 quarter turns, the turned room no training task; (e) cue conflict: "
@@ -158,12 +158,12 @@ def render_shift(shift: dict[tuple[str, int], dict[str, Any] | None], policies: 
              "position a third door (on GoToDoorNew from GoToDoorRandom's demonstrations: every GoToDoorNew "
              "target is pink, the ball's colour); *no prompt*: the same episodes without one. *controls*: the policy stage's own "
              "right / same-room wrong / no prompt returns. The baselines take no prompt: one reference row.", "",
-             "*Went*: where each episode went and stopped, the first door whose approach cell the agent enters and "
-             "does not simply walk through (its next step keeps it there, or the episode ends there; a start there "
-             "counts if it never leaves): the door of the ball's colour (the target) / of the prompt's target colour "
+             "*Went*: the door each episode reached, the first whose approach cell the agent arrives at facing that "
+             "door and stays at, still facing it, for its next step, else the one where the episode ends (walking "
+             "through an approach cell or turning on it to head elsewhere reaches no door): the door of the ball's colour (the target) / of the prompt's target colour "
              "/ at the prompt's target position / another door / none, mean share over seeds; \"—\" where the "
-             "prompt's door is the target's by construction. The BFS oracle's episodes all go to the target by "
-             "this rule.", ""]
+             "prompt's door is the target's by construction. By this rule the BFS oracle's episodes all reach the "
+             "target, and >= 99.6% of its successes with 10-30% random actions do.", ""]
     for env in ENVS:
         lines += [f"### {env}", "",
                   "| method | (a) same room | (b) same wall | (c) other wall | (d) turned | (e) cue conflict "
