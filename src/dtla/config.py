@@ -67,7 +67,8 @@ def replicate_seed(base: int, seed: int) -> int:
 
 
 class EnvConfig(Section):
-    """The GoToDoor tasks (paper A.3) and the split of tasks into training and held-out."""
+    """The GoToDoor tasks (paper A.3), the split of tasks into training and held-out, and of each
+    env's evaluation tasks into validation and test tasks."""
 
     max_steps: Annotated[int, Field(ge=1, le=1000)] = 30
     # Paper A.2 evaluates "on a holdout set of tasks separate from the training data".

@@ -30,14 +30,13 @@ from typing import Callable
 import numpy as np
 
 from dtla.atomic import write_json
-from dtla.config import Params, load_params
+from dtla.config import Params, load_params, replicate_seed
 from dtla.data.trajectories import TrajectoryStore
 from dtla.envs import ENV_NAMES, Task, split_tasks
 from dtla.stages import run_stage
 from dtla.stages.policy_stage import policy_workers
 from dtla.stages.prompt_dtla import RECIPES, label_store, segments
 from dtla.training import outputs as out
-from dtla.config import replicate_seed
 from dtla.training.evaluation import start_poses, test_demonstrations, test_tasks
 from dtla.training.loading import load_decoder, load_lam, load_policy_network
 from dtla.training.parallel import map_jobs

@@ -22,8 +22,9 @@ apart. These conditions can (every prompt an expert demonstration of a held-out 
 
 Every prompt obeys :func:`dtla.training.evaluation.away_from_start` (never from the episode's start
 pose), the rule of Table 5's evaluation too. Where an episode went is :func:`destination`, the door
-it reached (arrived at facing it and stayed, or ended at), split by :func:`destination_shares` into the door of the ball's colour,
-of the prompt's target colour, at the prompt's target position, another door or none. Pure NumPy:
+it reached (arrived at facing it and stayed, or ended at), split by :func:`destination_shares` into
+the door of the ball's colour, of the prompt's target colour, at the prompt's target position,
+another door or none. Pure NumPy:
 the stage labels the chosen demonstrations and rolls the episodes out.
 """
 
