@@ -73,6 +73,14 @@ def test_each_replicate_has_episodes_of_its_own_that_its_methods_share():
         prompt_dtla.checkpoint_specs, prompt_dtla.final_specs, prompt_dtla.best_test_specs)
     assert bc.checkpoint_steps != prompt_dtla.checkpoint_steps
     assert prompt_seed(PARAMS, 0) != prompt_seed(PARAMS, 1)
+    # The shift study's episodes and prompt draws too: each replicate's own, every model's the same.
+    from dtla.stages.prompt_shift import prompt_rng, shift_specs
+
+    for env in ENV_NAMES:
+        assert not seeds_of(shift_specs(PARAMS, env, 0)) & seeds_of(shift_specs(PARAMS, env, 1))
+        assert shift_specs(PARAMS, env, 1) == shift_specs(PARAMS, env, 1)
+        draws = [prompt_rng(PARAMS, env, "same_wall", seed).integers(2**31) for seed in (0, 1, 1)]
+        assert draws[0] != draws[1] == draws[2]
 
 
 def test_the_stages_evaluate_each_seed_on_its_own_episodes(monkeypatch):
