@@ -149,6 +149,6 @@ def test_the_twin_draws_f_s_prompts():
     from dtla.stages.prompt_shift import prompt_rng
 
     params = Params()
-    twin, f, c = (prompt_rng(params, "GoToDoorNew", k).integers(1 << 30, size=4).tolist()
+    twin, f, c = (prompt_rng(params, "GoToDoorNew", k, 0).integers(1 << 30, size=4).tolist()
                   for k in ("no_cue_no_prompt", "no_cue", "other_wall"))
     assert twin == f and f != c  # (f)'s own draw, not (c)'s
