@@ -223,3 +223,17 @@ prompt_shift:             # Prompt-DTLA's prompts under distribution shift, on t
   prompt_dtla_n_unlabelled:   # N of the default recipe scored; the paper's and the turned recipe: their own N
   - 1000
   - 10000
+
+prompt_dtla_reading:      # the reading recipe: ours with five levers that leave the prompt as the only cue (docs/deviations.md)
+  n_unlabelled:           # N of the full recipe and of each leave-one-out variant
+  - 1000
+  hidden_ball_share: 0.5  # (i) share of sequences whose prompted trajectory shows no ball
+  colour_pairs: true      # (ii) prompts from other rooms: only the target's colour shared, the target at another door
+  prompted_loss: true     # (iii) the latent loss on the last (prompted) trajectory only
+  colour_head_weight: 0.5 # (iv) auxiliary head: the prompt's target colour from its tokens (0: off)
+  selection_conflict_weight: 1.0  # (v) best checkpoint: return + this x cue-conflict prompt-colour share (0: return)
+  weight_decay: 0.05      # AdamW (Singh et al. 2023)
+  leave_one_out:          # the study's variants, each the full recipe with one lever off: ball, door_pairs,
+  - ball                  # full_loss, no_colour_head, return_selection (stage prompt_dtla_reading_<variant>)
+  - door_pairs
+  - full_loss

@@ -337,6 +337,58 @@ class PromptDTLAConfig(TrainingBudget):
         return self
 
 
+# The reading recipe's leave-one-out variants: each name is the full recipe with one lever off
+# (stage ``prompt_dtla_reading_<name>``): ``ball`` (i) the ball always shown, ``door_pairs`` (ii)
+# today's stitching (one target door), ``full_loss`` (iii) the loss on every stitched trajectory,
+# ``no_colour_head`` (iv) no auxiliary head, ``return_selection`` (v) the best checkpoint by return alone.
+READING_VARIANTS = ("ball", "door_pairs", "full_loss", "no_colour_head", "return_selection")
+
+
+class PromptDTLAReadingConfig(Section):
+    """The reading recipe (stages ``prompt_dtla_reading`` and ``prompt_dtla_reading_<variant>``):
+    ours (``prompt_dtla``), with five levers that leave the prompt as the only cue that names the
+    target (docs/deviations.md, "Does it read its prompt?")."""
+
+    # N of the full recipe and of every leave-one-out variant (each one of prompt_dtla.n_unlabelled's range).
+    n_unlabelled: Annotated[list[Annotated[int, Field(ge=2)]], Field(min_length=1)] = [1000]
+    # (i) The share of training sequences whose prompted (last) trajectory shows no ball: the ball
+    # is removed from its stored frames (a static cell: the LAM's latents are unchanged).
+    hidden_ball_share: Annotated[float, Field(ge=0.0, le=1.0)] = 0.5
+    # (ii) Each prompt a trajectory of another room with the target's colour at another door,
+    # recoloured so that only the target's colour is shared; false: ours (one target door).
+    colour_pairs: bool = True
+    # (iii) The latent loss on the last (prompted) trajectory of each sequence only.
+    prompted_loss: bool = True
+    # (iv) An auxiliary head on the prompt's last token predicts the prompt's target colour (its weight; 0: off).
+    colour_head_weight: Annotated[float, Field(ge=0.0, le=100.0)] = 0.5
+    # (v) The best checkpoint by the return plus this weight times the share of cue-conflict
+    # episodes (the selection episodes, prompted from another room) that go to the prompt's colour; 0: return only.
+    selection_conflict_weight: Annotated[float, Field(ge=0.0, le=100.0)] = 1.0
+    # AdamW weight decay (Singh et al. 2023: L2 regularisation keeps in-context learning).
+    weight_decay: Annotated[float, Field(ge=0.0, le=10.0)] = 0.05
+    # The study's leave-one-out variants, each a stage beside the full recipe.
+    leave_one_out: list[Literal[READING_VARIANTS]] = ["ball", "door_pairs", "full_loss"]  # type: ignore[valid-type]
+
+    @model_validator(mode="after")
+    def _distinct_variants(self) -> PromptDTLAReadingConfig:
+        if len(set(self.leave_one_out)) != len(self.leave_one_out):
+            raise ValueError(f"prompt_dtla_reading.leave_one_out = {self.leave_one_out} must not repeat a variant")
+        if len(set(self.n_unlabelled)) != len(self.n_unlabelled):
+            raise ValueError(f"prompt_dtla_reading.n_unlabelled = {self.n_unlabelled} must not repeat a value")
+        return self
+
+    def levers(self, variant: str | None = None) -> PromptDTLAReadingConfig:
+        """The recipe of one study model: the full recipe (``variant`` None) or it with one lever off."""
+        if variant is None:
+            return self
+        off = {"ball": {"hidden_ball_share": 0.0}, "door_pairs": {"colour_pairs": False},
+               "full_loss": {"prompted_loss": False}, "no_colour_head": {"colour_head_weight": 0.0},
+               "return_selection": {"selection_conflict_weight": 0.0}}
+        if variant not in off:
+            raise ValueError(f"unknown reading variant {variant!r}; allowed: {', '.join(READING_VARIANTS)}")
+        return self.model_copy(update=off[variant])
+
+
 class NoPriorConfig(Section):
     """The pipeline without the egocentric prior, beside the default (Table 1's latent-action-space
     study, Tables 3-5's rows without the prior; docs/deviations.md). Its LAMs are ``lam`` with
@@ -430,6 +482,7 @@ class Params(Section):
     no_prior: NoPriorConfig = NoPriorConfig()
     prompt_shift: PromptShiftConfig = PromptShiftConfig()
     claims: ClaimsConfig = ClaimsConfig()
+    prompt_dtla_reading: PromptDTLAReadingConfig = PromptDTLAReadingConfig()
 
     @model_validator(mode="after")
     def _dataset_fits_training_tasks(self) -> Params:
@@ -550,6 +603,22 @@ class Params(Section):
             raise ValueError(f"claims.prompt_shift_n_unlabelled = {claims.prompt_shift_n_unlabelled} has N = {outside}, "
                              f"where the claim seeds train no Prompt-DTLA or the shift study scores none; allowed: "
                              f"values in both claims.n_unlabelled and prompt_shift.prompt_dtla_n_unlabelled ({scored})")
+        return self
+
+
+    @model_validator(mode="after")
+    def _reading_recipe_fits(self) -> Params:
+        reading = self.prompt_dtla_reading
+        if max(reading.n_unlabelled) > self.dataset.n_trajectories:
+            raise ValueError(f"prompt_dtla_reading.n_unlabelled = {reading.n_unlabelled} asks for more than the "
+                             f"dataset's dataset.n_trajectories = {self.dataset.n_trajectories}; allowed: each value "
+                             f"in 2..{self.dataset.n_trajectories}")
+        # The ball is removed from stored frames whose latents the LAM labelled with the ball: the
+        # same latents only where the IDM sees o_t+1 - o_t, in which a static cell cancels.
+        if reading.hidden_ball_share > 0 and self.lam.idm_input != "difference":
+            raise ValueError(f"prompt_dtla_reading.hidden_ball_share = {reading.hidden_ball_share} needs "
+                             f"lam.idm_input = difference (got {self.lam.idm_input!r}: its latents would see the "
+                             f"ball's removal); allowed: hidden_ball_share 0, or idm_input difference")
         return self
 
 

@@ -23,6 +23,9 @@ from dtla.models.mlp import Dropout, LatentStandardiser
 from dtla.models.observation import GridEmbedding, SparseObservations
 
 
+N_COLOUR_IDS = 8  # minigrid's six colours, grey and pink (dtla.envs.colours)
+
+
 @dataclass(frozen=True)
 class TransformerConfig:
     latent_dim: int = 64
@@ -36,6 +39,9 @@ class TransformerConfig:
     # A 4-way head on each token: which door of its room is the target (an auxiliary training
     # target of the turned recipe, read from the observation's ball; unused when acting).
     door_head: bool = False
+    # An 8-way head (the colour ids, pink included: dtla.envs.colours) on each token: the prompt's
+    # target colour, read at the prompt's last token (an auxiliary target of the reading recipe).
+    colour_head: bool = False
 
 
 class CausalSelfAttention(nn.Module):
@@ -134,6 +140,7 @@ class PromptTransformer(nn.Module):
         self.ln_f = nn.LayerNorm(d)
         self.head = nn.Linear(d, config.latent_dim)
         self.door = nn.Linear(d, 4) if config.door_head else None
+        self.colour = nn.Linear(d, N_COLOUR_IDS) if config.colour_head else None
         # Latents enter and leave standardised (fit on the training latents before training).
         self.latents = LatentStandardiser(config.latent_dim)
 
@@ -157,6 +164,14 @@ class PromptTransformer(nn.Module):
             if self.door is None:
                 raise ValueError("doors=True needs a model built with door_head")
             return latents, self.door(h)
+
+    def features(self, observations: SparseObservations, previous_latents: torch.Tensor, is_start: torch.Tensor,
+                 timesteps: torch.Tensor, trajectory: torch.Tensor, sequence_ids: torch.Tensor | None = None
+                 ) -> torch.Tensor:
+        """(B, T, C) the final normalised features the heads read (inputs as :meth:`forward`'s):
+        ``head`` maps them to standardised latents, ``door`` and ``colour`` to their logits."""
+        x = self._run(observations, previous_latents, is_start, timesteps, trajectory, sequence_ids)
+        return self.ln_f(x)
 
     @record_function("embedding")
     def _embed(self, observations, previous_latents, is_start, timesteps, trajectory) -> torch.Tensor:

@@ -15,6 +15,12 @@ turned, with probability ``prompt_dtla.turned_recipe_turn_probability``, by its 
 turns (``prompt_dtla.turned_recipe_*``): the trajectories of a
 sequence share the target door's colour but not its position, so copying where the prompt
 ended no longer predicts the latents (README, distribution shift).
+``--recipe reading`` (stage ``prompt_dtla_reading@<N>``, N of ``prompt_dtla_reading.n_unlabelled``) is
+ours with the reading recipe's levers (``prompt_dtla_reading``: no ball in a share of the prompted
+trajectories, prompts of other rooms sharing only the target's colour, the loss on the prompted
+trajectory, a colour head, checkpoints chosen on cue-conflict episodes too, its own weight decay);
+``--leave-out V`` (stages ``prompt_dtla_reading_study@<V>-<N>``, V of ``prompt_dtla_reading.leave_one_out``)
+is it with lever V off, the model ``prompt_dtla_reading_<V>``: a variant is a param, not a copy.
 ``--no-prior-codes K`` (stages ``prompt_dtla[_paper]_no_prior@<K>-<N>``): on the vanilla LAM of K
 codes and its decoder. Each run also scores the final model teacher-forced on the held-out
 demonstrations (:func:`dtla.training.prompt_dtla.teacher_forced_accuracy`): how often it predicts
@@ -25,12 +31,14 @@ claims' N, on their own data, LAMs, decoders and control prompts (under ``data/c
 
 from __future__ import annotations
 
+import argparse
+
 import numpy as np
 import torch
 
-from dtla.config import AugmentationConfig, ParamsError, resolve_device
+from dtla.config import READING_VARIANTS, AugmentationConfig, ParamsError, resolve_device
 from dtla.data.trajectories import TrajectoryStore
-from dtla.envs import ENV_NAMES
+from dtla.envs import ENV_NAMES, split_tasks
 from dtla.models.transformer import PromptTransformer, TransformerConfig
 from dtla.stages import run_stage
 from dtla.stages.policy_stage import SeedResult, check_grid, cpu_state, load_subset, parse_grid_point, run_policy_stage
@@ -41,13 +49,36 @@ from dtla.training.loading import label, load_decoder, load_lam
 from dtla.training import outputs as out
 from dtla.training.outputs import control_store, prompt_store, train_store
 from dtla.training.prompt_dtla import (
-    LabelledTrajectories, PromptDTLAPolicy, Segment, SegmentTurns, teacher_forced_accuracy, train_prompt_dtla,
+    LabelledTrajectories, PromptDTLAPolicy, ReadingLevers, Segment, SegmentTurns, teacher_forced_accuracy,
+    train_prompt_dtla,
 )
+from dtla.training.reading import conflict_bonus, conflict_episodes
 from dtla.training.rollout import EpisodeSpec
 
 
 # --recipe -> the stage (and results.csv method) it names.
-RECIPES = {"ours": "prompt_dtla", "paper": "prompt_dtla_paper", "turned": "prompt_dtla_turned"}
+RECIPES = {"ours": "prompt_dtla", "paper": "prompt_dtla_paper", "turned": "prompt_dtla_turned",
+           "reading": "prompt_dtla_reading"}
+
+
+def add_recipe_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--recipe`` and, for the reading recipe, ``--leave-out V`` (its study's variant V)."""
+    parser.add_argument("--recipe", choices=RECIPES, default="ours")
+    parser.add_argument("--leave-out", choices=READING_VARIANTS, default=None,
+                        help="the reading recipe with this lever off (prompt_dtla_reading.leave_one_out)")
+
+
+def recipe_stage(args: argparse.Namespace, params) -> str:
+    """The model the command line names: ``RECIPES[--recipe]``, ``prompt_dtla_reading_<V>`` with
+    ``--leave-out V`` (which must be one of ``prompt_dtla_reading.leave_one_out``)."""
+    if args.leave_out is None:
+        return RECIPES[args.recipe]
+    if args.recipe != "reading":
+        raise ParamsError(f"--leave-out {args.leave_out} is a variant of the reading recipe; allowed: --recipe reading")
+    if args.leave_out not in params.prompt_dtla_reading.leave_one_out:
+        raise ParamsError(f"--leave-out {args.leave_out} is not in params.yaml's prompt_dtla_reading.leave_one_out "
+                          f"{params.prompt_dtla_reading.leave_one_out}; allowed: one of those")
+    return out.reading_stage(args.leave_out)
 
 
 def segments(store: TrajectoryStore, latents: np.ndarray) -> list[Segment]:
@@ -69,30 +100,49 @@ def actions_of(store: TrajectoryStore) -> list[np.ndarray]:
     return [store.trajectory(n).actions.astype(np.int64) for n in range(len(store))]
 
 
+def selection_bonus(params, plan, random_pool: tuple[list[Segment], TrajectoryStore], decoder, weight: float):
+    """Lever (v): each checkpoint's selection episodes also played under cue conflict, prompted
+    by GoToDoorRandom's demonstrations of the selection's own GoToDoorRandom tasks."""
+    segments_, store = random_pool
+    tasks = [s.task for s in plan.checkpoint_specs["GoToDoorRandom"]]
+    training = frozenset(split_tasks(params.env.heldout_tasks, params.env.split_seed).train)
+    episodes = {env: conflict_episodes(specs, store, tasks, training, params.policies.eval_seed)
+                for env, specs in plan.checkpoint_specs.items()}
+    return conflict_bonus(episodes, lambda model, played: PromptDTLAPolicy(
+        model, decoder, [segments_[i] for i in played.prompt_index]), weight, params.env.max_steps)
+
+
 @run_stage
 def main() -> None:
     params, n_unlabelled, _, variant, args = parse_grid_point(
         __doc__.splitlines()[0], labelled=False, on="lam",
-        extra=lambda parser: parser.add_argument("--recipe", choices=RECIPES, default="ours"))
-    stage = RECIPES[args.recipe]
+        extra=add_recipe_arguments)
+    stage = recipe_stage(args, params)
     replicates = out.replicates_from(args)
     if replicates.name and (args.recipe != "ours" or not variant.prior):
         raise ParamsError("--replicates claims trains our recipe on the default LAM only (the claims' cells); "
                           "allowed: no --recipe, no --no-prior-codes")
     if not variant.prior:
-        if args.recipe == "turned":
-            raise ParamsError("--recipe turned runs on the default LAM only; allowed: no --no-prior-codes")
+        if args.recipe in ("turned", "reading"):
+            raise ParamsError(f"--recipe {args.recipe} runs on the default LAM only; allowed: no --no-prior-codes")
         allowed = params.no_prior.prompt_dtla_n_unlabelled
     elif args.recipe == "ours":
         allowed = out.grid_for(replicates, lambda: params.prompt_dtla.n_unlabelled, lambda: params.claims.n_unlabelled)
     elif args.recipe == "paper":
         allowed = params.prompt_dtla.paper_recipe_n_unlabelled
+    elif args.recipe == "reading":
+        allowed = params.prompt_dtla_reading.n_unlabelled
     else:
         allowed = params.prompt_dtla.turned_recipe_n_unlabelled
     check_grid(params, n_unlabelled, allowed)
     config = params.prompt_dtla
     turns = (SegmentTurns(config.turned_recipe_turn_probability, config.turned_recipe_curriculum_fraction,
                           config.turned_recipe_door_weight) if args.recipe == "turned" else None)
+    reading = params.prompt_dtla_reading.levers(args.leave_out) if args.recipe == "reading" else None
+    levers = ReadingLevers() if reading is None else ReadingLevers(
+        reading.hidden_ball_share, reading.colour_pairs, reading.prompted_loss, reading.colour_head_weight)
+    if reading is not None:
+        config = config.model_copy(update={"weight_decay": reading.weight_decay})
     if args.recipe == "paper":
         config = config.model_copy(update={"learning_rate": config.paper_recipe_learning_rate,
                                            "augmentation": AugmentationConfig(colour_permutation=False, rotation=False),
@@ -126,11 +176,16 @@ def main() -> None:
             latent_dim=lam.config.code_dim, embedding_dim=config.embedding_dim, n_layers=config.n_layers,
             n_heads=config.n_heads, feedforward_dim=config.feedforward_dim, dropout=config.dropout,
             max_timestep=params.env.max_steps + 1, max_trajectories=config.stitched_trajectories,
-            door_head=turns is not None and turns.door_weight > 0)
+            door_head=turns is not None and turns.door_weight > 0, colour_head=levers.colour_head_weight > 0)
         torch.manual_seed(seed)
         model = PromptTransformer(model_config)
-        evaluator = Evaluator(plan, make_policy)
-        train_prompt_dtla(model, labelled, config, seed, plan.checkpoint_steps, evaluator, heldout, device, turns)
+        bonus = None
+        if reading is not None and reading.selection_conflict_weight > 0:
+            bonus = selection_bonus(params, plan, pools["right"]["GoToDoorRandom"], decoder,
+                                    reading.selection_conflict_weight)
+        evaluator = Evaluator(plan, make_policy, selection_bonus=bonus)
+        train_prompt_dtla(model, labelled, config, seed, plan.checkpoint_steps, evaluator, heldout, device, turns,
+                          levers)
         summary = evaluator.summary(("right", "wrong", "none"))
         for env, (pool, store) in pools["right"].items():
             summary["envs"][env].update(teacher_forced_accuracy(

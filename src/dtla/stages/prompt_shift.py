@@ -1,8 +1,10 @@
-"""Stage ``prompt_shift@<N>`` (``prompt_shift_paper@<N>``, ``prompt_shift_turned@<N>``): does a
+"""Stage ``prompt_shift@<N>`` (``prompt_shift_paper@<N>``, ``prompt_shift_turned@<N>``,
+``prompt_shift_reading@<N>``, ``prompt_shift_reading_study@<V>-<N>``): does a
 trained Prompt-DTLA read its task from the prompt, or go where the prompt went?
 
 The paper's future work (question 3) asks how Prompt-DTLA generalises under distribution shift.
-Every seed's final model of the stage (``--recipe``: ours, the paper's, the turned recipe) plays
+Every seed's final model of the stage (``--recipe``: ours, the paper's, the turned recipe, the
+reading recipe; ``--leave-out V``: the reading recipe's variant V) plays
 ``prompt_shift.episodes`` episodes per env under each condition of :mod:`dtla.training.shift`
 ((a) same room, (b) other room same wall, (c) other room other wall, (d) its own task turned,
 (e) cue conflict: the prompt's target colour names another door than the ball, and no prompt),
@@ -33,7 +35,7 @@ from dtla.data.trajectories import TrajectoryStore
 from dtla.envs import ENV_NAMES, Task, split_tasks
 from dtla.stages import run_stage
 from dtla.stages.policy_stage import policy_workers
-from dtla.stages.prompt_dtla import RECIPES, label_store, segments
+from dtla.stages.prompt_dtla import add_recipe_arguments, label_store, recipe_stage, segments
 from dtla.training import outputs as out
 from dtla.training.evaluation import heldout_tasks, start_poses
 from dtla.training.loading import load_decoder, load_lam, load_policy_network
@@ -152,12 +154,12 @@ def seed_scores(params: Params, stage: str, n_unlabelled: int, seed: int, replic
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n-unlabelled", type=int, required=True)
-    parser.add_argument("--recipe", choices=tuple(RECIPES), default="ours")
+    add_recipe_arguments(parser)
     out.add_replicates_argument(parser)
     args = parser.parse_args()
     replicates = out.replicates_from(args)
     params = out.replicate_params(load_params(), replicates)
-    stage = RECIPES[args.recipe]
+    stage = recipe_stage(args, params)
     out.check_in_grid("n-unlabelled", args.n_unlabelled, out.shift_n_unlabelled_of(params, stage, replicates))
     started = time.perf_counter()
     results = map_jobs(lambda seed: seed_scores(params, stage, args.n_unlabelled, seed, replicates), params.seeds,

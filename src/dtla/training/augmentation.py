@@ -34,6 +34,8 @@ from dtla.envs.tasks import DOOR_POSITIONS, TRAINING_COLOURS, Task, split_tasks
 
 TRAINING_COLOUR_IDS = np.array([constants.COLOR_TO_IDX[c] for c in TRAINING_COLOURS])
 _BALL_TILE = OBJECT_TO_IDX["ball"]
+# How the env encodes a cell with nothing on it (minigrid's Grid.encode of None): a room without its ball.
+EMPTY_CELL = np.array([OBJECT_TO_IDX["empty"], 0, 0], dtype=np.uint8)
 _COLOURED_TILES = np.array([OBJECT_TO_IDX["door"], _BALL_TILE])
 _N_COLOURS = 8
 _DOOR_X, _DOOR_Y = np.array(DOOR_POSITIONS).T
@@ -97,6 +99,21 @@ def recolour_room(observations: np.ndarray, doors_to: np.ndarray) -> np.ndarray:
     x, y = np.array(DOOR_POSITIONS).T
     out[:, x, y, 1] = doors_to
     out[..., 1][out[..., 0] == _BALL_TILE] = doors_to[target_door(observations[0])]
+    return out
+
+
+def hide_ball(observations: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+    """(N, 9, 9, 3) observations with the ball removed from the centre of ``rows`` (a bool (N,)
+    mask; None: every row), as the env encodes an empty cell: the room without its in-room cue.
+    The ball is static and the agent never enters its cell, so o_t+1 - o_t is unchanged, and with
+    it the LAM's latent (its IDM sees only that difference: tests/test_reading.py)."""
+    out = observations.copy()
+    centre = out[:, CENTRE[0], CENTRE[1]]  # (N, 3) a copy
+    ball = centre[:, 0] == _BALL_TILE
+    if rows is not None:
+        ball &= np.asarray(rows, dtype=bool)
+    centre[ball] = EMPTY_CELL
+    out[:, CENTRE[0], CENTRE[1]] = centre
     return out
 
 

@@ -153,6 +153,8 @@ class Evaluator:
     (``prompt``: ``"right"``, ``"wrong"`` or ``"none"``; only Prompt-DTLA reads it). The last
     model scored is the final checkpoint. Each env's best checkpoint so far is kept as a copy
     (training updates the model in place after a checkpoint), to be scored on the test episodes.
+    With ``selection_bonus(model, env)``, a checkpoint's selection score is its return plus that
+    (the reading recipe's cue-conflict share, :mod:`dtla.training.reading`); without, its return.
     """
 
     plan: EvaluationPlan
@@ -161,14 +163,18 @@ class Evaluator:
     optimal: dict[str, float] = field(default_factory=dict)
     last_model: Any = None
     best_models: dict[str, Any] = field(default_factory=dict)
+    selection_bonus: Callable[[Any, str], float] | None = None
+    selection: dict[str, list] = field(default_factory=lambda: {env: [] for env in ENV_NAMES})
 
     def __call__(self, step: int, model: Any) -> None:
         self.curve["step"].append(step)
         self.last_model = model
         for env, specs in self.plan.checkpoint_specs.items():
             scores = episode_returns(self.make_policy(model, env, specs, "right"), specs, self.plan.max_steps)
-            if not self.curve[env] or scores["return"] > max(self.curve[env]):  # the first of equal maxima
+            score = scores["return"] + (self.selection_bonus(model, env) if self.selection_bonus else 0.0)
+            if not self.selection[env] or score > max(self.selection[env]):  # the first of equal maxima
                 self.best_models[env] = copy.deepcopy(model)
+            self.selection[env].append(score)
             self.curve[env].append(scores["return"])
             self.optimal[env] = scores["optimal_return"]
 
@@ -178,7 +184,7 @@ class Evaluator:
         out: dict = {"curve": self.curve, "envs": {}}
         for env, specs in self.plan.final_specs.items():
             returns = np.array(self.curve[env])
-            best = int(returns.argmax())  # the first of equal maxima: the model kept in best_models
+            best = int(np.argmax(self.selection[env]))  # the first of equal maxima: the model kept in best_models
             final = {kind: episode_returns(self.make_policy(self.last_model, env, specs, kind), specs,
                                            self.plan.max_steps)
                      for kind in prompts}

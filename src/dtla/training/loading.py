@@ -28,7 +28,7 @@ from dtla.training.checkpoints import load_checkpoint
 from dtla.training.lam import encode_transitions
 
 # Policy stages whose network is the prompted transformer (the others are observation MLPs).
-TRANSFORMER_STAGES = ("prompt_dtla", "prompt_dtla_paper", "prompt_dtla_turned")
+TRANSFORMER_STAGES = ("prompt_dtla", "prompt_dtla_paper", "prompt_dtla_turned", *out.READING_STAGES)
 
 
 def load_lam(seed: int, variant: out.Variant = out.DEFAULT, replicates: out.Replicates = out.BASE) -> LatentActionModel:

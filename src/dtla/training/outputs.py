@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from dtla.config import Params, ParamsError, Paths
+from dtla.config import READING_VARIANTS, Params, ParamsError, Paths
 from dtla.data.trajectories import TrajectoryStore
 
 # --- Which seed list: the whole grid's, or the claims' -----------------------------------------
@@ -445,6 +445,8 @@ def shift_n_unlabelled(params: Params, stage: str) -> list[int]:
         return params.prompt_dtla.paper_recipe_n_unlabelled
     if stage == "prompt_dtla_turned":
         return params.prompt_dtla.turned_recipe_n_unlabelled
+    if stage in READING_STAGES:
+        return params.prompt_dtla_reading.n_unlabelled
     raise ValueError(f"unknown Prompt-DTLA stage {stage!r}; allowed: {', '.join(SHIFT_STAGES)}")
 
 
@@ -465,3 +467,29 @@ def shift_metrics(stage: str, n_unlabelled: int, replicates: Replicates = BASE) 
     """``reports/metrics/[claims/]prompt_shift/<stage>_n<N>.json``: one model's returns under (a)-(d),
     each seed of the list's."""
     return replicates.metrics() / SHIFT_METRICS.name / f"{policy_stage_name(stage, n_unlabelled)}.json"
+
+
+# --- The reading recipe and its leave-one-out study -------------------------------------------
+READING_STAGE = "prompt_dtla_reading"
+
+
+def reading_stage(variant: str | None = None) -> str:
+    """``prompt_dtla_reading`` (the full recipe) or ``prompt_dtla_reading_<variant>`` (one lever off,
+    a name of ``config.READING_VARIANTS``): the model's files and results.csv method."""
+    if variant is None:
+        return READING_STAGE
+    if variant not in READING_VARIANTS:
+        raise ValueError(f"unknown reading variant {variant!r}; allowed: {', '.join(READING_VARIANTS)}")
+    return f"{READING_STAGE}_{variant}"
+
+
+# Every model the study can train (the report's table 5 rows are not among them: policy_grid has none).
+READING_STAGES = tuple(reading_stage(v) for v in (None, *READING_VARIANTS))
+POLICY_STAGES.update({stage: (stage, 5) for stage in READING_STAGES})
+
+
+def reading_study_stages(params: Params) -> list[str]:
+    """The study's models of the current DAG: the full recipe, then each variant of
+    ``prompt_dtla_reading.leave_one_out``, each trained and scored (``policy_metrics``,
+    ``shift_metrics``) at every N of ``prompt_dtla_reading.n_unlabelled``."""
+    return [READING_STAGE] + [reading_stage(v) for v in params.prompt_dtla_reading.leave_one_out]

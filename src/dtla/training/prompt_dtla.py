@@ -24,9 +24,10 @@ from dtla.config import AugmentationConfig, PromptDTLAConfig, resolve_bf16_autoc
 from dtla.models.observation import SparseObservations, reference_room, varying_entries
 from dtla.models.transformer import PromptTransformer
 from dtla.training.augmentation import (
-    HeldoutRooms, coloured_cells, colour_tables, door_colours, mapped_rooms, permute_colours, recolour_room,
-    redraw_until_allowed, rotate, target_door,
+    HeldoutRooms, coloured_cells, colour_tables, door_colours, hide_ball, mapped_rooms, permute_colours,
+    recolour_room, redraw_until_allowed, rotate, target_door,
 )
+from dtla.envs.gotodoor import CENTRE
 from dtla.training.optimisers import adamw
 from dtla.training.policies import train_with_checkpoints
 
@@ -58,6 +59,7 @@ class Tokens:
     ends: np.ndarray  # (number of sequences, 2): (row, index) of each sequence's last token
     sparse: SparseObservations | None = None  # ``observations`` as the embedding reads them, if made already
     doors: torch.Tensor | None = None  # (R, T) int64: the target door of each token's room (BatchAssembler)
+    target_colours: torch.Tensor | None = None  # (R, T) int64: the colour id of each token's target door (BatchAssembler)
 
 
 def _placements(lengths: np.ndarray, row_length: int | None) -> list[tuple[int, int]]:
@@ -190,12 +192,20 @@ class BatchAssembler:
     table per segment, applied to the gathered tokens in one pass; padding is not augmented
     (no real token sees it). No draw maps a stitched trajectory's room, after its recolouring
     and its turn, onto one of the ``heldout`` tasks (:mod:`dtla.training.augmentation`).
+
+    With ``colour_pairs`` (the reading recipe, lever (ii)) a sequence is a trajectory of any room
+    (the last, the prompted one) after K - 1 trajectories of rooms whose target door is another
+    door, each recoloured by swapping its target's colour with the last one's: the trajectories
+    share only the target's colour, so neither where the prompt ended nor its room names the
+    last one's target; its colour does. ``hidden_ball`` (lever (i)) removes the ball from the last
+    trajectory of the sequences it flags (:meth:`tokens`).
     """
 
     def __init__(self, data: LabelledTrajectories, k: int, across_tasks: bool, heldout: HeldoutRooms,
-                 row_length: int = PACKED_ROW_LENGTH, final_token: bool = True):
+                 row_length: int = PACKED_ROW_LENGTH, final_token: bool = True, colour_pairs: bool = False):
         segments = data.segments
         self.k, self.across_tasks, self.heldout, self.row_length = k, across_tasks, heldout, row_length
+        self.colour_pairs = colour_pairs
         # Without ``final_token``, a sequence's last token (its last trajectory's final
         # observation) is left out: it has no target and no token after it attends to it, so
         # the latent loss and its gradients are the same without it: 6% fewer tokens, 11% fewer
@@ -219,10 +229,37 @@ class BatchAssembler:
         # reference room, whatever the colour tables (without rotation): the rest is not looked at.
         self.coloured_cells = coloured_cells(self.observations)
         self.varying_entries = varying_entries(self.observations, self.coloured_cells)
+        # A hidden ball changes the centre's tile and colour entries too (lever (i)).
+        centre = (CENTRE[0] * 9 + CENTRE[1]) * 3
+        self.entries_without_ball = np.union1d(self.varying_entries, [centre, centre + 1, centre + 2])
+        # The trajectories a colour pair's prompt is drawn from: those whose target is at another door.
+        self.other_doors = [np.flatnonzero(self.target_doors != door) for door in range(4)]
+
+    def sample_colour_pairs(self, batch_size: int, rng: np.random.Generator) -> np.ndarray:
+        """(batch_size, K) trajectory indices of lever (ii): the last one uniform over all, each
+        earlier one uniform over the trajectories whose target is at another door than the last's."""
+        last = rng.integers(len(self.lengths), size=batch_size)
+        out = np.empty((batch_size, self.k), dtype=np.int64)
+        out[:, -1] = last
+        self.draw_prompts(out, np.arange(batch_size), rng)
+        return out
+
+    def draw_prompts(self, trajectories: np.ndarray, rows: np.ndarray, rng: np.random.Generator) -> None:
+        """Draw the K - 1 prompts of ``rows`` of ``trajectories`` (B, K) again (lever (ii)), in place."""
+        doors = self.target_doors[trajectories[rows, -1]]
+        for door in range(4):
+            of_door = rows[doors == door]
+            pool = self.other_doors[door]
+            if len(of_door) and len(pool) == 0:
+                raise ValueError(f"no trajectory has its target at another door than door {door}: colour pairs "
+                                 "need targets at two doors at least")
+            trajectories[of_door, :-1] = pool[rng.integers(len(pool), size=(len(of_door), self.k - 1))]
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> np.ndarray:
         """(batch_size, K) trajectory indices: K distinct ones of one random group per sequence
-        (Algorithm 1, 16-19)."""
+        (Algorithm 1, 16-19); with ``colour_pairs``, :meth:`sample_colour_pairs`."""
+        if self.colour_pairs:
+            return self.sample_colour_pairs(batch_size, rng)
         sizes = np.array([len(g) for g in self.groups])
         group = rng.integers(len(self.groups), size=batch_size)
         # K distinct positions in each group: the i-th drawn among the n - i not yet taken,
@@ -239,11 +276,19 @@ class BatchAssembler:
         return np.concatenate(self.groups)[offsets[group, None] + positions]
 
     def colour_tables(self, trajectories: np.ndarray, permutation: np.ndarray | None = None) -> np.ndarray:
-        """(B, K, 8) colour maps: each segment into its sequence's last room (across tasks),
+        """(B, K, 8) colour maps: each segment into its sequence's last room (across tasks), or
+        with ``colour_pairs`` each earlier segment's target colour swapped with the last one's;
         then the sequence's (B, 8) colour ``permutation`` (if any)."""
         b, k = trajectories.shape
         tables = np.tile(np.arange(8), (b, k, 1))
-        if self.across_tasks:
+        if self.colour_pairs:
+            doors = self.doors[trajectories]  # (B, K, 4)
+            colour = np.take_along_axis(doors, self.target_doors[trajectories][..., None], axis=2)[..., 0]  # (B, K)
+            own, last = colour[:, :-1], np.broadcast_to(colour[:, -1:], (b, k - 1))
+            rows, segment = np.meshgrid(np.arange(b), np.arange(k - 1), indexing="ij")
+            tables[rows, segment, own] = last
+            tables[rows, segment, last] = own
+        elif self.across_tasks:
             rows = np.arange(b)[:, None, None]
             segment = np.arange(k)[None, :, None]
             tables[rows, segment, self.doors[trajectories]] = self.doors[trajectories[:, -1]][:, None, :]
@@ -278,6 +323,8 @@ class BatchAssembler:
             return self.heldout.contains(doors, target).any(axis=1)
 
         def redraw(rows: np.ndarray) -> None:
+            if self.colour_pairs:
+                self.draw_prompts(trajectories, rows, rng)
             if permutation is not None:
                 permutation[rows] = colour_tables(len(rows), rng)
             if sequence_turns is not None:
@@ -285,14 +332,16 @@ class BatchAssembler:
             if own is not None:
                 own[rows] = segment_turns((len(rows), k), segment_turn_probability, rng)
 
-        if permutation is not None or sequence_turns is not None or own is not None:
+        if permutation is not None or sequence_turns is not None or own is not None or self.colour_pairs:
             redraw_until_allowed(offending, redraw, b, "stitched sequences")
         return self.colour_tables(trajectories, permutation), turns_of(np.arange(b))
 
-    def tokens(self, trajectories: np.ndarray, tables: np.ndarray, quarter_turns: np.ndarray | None = None) -> Tokens:
+    def tokens(self, trajectories: np.ndarray, tables: np.ndarray, quarter_turns: np.ndarray | None = None,
+               hidden_ball: np.ndarray | None = None) -> Tokens:
         """The packed tokens of (B, K) trajectories, each segment recoloured by its (8,) table
         of ``tables`` (B, K, 8) and each sequence turned ``quarter_turns`` (B,) clockwise, or each
-        segment by its own of ``quarter_turns`` (B, K)."""
+        segment by its own of ``quarter_turns`` (B, K); the last trajectory of each sequence that
+        ``hidden_ball`` (B,) flags without its ball."""
         b, k = trajectories.shape
         segment_lengths = self.lengths[trajectories]  # (B, K) observations
         if not self.final_token:
@@ -315,6 +364,9 @@ class BatchAssembler:
         observations = permute_colours(self.observations[source], tables.reshape(b * k, 8)[segment_of],
                                        self.coloured_cells)
         entries = self.varying_entries
+        if hidden_ball is not None and hidden_ball.any():
+            observations = hide_ball(observations, hidden_ball[sequence_of] & (segment_of % k == k - 1))
+            entries = self.entries_without_ball
         if quarter_turns is not None:
             # One turn per sequence (B,), or one per stitched trajectory (B, K): the turned recipe.
             turns_of = quarter_turns[sequence_of] if quarter_turns.ndim == 1 else quarter_turns.reshape(-1)[segment_of]
@@ -335,6 +387,9 @@ class BatchAssembler:
         ends = np.stack([placements[:, 0], placements[:, 1] + sequence_lengths - 1], axis=1)
         # The target door of each token's room: recolouring keeps it, a turn of k moves it k doors on.
         doors = self.target_doors[trajectories.reshape(-1)][segment_of]
+        # Each segment's target colour after its table (a turn moves doors, not colours).
+        flat = trajectories.reshape(-1)
+        colours = tables.reshape(b * k, 8)[np.arange(b * k), self.doors[flat, self.target_doors[flat]]][segment_of]
         if quarter_turns is not None:
             doors = (doors + turns_of) % 4
         return Tokens(grid.reshape(rows, width, 9, 9, 3), torch.from_numpy(laid_out(previous)),
@@ -342,16 +397,20 @@ class BatchAssembler:
                       torch.from_numpy(laid_out(segment_of % k)), torch.from_numpy(laid_out(targets)),
                       torch.from_numpy(laid_out(~last, False)), torch.from_numpy(laid_out(sequence_of, -1)),
                       ends.astype(np.int64), SparseObservations.from_numpy(grid, entries),
-                      torch.from_numpy(laid_out(doors, 0)))
+                      torch.from_numpy(laid_out(doors, 0)), torch.from_numpy(laid_out(colours, 0)))
 
     def batch(self, batch_size: int, augmentation: AugmentationConfig, rng: np.random.Generator,
-              segment_turn_probability: float = 0.0) -> Tokens:
+              segment_turn_probability: float = 0.0, hidden_ball_share: float = 0.0) -> Tokens:
         """A training batch: sampled, recoloured, augmented and packed. With
         ``segment_turn_probability`` p, each stitched trajectory is, with probability p, turned by
         its own 1-3 quarter turns after the recolouring: trajectories of rooms turned against each
-        other, which share the target's colour but not its position (the turned recipe)."""
+        other, which share the target's colour but not its position (the turned recipe). With
+        ``hidden_ball_share``, that share of the sequences (each with that probability) shows its
+        last trajectory without the ball (the reading recipe's lever (i))."""
         trajectories = self.sample(batch_size, rng)
-        return self.tokens(trajectories, *self.draws(trajectories, augmentation, rng, segment_turn_probability))
+        draws = self.draws(trajectories, augmentation, rng, segment_turn_probability)
+        hidden = rng.random(batch_size) < hidden_ball_share if hidden_ball_share > 0 else None
+        return self.tokens(trajectories, *draws, hidden_ball=hidden)
 
 
 def segment_turns(shape: tuple[int, ...], probability: float, rng: np.random.Generator) -> np.ndarray:
@@ -375,26 +434,79 @@ class SegmentTurns:
         return self.probability if ramp <= 0 else self.probability * min(1.0, step / ramp)
 
 
+@dataclass(frozen=True)
+class ReadingLevers:
+    """The reading recipe's training levers (``prompt_dtla_reading``; (v), the checkpoint
+    selection, is the stage's): (i) ``hidden_ball_share`` of the sequences show their last
+    trajectory without the ball; (ii) ``colour_pairs``: prompts of other rooms sharing only the
+    target's colour (:class:`BatchAssembler`); (iii) ``prompted_loss``: the latent loss on the
+    last trajectory only; (iv) ``colour_head_weight``: the weight of the colour head's loss."""
+
+    hidden_ball_share: float = 0.0
+    colour_pairs: bool = False
+    prompted_loss: bool = False
+    colour_head_weight: float = 0.0
+
+
+def loss_mask(tokens: Tokens, prompted_only: bool) -> torch.Tensor:
+    """(R, T) the tokens whose latent counts in the loss: every one with a target, or with
+    ``prompted_only`` those of each sequence's last trajectory alone (lever (iii); Prompt-DT's loss
+    on the query segment): the first trajectory, with no prompt before it, teaches nothing of reading."""
+    mask = tokens.has_target
+    if prompted_only:
+        if tokens.sequence_ids is None:  # one sequence per row (padding has trajectory 0)
+            last = tokens.trajectory.max(dim=1, keepdim=True).values.expand_as(tokens.trajectory)
+        else:  # packed rows: the largest trajectory index of each token's sequence
+            ids, real = tokens.sequence_ids, tokens.sequence_ids >= 0
+            largest = torch.zeros(int(ids.max()) + 1, dtype=tokens.trajectory.dtype)
+            largest = largest.scatter_reduce(0, ids[real], tokens.trajectory[real], "amax")
+            last = largest[ids.clamp(min=0)]
+        mask = mask & (tokens.trajectory == last)
+    return mask
+
+
+def prompt_ends(tokens: Tokens) -> torch.Tensor:
+    """(R, T) each prompt's last token (a final observation of a trajectory before the last of its
+    sequence): by the causal mask, it has seen the whole prompt and nothing after it."""
+    real = tokens.sequence_ids >= 0 if tokens.sequence_ids is not None else torch.ones_like(tokens.has_target)
+    following = torch.zeros_like(tokens.is_start)
+    following[:, :-1] = tokens.is_start[:, 1:] & real[:, 1:]  # the next token starts a trajectory of this row
+    if tokens.sequence_ids is not None:
+        following[:, :-1] &= tokens.sequence_ids[:, 1:] == tokens.sequence_ids[:, :-1]
+    return following & real & ~tokens.has_target
+
+
 def training_loss(model: PromptTransformer, tokens: Tokens, bf16_autocast: bool,
-                  door_weight: float = 0.0) -> torch.Tensor:
+                  door_weight: float = 0.0, levers: ReadingLevers = ReadingLevers()) -> torch.Tensor:
     """Algorithm 1, line 21: the MSE between predicted and LAM latents, both standardised, at
-    every token that has a target. With ``bf16_autocast`` the matrix products run in bf16
-    (fp32 weights, attention and loss: docs/performance.md). With ``door_weight``, plus that
-    times the cross-entropy of the door head (which door of its room is the target) at every token."""
+    every token that has a target (with ``levers.prompted_loss``, of the last trajectory only:
+    :func:`loss_mask`). With ``bf16_autocast`` the matrix products run in bf16 (fp32 weights,
+    attention and loss: docs/performance.md). With ``door_weight``, plus that times the
+    cross-entropy of the door head (which door of its room is the target) at every token. With
+    ``levers.colour_head_weight``, plus that times the cross-entropy of the colour head at each
+    prompt's last token (:func:`prompt_ends`): the prompt's target colour, read from the prompt."""
     device = model.start.device
     ids = tokens.sequence_ids.to(device) if tokens.sequence_ids is not None else None
+    colour_weight = levers.colour_head_weight
     with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16_autocast):
-        if door_weight > 0:
-            predicted, door_logits = model(*model_inputs(tokens, device), ids, standardised=True, doors=True)
+        if colour_weight > 0 or door_weight > 0:
+            features = model.features(*model_inputs(tokens, device), ids)  # (B, T, C)
+            predicted = model.head(features)
         else:
             predicted = predict(model, tokens, standardised=True)  # (B, T, D)
     with record_function("head and loss"):
         target = model.latents.standardise(tokens.targets.to(device))
         error = ((predicted.float() - target) ** 2).mean(dim=-1)  # (B, T)
-        loss = error[tokens.has_target.to(device)].mean()
+        loss = error[loss_mask(tokens, levers.prompted_loss).to(device)].mean()
         if door_weight > 0:
             real = tokens.sequence_ids.to(device) >= 0
+            door_logits = model.door(features)
             loss = loss + door_weight * F.cross_entropy(door_logits.float()[real], tokens.doors.to(device)[real])
+        if colour_weight > 0:
+            ends = prompt_ends(tokens).to(device)
+            if ends.any():
+                logits = model.colour(features).float()[ends]
+                loss = loss + colour_weight * F.cross_entropy(logits, tokens.target_colours.to(device)[ends])
         return loss
 
 
@@ -408,11 +520,13 @@ def train_prompt_dtla(
     heldout: HeldoutRooms,
     device: str = "cpu",
     turns: SegmentTurns | None = None,
+    levers: ReadingLevers = ReadingLevers(),
 ) -> PromptTransformer:
     """MSE between predicted and LAM latents (standardised) at every token that has one
     (Algorithm 1, line 21); sequences stitched within tasks, or across tasks with the same
     target door (``config.stitch_across_tasks``); with ``turns``, the turned recipe's stitched
-    trajectories turned against each other; never a room of the ``heldout`` tasks."""
+    trajectories turned against each other; with ``levers``, the reading recipe's; never a room
+    of the ``heldout`` tasks."""
     torch.manual_seed(seed)
     rng = np.random.default_rng([seed, 2])
     model.latents.fit(torch.from_numpy(np.concatenate([s.latents for s in data.segments])))
@@ -421,7 +535,7 @@ def train_prompt_dtla(
     # The door head's loss reads every token, the latent loss only tokens before a sequence's last.
     door_weight = turns.door_weight if turns is not None else 0.0
     assembler = BatchAssembler(data, config.stitched_trajectories, config.stitch_across_tasks, heldout,
-                               final_token=door_weight > 0)
+                               final_token=door_weight > 0, colour_pairs=levers.colour_pairs)
     bf16 = resolve_bf16_autocast(config.bf16_autocast, torch.device(device).type)
 
     total, step = checkpoint_steps[-1], iter(range(1, checkpoint_steps[-1] + 1))
@@ -429,7 +543,8 @@ def train_prompt_dtla(
     def batch_loss() -> torch.Tensor:
         p = turns.probability_at(next(step), total) if turns is not None else 0.0
         door_weight = turns.door_weight if turns is not None else 0.0
-        return training_loss(model, assembler.batch(config.batch_size, config.augmentation, rng, p), bf16, door_weight)
+        tokens = assembler.batch(config.batch_size, config.augmentation, rng, p, levers.hidden_ball_share)
+        return training_loss(model, tokens, bf16, door_weight, levers)
 
     return train_with_checkpoints(model, optimiser, batch_loss, checkpoint_steps, on_checkpoint)
 
