@@ -702,6 +702,239 @@ stages:
       - reports/metrics/prompt_shift/prompt_dtla_turned_n${item.n}.json:
           cache: false
 
+  # --- the reading recipe: what makes Prompt-DTLA read its prompt (docs/deviations.md, "Does it read its prompt?") ---
+  # The full recipe, and the study's leave-one-out variants: the same stage module with one lever
+  # off (prompt_dtla_reading.leave_one_out), each model prompt_dtla_reading[_<variant>].
+  prompt_dtla_reading:
+    matrix:
+      n: ${prompt_dtla_reading.n_unlabelled}
+    cmd: python -m dtla.stages.prompt_dtla --recipe reading --n-unlabelled ${item.n}
+    deps:
+      - data/params_valid.txt
+      - data/dataset
+      - data/lam
+      - data/decoder/n${policies.table5_n_labelled}
+      - data/control_prompts
+      - src/dtla/envs
+      - src/dtla/data
+      - src/dtla/models
+      - src/dtla/training/action_models.py
+      - src/dtla/training/augmentation.py
+      - src/dtla/training/evaluation.py
+      - src/dtla/training/checkpoints.py
+      - src/dtla/training/lam.py
+      - src/dtla/training/parallel.py
+      - src/dtla/training/policies.py
+      - src/dtla/training/prompt_dtla.py
+      - src/dtla/training/reading.py
+      - src/dtla/training/rollout.py
+      - src/dtla/training/optimisers.py
+      - src/dtla/training/shift.py
+      - src/dtla/training/outputs.py
+      - src/dtla/stages/policy_stage.py
+      - src/dtla/stages/prompt_dtla.py
+      - src/dtla/atomic.py
+      - src/dtla/config.py
+      - src/dtla/training/loading.py
+    params:
+      - seeds
+      - device
+      - env
+      - dataset.new_tasks
+      - decoder.latent
+      - policies.table5_n_labelled
+      - policies.min_trajectories_per_task
+      - policies.eval_checkpoints
+      - policies.eval_episodes
+      - policies.final_eval_episodes
+      - policies.eval_seed
+      - policies.num_workers
+      - prompt_dtla.stitched_trajectories
+      - prompt_dtla.n_layers
+      - prompt_dtla.n_heads
+      - prompt_dtla.embedding_dim
+      - prompt_dtla.feedforward_dim
+      - prompt_dtla.dropout
+      - prompt_dtla.batch_size
+      - prompt_dtla.train_steps
+      - prompt_dtla.min_train_steps
+      - prompt_dtla.steps_per_trajectory
+      - prompt_dtla.bf16_autocast
+      - prompt_dtla.learning_rate
+      - prompt_dtla.augmentation
+      - prompt_dtla.stitch_across_tasks
+      - prompt_dtla_reading.hidden_ball_share
+      - prompt_dtla_reading.colour_pairs
+      - prompt_dtla_reading.prompted_loss
+      - prompt_dtla_reading.colour_head_weight
+      - prompt_dtla_reading.selection_conflict_weight
+      - prompt_dtla_reading.weight_decay   # the recipe's own, in place of prompt_dtla.weight_decay
+    outs:
+      - data/policies/prompt_dtla_reading_n${item.n}
+      - reports/metrics/policies/prompt_dtla_reading_n${item.n}.json:
+          cache: false
+
+  prompt_dtla_reading_study:
+    matrix:
+      variant: ${prompt_dtla_reading.leave_one_out}
+      n: ${prompt_dtla_reading.n_unlabelled}
+    cmd: python -m dtla.stages.prompt_dtla --recipe reading --leave-out ${item.variant} --n-unlabelled ${item.n}
+    deps:
+      - data/params_valid.txt
+      - data/dataset
+      - data/lam
+      - data/decoder/n${policies.table5_n_labelled}
+      - data/control_prompts
+      - src/dtla/envs
+      - src/dtla/data
+      - src/dtla/models
+      - src/dtla/training/action_models.py
+      - src/dtla/training/augmentation.py
+      - src/dtla/training/evaluation.py
+      - src/dtla/training/checkpoints.py
+      - src/dtla/training/lam.py
+      - src/dtla/training/parallel.py
+      - src/dtla/training/policies.py
+      - src/dtla/training/prompt_dtla.py
+      - src/dtla/training/reading.py
+      - src/dtla/training/rollout.py
+      - src/dtla/training/optimisers.py
+      - src/dtla/training/shift.py
+      - src/dtla/training/outputs.py
+      - src/dtla/stages/policy_stage.py
+      - src/dtla/stages/prompt_dtla.py
+      - src/dtla/atomic.py
+      - src/dtla/config.py
+      - src/dtla/training/loading.py
+    params:
+      - seeds
+      - device
+      - env
+      - dataset.new_tasks
+      - decoder.latent
+      - policies.table5_n_labelled
+      - policies.min_trajectories_per_task
+      - policies.eval_checkpoints
+      - policies.eval_episodes
+      - policies.final_eval_episodes
+      - policies.eval_seed
+      - policies.num_workers
+      - prompt_dtla.stitched_trajectories
+      - prompt_dtla.n_layers
+      - prompt_dtla.n_heads
+      - prompt_dtla.embedding_dim
+      - prompt_dtla.feedforward_dim
+      - prompt_dtla.dropout
+      - prompt_dtla.batch_size
+      - prompt_dtla.train_steps
+      - prompt_dtla.min_train_steps
+      - prompt_dtla.steps_per_trajectory
+      - prompt_dtla.bf16_autocast
+      - prompt_dtla.learning_rate
+      - prompt_dtla.augmentation
+      - prompt_dtla.stitch_across_tasks
+      - prompt_dtla_reading.hidden_ball_share
+      - prompt_dtla_reading.colour_pairs
+      - prompt_dtla_reading.prompted_loss
+      - prompt_dtla_reading.colour_head_weight
+      - prompt_dtla_reading.selection_conflict_weight
+      - prompt_dtla_reading.weight_decay   # the recipe's own, in place of prompt_dtla.weight_decay
+    outs:
+      - data/policies/prompt_dtla_reading_${item.variant}_n${item.n}
+      - reports/metrics/policies/prompt_dtla_reading_${item.variant}_n${item.n}.json:
+          cache: false
+
+  prompt_shift_reading:
+    matrix:
+      n: ${prompt_dtla_reading.n_unlabelled}
+    cmd: python -m dtla.stages.prompt_shift --recipe reading --n-unlabelled ${item.n}
+    deps:
+      - data/params_valid.txt
+      - data/dataset
+      - data/lam
+      - data/decoder/n${policies.table5_n_labelled}
+      - data/policies/prompt_dtla_reading_n${item.n}
+      - src/dtla/envs
+      - src/dtla/data
+      - src/dtla/models
+      - src/dtla/training/action_models.py
+      - src/dtla/training/augmentation.py
+      - src/dtla/training/evaluation.py
+      - src/dtla/training/checkpoints.py
+      - src/dtla/training/lam.py
+      - src/dtla/training/parallel.py
+      - src/dtla/training/policies.py
+      - src/dtla/training/prompt_dtla.py
+      - src/dtla/training/rollout.py
+      - src/dtla/training/optimisers.py
+      - src/dtla/training/shift.py
+      - src/dtla/training/loading.py
+      - src/dtla/training/outputs.py
+      - src/dtla/stages/policy_stage.py
+      - src/dtla/stages/prompt_dtla.py
+      - src/dtla/stages/prompt_shift.py
+      - src/dtla/atomic.py
+      - src/dtla/config.py
+    params:
+      - seeds
+      - device
+      - env
+      - dataset.new_tasks
+      - decoder.latent
+      - policies.table5_n_labelled
+      - policies.num_workers
+      - prompt_shift.episodes
+      - prompt_shift.seed
+    outs:
+      - reports/metrics/prompt_shift/prompt_dtla_reading_n${item.n}.json:
+          cache: false
+
+  prompt_shift_reading_study:
+    matrix:
+      variant: ${prompt_dtla_reading.leave_one_out}
+      n: ${prompt_dtla_reading.n_unlabelled}
+    cmd: python -m dtla.stages.prompt_shift --recipe reading --leave-out ${item.variant} --n-unlabelled ${item.n}
+    deps:
+      - data/params_valid.txt
+      - data/dataset
+      - data/lam
+      - data/decoder/n${policies.table5_n_labelled}
+      - data/policies/prompt_dtla_reading_${item.variant}_n${item.n}
+      - src/dtla/envs
+      - src/dtla/data
+      - src/dtla/models
+      - src/dtla/training/action_models.py
+      - src/dtla/training/augmentation.py
+      - src/dtla/training/evaluation.py
+      - src/dtla/training/checkpoints.py
+      - src/dtla/training/lam.py
+      - src/dtla/training/parallel.py
+      - src/dtla/training/policies.py
+      - src/dtla/training/prompt_dtla.py
+      - src/dtla/training/rollout.py
+      - src/dtla/training/optimisers.py
+      - src/dtla/training/shift.py
+      - src/dtla/training/loading.py
+      - src/dtla/training/outputs.py
+      - src/dtla/stages/policy_stage.py
+      - src/dtla/stages/prompt_dtla.py
+      - src/dtla/stages/prompt_shift.py
+      - src/dtla/atomic.py
+      - src/dtla/config.py
+    params:
+      - seeds
+      - device
+      - env
+      - dataset.new_tasks
+      - decoder.latent
+      - policies.table5_n_labelled
+      - policies.num_workers
+      - prompt_shift.episodes
+      - prompt_shift.seed
+    outs:
+      - reports/metrics/prompt_shift/prompt_dtla_reading_${item.variant}_n${item.n}.json:
+          cache: false
+
   # --- without the egocentric prior: Table 1's latent-action-space study and its rows of Tables 3-5 ---
   # The vanilla LAM is `lam` with invariant_idm false (LAPO's network) at each K of no_prior; the plain
   # VPT IDM is `idm` with invariant_idm false (the same network). Same data, seeds and rules as above;
@@ -1819,6 +2052,8 @@ stages:
       - policy_mlp
       - no_prior
       - prompt_shift
+      - prompt_dtla_reading.n_unlabelled   # the reading study's files
+      - prompt_dtla_reading.leave_one_out
     outs:
       - reports/results.csv:
           cache: false

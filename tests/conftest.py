@@ -43,6 +43,8 @@ TINY_OVERRIDES: dict[str, Any] = {
     "no_prior": {"lam_num_codes": [6], "policy_num_codes": [6], "prompt_dtla_n_unlabelled": [16]},
     # One claim seed, beside every seed list the tests use (0-2): the claims' stages run too.
     "claims": {"seeds": [3], "n_unlabelled": [16], "prompt_shift_n_unlabelled": [16]},
+    # The reading recipe and one leave-one-out variant: each of its stages' code paths once.
+    "prompt_dtla_reading": {"n_unlabelled": [16], "leave_one_out": ["ball"]},
 }
 
 

@@ -247,9 +247,28 @@ def test_the_selection_bonus_can_choose_another_checkpoint_than_the_return():
 # --- the params ----------------------------------------------------------------------------
 def test_each_variant_turns_off_its_lever_alone():
     full = PromptDTLAReadingConfig()
-    assert full.levers() is full
+    assert full.levers() == full
     changed = {v: {k for k, value in full.levers(v).model_dump().items() if value != getattr(full, k)}
                for v in ("ball", "door_pairs", "full_loss", "no_colour_head", "return_selection")}
     assert changed == {"ball": {"hidden_ball_share"}, "door_pairs": {"colour_pairs"}, "full_loss": {"prompted_loss"},
                        "no_colour_head": {"colour_head_weight"}, "return_selection": {"selection_conflict_weight"}}
     assert full.levers("ball").hidden_ball_share == 0 and full.levers("return_selection").selection_conflict_weight == 0
+
+
+# --- the study's table --------------------------------------------------------------------
+def test_the_study_table_formats_returns_and_shares_over_seeds():
+    from dtla.report.reading import render_reading_study
+
+    def results(values):
+        return {"results": [{"env": "GoToDoorNew", "metric": "final_return", "value": v, "seed": s}
+                            for s, v in enumerate(values)]}
+
+    shift = {"seeds": {str(s): {"GoToDoorNew": {"cue_conflict": {"return": 0.1, "target": 0.2, "prompt_colour": p,
+                                                                 "prompt_position": 0.1, "no_door": 0.0}}}
+                       for s, p in enumerate((0.6, 0.8))}}
+    text = render_reading_study({("prompt_dtla_reading", 1000): (results([0.5, 0.7]), shift),
+                                 ("prompt_dtla_reading_ball", 1000): (None, None)})
+    # By hand: mean 0.6, standard error 0.1414 / sqrt(2) = 0.10; prompt-colour share (0.6 + 0.8) / 2 = 0.70.
+    assert "| reading recipe (full), N = 1000 | 0.60 ± 0.10 (2) | — | — | — | 0.10 ± 0.00 (2) | — | — |" in text
+    assert "| reading recipe (full), N = 1000 | 0.20 | 0.70 | 0.10 | 0.00 |" in text
+    assert "Not yet run (a row shows —): reading recipe, (i) off: the ball always shown, N = 1000." in text

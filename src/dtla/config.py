@@ -372,21 +372,26 @@ class PromptDTLAReadingConfig(Section):
     @model_validator(mode="after")
     def _distinct_variants(self) -> PromptDTLAReadingConfig:
         if len(set(self.leave_one_out)) != len(self.leave_one_out):
-            raise ValueError(f"prompt_dtla_reading.leave_one_out = {self.leave_one_out} must not repeat a variant")
+            raise ValueError(f"prompt_dtla_reading.leave_one_out = {self.leave_one_out} must not repeat a variant; allowed: each of "
+                             f"{', '.join(READING_VARIANTS)} at most once")
         if len(set(self.n_unlabelled)) != len(self.n_unlabelled):
             raise ValueError(f"prompt_dtla_reading.n_unlabelled = {self.n_unlabelled} must not repeat a value")
         return self
 
     def levers(self, variant: str | None = None) -> PromptDTLAReadingConfig:
-        """The recipe of one study model: the full recipe (``variant`` None) or it with one lever off."""
+        """The recipe of one study model: the full recipe (``variant`` None) or it with one lever off.
+        Every lever is read either way, so that the full recipe and each variant track the same keys."""
+        levers = {name: getattr(self, name) for name in ("hidden_ball_share", "colour_pairs", "prompted_loss",
+                                                         "colour_head_weight", "selection_conflict_weight",
+                                                         "weight_decay")}
         if variant is None:
-            return self
+            return self.model_copy(update=levers)
         off = {"ball": {"hidden_ball_share": 0.0}, "door_pairs": {"colour_pairs": False},
                "full_loss": {"prompted_loss": False}, "no_colour_head": {"colour_head_weight": 0.0},
                "return_selection": {"selection_conflict_weight": 0.0}}
         if variant not in off:
             raise ValueError(f"unknown reading variant {variant!r}; allowed: {', '.join(READING_VARIANTS)}")
-        return self.model_copy(update=off[variant])
+        return self.model_copy(update={**levers, **off[variant]})
 
 
 class NoPriorConfig(Section):

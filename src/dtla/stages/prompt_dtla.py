@@ -52,7 +52,6 @@ from dtla.training.prompt_dtla import (
     LabelledTrajectories, PromptDTLAPolicy, ReadingLevers, Segment, SegmentTurns, teacher_forced_accuracy,
     train_prompt_dtla,
 )
-from dtla.training.reading import conflict_bonus, conflict_episodes
 from dtla.training.rollout import EpisodeSpec
 
 
@@ -103,6 +102,9 @@ def actions_of(store: TrajectoryStore) -> list[np.ndarray]:
 def selection_bonus(params, plan, random_pool: tuple[list[Segment], TrajectoryStore], decoder, weight: float):
     """Lever (v): each checkpoint's selection episodes also played under cue conflict, prompted
     by GoToDoorRandom's demonstrations of the selection's own GoToDoorRandom tasks."""
+    # Imported here: only the reading recipe's stages depend on the shift conditions' code.
+    from dtla.training.reading import conflict_bonus, conflict_episodes
+
     segments_, store = random_pool
     tasks = [s.task for s in plan.checkpoint_specs["GoToDoorRandom"]]
     training = frozenset(split_tasks(params.env.heldout_tasks, params.env.split_seed).train)

@@ -54,6 +54,7 @@ from dtla.report.families import claim_families
 from dtla.report.figures import (
     claims_figure, figure2, figure2_series, lam_curves_figure, latent_actions_figure, series_csv,
 )
+from dtla.report.reading import render_reading_study
 from dtla.report.shift import render_shift, shift_families
 from dtla.report.results import (
     code_purity, gather_results, headline_metrics, read_csv, read_metrics, table5_values, to_csv,
@@ -192,6 +193,16 @@ def shift_inputs(params: Params) -> tuple[dict, dict, dict, int]:
             {key: policy(*key) for key in grid}, baselines, n)
 
 
+def reading_inputs(params: Params) -> dict[tuple[str, int], tuple[dict | None, dict | None]]:
+    """The reading study's models (``outputs.reading_study_stages``) at each N: (policy metrics,
+    prompt_shift metrics), None where a file is not there yet (the study's table says which)."""
+    def read(path: Path, key: str) -> dict | None:
+        return read_metrics(path, key) if path.is_file() else None
+
+    return {(stage, n): (read(out.policy_metrics(stage, n), "results"), read(out.shift_metrics(stage, n), "seeds"))
+            for stage in out.reading_study_stages(params) for n in params.prompt_dtla_reading.n_unlabelled}
+
+
 @run_stage
 def main() -> None:
     params = load_params()
@@ -200,6 +211,7 @@ def main() -> None:
     rows, _ = gather_results(expected_metrics_files(params))
     missing = [path for path in expected_inputs(params) if not path.is_file()]
     shift, shift_policies, baselines, baseline_n = shift_inputs(params)
+    reading = reading_inputs(params)
     lams = lam_statistics(params)
     # The per-seed figures show the seeds of seeds (one panel or curve each), the tables every seed.
     counts = {seed: by_env[FIGURE_ENV] for seed, by_env in code_counts_by_seed(params, replicates=(out.BASE,)).items()}
@@ -213,7 +225,8 @@ def main() -> None:
     # One list for the glance table, the details and the figure.
     families = claim_families(rows, params) + shift_families(shift, shift_policies, params.claims)
     write_text(TABLES, render_tables(rows, params, missing, lams, families) + "\n"
-               + render_shift(shift, shift_policies, baselines, baseline_n, params.prompt_shift.episodes))
+               + render_shift(shift, shift_policies, baselines, baseline_n, params.prompt_shift.episodes)
+               + "\n" + render_reading_study(reading))
     claims_figure(families, CLAIMS_FIGURE)
     write_json(HEADLINE, headline_metrics(rows, params.policies.table5_n_labelled, max(params.policies.n_unlabelled),
                                           min(params.labelled.n_trajectories)))
