@@ -272,3 +272,28 @@ def test_the_study_table_formats_returns_and_shares_over_seeds():
     assert "| reading recipe (full), N = 1000 | 0.60 ± 0.10 (2) | — | — | — | 0.10 ± 0.00 (2) | — | — |" in text
     assert "| reading recipe (full), N = 1000 | 0.20 | 0.70 | 0.10 | 0.00 |" in text
     assert "Not yet run (a row shows —): reading recipe, (i) off: the ball always shown, N = 1000." in text
+
+
+def test_the_selection_s_cue_conflict_prompts_come_from_the_selection_s_own_tasks():
+    from dtla.data.trajectories import TrajectoryStore
+    from dtla.envs import all_tasks
+    from dtla.training.reading import conflict_episodes
+
+    tasks = all_tasks("GoToDoorRandom")
+    rng = np.random.default_rng(0)
+    chosen = [tasks[i] for i in rng.choice(len(tasks), size=60, replace=False)]
+    store = TrajectoryStore.from_trajectories(
+        run_episodes(OraclePolicy(), [EpisodeSpec(t, 100 + i) for i, t in enumerate(chosen)], batch_size=60))
+    specs = [EpisodeSpec(t, 500 + i) for i, t in enumerate(chosen[:30])]
+    played = conflict_episodes(specs, store, chosen[:30], frozenset(), seed=0)
+    assert 0 < len(played.specs) <= 30
+    index = {t: i for i, t in enumerate(tasks)}
+    allowed = {index[t] for t in chosen[:30]}
+    for spec, prompt, colour_door, position in zip(played.specs, played.prompt_index, played.prompt_colour_door,
+                                                    played.prompt_target_door):
+        assert store.task_index[prompt] in allowed  # never a demonstration of another task than the selection's
+        room = spec.task.colour_indices()
+        prompt_colour = store.door_colours[prompt][store.target_door[prompt]]
+        assert room[colour_door] == prompt_colour and position == store.target_door[prompt]
+        assert len({spec.task.target_door, int(colour_door), int(position)}) == 3  # three doors named
+    assert conflict_episodes(specs, store, [], frozenset(), seed=0).specs == []  # no task: no bonus

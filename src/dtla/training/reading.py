@@ -57,6 +57,9 @@ def conflict_episodes(specs: Sequence[EpisodeSpec], store: TrajectoryStore, prom
     demonstrations (GoToDoorRandom's) of ``prompt_tasks`` (the selection's GoToDoorRandom tasks),
     each with its prompt: the same for every checkpoint."""
     allowed = pool_of_tasks(store, prompt_tasks)
+    if len(allowed) == 0 or not specs:  # no demonstration to prompt from: no bonus (a tiny split)
+        none = np.zeros(0, dtype=np.int64)
+        return ConflictEpisodes([], none, none, none)
     pool = PromptPool.of(store.select(allowed))
     rng = np.random.default_rng([CONFLICT_STREAM, seed, len(specs)])
     choice = choose_prompts("cue_conflict", [s.task for s in specs], start_poses(specs), pool, rng, training_tasks)
