@@ -269,7 +269,7 @@ def test_the_study_table_formats_returns_and_shares_over_seeds():
     text = render_reading_study({("prompt_dtla_reading", 1000): (results([0.5, 0.7]), shift),
                                  ("prompt_dtla_reading_ball", 1000): (None, None)})
     # By hand: mean 0.6, standard error 0.1414 / sqrt(2) = 0.10; prompt-colour share (0.6 + 0.8) / 2 = 0.70.
-    assert "| reading recipe (full), N = 1000 | 0.60 ± 0.10 (2) | — | — | — | 0.10 ± 0.00 (2) | — | — |" in text
+    assert "| reading recipe (full), N = 1000 | 0.60 ± 0.10 (2) | — | — | — | 0.10 ± 0.00 (2) | — | — | — |" in text
     assert "| reading recipe (full), N = 1000 | 0.20 | 0.70 | 0.10 | 0.00 |" in text
     assert "Not yet run (a row shows —): reading recipe, (i) off: the ball always shown, N = 1000." in text
 

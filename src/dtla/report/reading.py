@@ -21,7 +21,7 @@ VARIANT_NAMES = {"ball": "(i) off: the ball always shown", "door_pairs": "(ii) o
                  "return_selection": "(v) off: the checkpoint by return alone"}
 # The shift conditions the study shows (condition (f) "no_cue" where the shift stage scores it).
 CONDITIONS = (("same_room", "(a) same room"), ("other_wall", "(c) other wall"), ("cue_conflict", "(e) cue conflict"),
-              ("no_cue", "(f) no cue"), ("no_prompt", "no prompt"))
+              ("no_cue", "(f) no cue"), ("no_cue_no_prompt", "(f) without the prompt"), ("no_prompt", "no prompt"))
 # Destination shares shown per condition (target = the ball's colour's door; in (f) the prompt's colour's).
 SHARES = (("cue_conflict", ("target", "prompt_colour", "prompt_position", "no_door")),
           ("no_cue", ("target", "prompt_position", "other_door", "no_door")))
