@@ -764,6 +764,7 @@ stages:
       - prompt_dtla.augmentation
       - prompt_dtla.stitch_across_tasks
       - prompt_dtla_reading.hidden_ball_share
+      - prompt_dtla_reading.conflicting_ball_share
       - prompt_dtla_reading.colour_pairs
       - prompt_dtla_reading.prompted_loss
       - prompt_dtla_reading.colour_head_weight
@@ -834,6 +835,7 @@ stages:
       - prompt_dtla.augmentation
       - prompt_dtla.stitch_across_tasks
       - prompt_dtla_reading.hidden_ball_share
+      - prompt_dtla_reading.conflicting_ball_share
       - prompt_dtla_reading.colour_pairs
       - prompt_dtla_reading.prompted_loss
       - prompt_dtla_reading.colour_head_weight

@@ -227,6 +227,7 @@ prompt_dtla_reading:      # the reading recipe: ours with five levers that leave
   n_unlabelled:           # N of the full recipe and of each leave-one-out variant
   - 1000
   hidden_ball_share: 0.5  # (i) share of sequences whose prompted trajectory shows no ball
+  conflicting_ball_share: 0.0  # (i') share whose prompted trajectory's ball has another door's colour
   colour_pairs: true      # (ii) prompts from other rooms: only the target's colour shared, the target at another door
   prompted_loss: true     # (iii) the latent loss on the last (prompted) trajectory only
   colour_head_weight: 0.5 # (iv) auxiliary head: the prompt's target colour from its tokens (0: off)

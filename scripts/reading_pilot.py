@@ -74,8 +74,16 @@ def main() -> None:
     parser.add_argument("--checkpoints", type=int, default=5)
     parser.add_argument("--episodes", type=int, default=200, help="per env and condition")
     parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                        help="prompt_dtla_reading values for every setting (validated as params.yaml's)")
     args = parser.parse_args()
     params = load_params()
+    if args.set:
+        import yaml
+        from dtla.config import PromptDTLAReadingConfig
+        values = {k: yaml.safe_load(v) for k, v in (item.split("=", 1) for item in args.set)}
+        reading = PromptDTLAReadingConfig.model_validate({**params.prompt_dtla_reading.model_dump(), **values})
+        params = params.model_copy(update={"prompt_dtla_reading": reading})
     seed, n = args.seed, args.n_unlabelled
     torch.set_num_threads(1)
     steps = args.steps or params.prompt_dtla.steps_for(n)
@@ -148,7 +156,7 @@ def main() -> None:
             if setting not in ("full", *READING_VARIANTS):
                 raise SystemExit(f"unknown setting {setting!r}; allowed: ours, full, {', '.join(READING_VARIANTS)}")
             levers = ReadingLevers(reading.hidden_ball_share, reading.colour_pairs, reading.prompted_loss,
-                                   reading.colour_head_weight)
+                                   reading.colour_head_weight, reading.conflicting_ball_share)
             weight = reading.selection_conflict_weight
             config = config.model_copy(update={"weight_decay": reading.weight_decay})
         model_config = TransformerConfig(

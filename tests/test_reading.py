@@ -104,6 +104,38 @@ def test_a_hidden_ball_is_removed_from_the_last_trajectory_of_flagged_sequences_
         assert torch.equal(getattr(tokens.sparse, field), getattr(whole, field)), field
 
 
+def test_a_conflicting_ball_takes_another_door_s_colour_in_the_last_trajectory_only():
+    segments, data = three_rooms()
+    assembler = BatchAssembler(data, 2, True, NO_HELDOUT, row_length=None, colour_pairs=True)
+    rng = np.random.default_rng(3)
+    chosen = assembler.sample(6, rng)
+    tables, _ = assembler.draws(chosen, AugmentationConfig(colour_permutation=False, rotation=False), rng)
+    offsets = np.array([0, 1, 2, 3, 0, 2])
+    tokens = assembler.tokens(chosen, tables, ball_offset=offsets)
+    plain = assembler.tokens(chosen, tables)
+    real = tokens.sequence_ids.numpy() >= 0
+    last = tokens.trajectory.numpy() == 1
+    for b in range(6):
+        query = segments[chosen[b, 1]].observations[0]
+        doors = door_colours(query)
+        # By hand: the ball takes the colour of the door k doors on (clockwise) from the target.
+        expected = doors[([0, 0, 1][chosen[b, 1]] + offsets[b]) % 4]
+        balls = tokens.observations[b][real[b] & last[b]][:, CENTRE[0], CENTRE[1]]
+        assert (balls == [BALL, expected, 0]).all()
+        assert (offsets[b] == 0) == (expected == doors[[0, 0, 1][chosen[b, 1]]])
+        prompt = real[b] & ~last[b]
+        assert (tokens.observations[b][prompt] == plain.observations[b][prompt]).all()  # the prompt keeps its ball
+    # The LAM's latents do not see a recoloured static ball either.
+    torch.manual_seed(0)
+    lam = LatentActionModel(LAMConfig()).eval()
+    obs = segments[0].observations
+    recoloured = obs.copy()
+    recoloured[:, CENTRE[0], CENTRE[1], 1] = 4
+    for a, c in zip(encode_transitions(lam, torch.from_numpy(obs[:-1]), torch.from_numpy(obs[1:])),
+                    encode_transitions(lam, torch.from_numpy(recoloured[:-1]), torch.from_numpy(recoloured[1:]))):
+        assert torch.equal(a, c)
+
+
 # --- (ii) the pairing rule -------------------------------------------------------------------
 def test_colour_pairs_share_only_the_target_colour_in_a_hand_checked_case():
     segments, data = three_rooms()

@@ -354,6 +354,9 @@ class PromptDTLAReadingConfig(Section):
     # (i) The share of training sequences whose prompted (last) trajectory shows no ball: the ball
     # is removed from its stored frames (a static cell: the LAM's latents are unchanged).
     hidden_ball_share: Annotated[float, Field(ge=0.0, le=1.0)] = 0.5
+    # (i') The share of sequences whose prompted trajectory shows its ball in the colour of another
+    # door of its room (drawn apart from the hidden ones): a ball that disagrees with the prompt.
+    conflicting_ball_share: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0
     # (ii) Each prompt a trajectory of another room with the target's colour at another door,
     # recoloured so that only the target's colour is shared; false: ours (one target door).
     colour_pairs: bool = True
@@ -374,6 +377,10 @@ class PromptDTLAReadingConfig(Section):
         if len(set(self.leave_one_out)) != len(self.leave_one_out):
             raise ValueError(f"prompt_dtla_reading.leave_one_out = {self.leave_one_out} must not repeat a variant; allowed: each of "
                              f"{', '.join(READING_VARIANTS)} at most once")
+        if self.hidden_ball_share + self.conflicting_ball_share > 1:
+            raise ValueError(f"prompt_dtla_reading.hidden_ball_share + conflicting_ball_share = "
+                             f"{self.hidden_ball_share} + {self.conflicting_ball_share} exceeds 1 (a sequence is "
+                             f"one or the other); allowed: a sum in 0..1")
         if len(set(self.n_unlabelled)) != len(self.n_unlabelled):
             raise ValueError(f"prompt_dtla_reading.n_unlabelled = {self.n_unlabelled} must not repeat a value")
         return self
@@ -381,12 +388,13 @@ class PromptDTLAReadingConfig(Section):
     def levers(self, variant: str | None = None) -> PromptDTLAReadingConfig:
         """The recipe of one study model: the full recipe (``variant`` None) or it with one lever off.
         Every lever is read either way, so that the full recipe and each variant track the same keys."""
-        levers = {name: getattr(self, name) for name in ("hidden_ball_share", "colour_pairs", "prompted_loss",
+        levers = {name: getattr(self, name) for name in ("hidden_ball_share", "conflicting_ball_share",
+                                                         "colour_pairs", "prompted_loss",
                                                          "colour_head_weight", "selection_conflict_weight",
                                                          "weight_decay")}
         if variant is None:
             return self.model_copy(update=levers)
-        off = {"ball": {"hidden_ball_share": 0.0}, "door_pairs": {"colour_pairs": False},
+        off = {"ball": {"hidden_ball_share": 0.0, "conflicting_ball_share": 0.0}, "door_pairs": {"colour_pairs": False},
                "full_loss": {"prompted_loss": False}, "no_colour_head": {"colour_head_weight": 0.0},
                "return_selection": {"selection_conflict_weight": 0.0}}
         if variant not in off:

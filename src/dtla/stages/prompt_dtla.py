@@ -142,7 +142,8 @@ def main() -> None:
                           config.turned_recipe_door_weight) if args.recipe == "turned" else None)
     reading = params.prompt_dtla_reading.levers(args.leave_out) if args.recipe == "reading" else None
     levers = ReadingLevers() if reading is None else ReadingLevers(
-        reading.hidden_ball_share, reading.colour_pairs, reading.prompted_loss, reading.colour_head_weight)
+        reading.hidden_ball_share, reading.colour_pairs, reading.prompted_loss, reading.colour_head_weight,
+        reading.conflicting_ball_share)
     if reading is not None:
         config = config.model_copy(update={"weight_decay": reading.weight_decay})
     if args.recipe == "paper":

@@ -28,10 +28,12 @@ from dtla.training.augmentation import (
     recolour_room, redraw_until_allowed, rotate, target_door,
 )
 from dtla.envs.gotodoor import CENTRE
+from minigrid.core.constants import OBJECT_TO_IDX
 from dtla.training.optimisers import adamw
 from dtla.training.policies import train_with_checkpoints
 
 _PAD_OBSERVATION = reference_room()
+BALL_TILE = OBJECT_TO_IDX["ball"]
 # Tokens per packed training row: about two stitched sequences of ~16 tokens (K = 2 expert
 # trajectories of ~8 observations). Shorter rows make the masked attention cheaper; first-fit
 # decreasing keeps them ~96% full (measured at N = 1,000: docs/performance.md).
@@ -337,11 +339,12 @@ class BatchAssembler:
         return self.colour_tables(trajectories, permutation), turns_of(np.arange(b))
 
     def tokens(self, trajectories: np.ndarray, tables: np.ndarray, quarter_turns: np.ndarray | None = None,
-               hidden_ball: np.ndarray | None = None) -> Tokens:
+               hidden_ball: np.ndarray | None = None, ball_offset: np.ndarray | None = None) -> Tokens:
         """The packed tokens of (B, K) trajectories, each segment recoloured by its (8,) table
         of ``tables`` (B, K, 8) and each sequence turned ``quarter_turns`` (B,) clockwise, or each
         segment by its own of ``quarter_turns`` (B, K); the last trajectory of each sequence that
-        ``hidden_ball`` (B,) flags without its ball."""
+        ``hidden_ball`` (B,) flags without its ball, and of each with a ``ball_offset`` (B,) k > 0
+        with its ball in the colour of the door k doors on from its target (after its table)."""
         b, k = trajectories.shape
         segment_lengths = self.lengths[trajectories]  # (B, K) observations
         if not self.final_token:
@@ -367,6 +370,13 @@ class BatchAssembler:
         if hidden_ball is not None and hidden_ball.any():
             observations = hide_ball(observations, hidden_ball[sequence_of] & (segment_of % k == k - 1))
             entries = self.entries_without_ball
+        if ball_offset is not None and ball_offset.any():
+            flat_of = trajectories.reshape(-1)[segment_of]
+            colours_now = np.take_along_axis(tables.reshape(b * k, 8)[segment_of], self.doors[flat_of], axis=1)  # (n, 4)
+            other = (self.target_doors[flat_of] + ball_offset[sequence_of]) % 4
+            recoloured = (ball_offset[sequence_of] > 0) & (segment_of % k == k - 1)
+            recoloured &= observations[:, CENTRE[0], CENTRE[1], 0] == BALL_TILE  # the hidden have none
+            observations[recoloured, CENTRE[0], CENTRE[1], 1] = colours_now[np.arange(len(other)), other][recoloured]
         if quarter_turns is not None:
             # One turn per sequence (B,), or one per stitched trajectory (B, K): the turned recipe.
             turns_of = quarter_turns[sequence_of] if quarter_turns.ndim == 1 else quarter_turns.reshape(-1)[segment_of]
@@ -400,17 +410,25 @@ class BatchAssembler:
                       torch.from_numpy(laid_out(doors, 0)), torch.from_numpy(laid_out(colours, 0)))
 
     def batch(self, batch_size: int, augmentation: AugmentationConfig, rng: np.random.Generator,
-              segment_turn_probability: float = 0.0, hidden_ball_share: float = 0.0) -> Tokens:
+              segment_turn_probability: float = 0.0, hidden_ball_share: float = 0.0,
+              conflicting_ball_share: float = 0.0) -> Tokens:
         """A training batch: sampled, recoloured, augmented and packed. With
         ``segment_turn_probability`` p, each stitched trajectory is, with probability p, turned by
         its own 1-3 quarter turns after the recolouring: trajectories of rooms turned against each
         other, which share the target's colour but not its position (the turned recipe). With
         ``hidden_ball_share``, that share of the sequences (each with that probability) shows its
-        last trajectory without the ball (the reading recipe's lever (i))."""
+        last trajectory without the ball (the reading recipe's lever (i)); with
+        ``conflicting_ball_share``, another share (drawn apart) shows it with its ball in the colour
+        of another door of its room, 1-3 doors on (lever (i'))."""
         trajectories = self.sample(batch_size, rng)
         draws = self.draws(trajectories, augmentation, rng, segment_turn_probability)
-        hidden = rng.random(batch_size) < hidden_ball_share if hidden_ball_share > 0 else None
-        return self.tokens(trajectories, *draws, hidden_ball=hidden)
+        hidden = conflicting = None
+        if hidden_ball_share > 0 or conflicting_ball_share > 0:
+            draw = rng.random(batch_size)
+            hidden = draw < hidden_ball_share
+            conflicting = np.where((draw >= hidden_ball_share) & (draw < hidden_ball_share + conflicting_ball_share),
+                                   rng.integers(1, 4, size=batch_size), 0)
+        return self.tokens(trajectories, *draws, hidden_ball=hidden, ball_offset=conflicting)
 
 
 def segment_turns(shape: tuple[int, ...], probability: float, rng: np.random.Generator) -> np.ndarray:
@@ -446,6 +464,7 @@ class ReadingLevers:
     colour_pairs: bool = False
     prompted_loss: bool = False
     colour_head_weight: float = 0.0
+    conflicting_ball_share: float = 0.0  # (i'): the last trajectory's ball in another door's colour
 
 
 def loss_mask(tokens: Tokens, prompted_only: bool) -> torch.Tensor:
@@ -543,7 +562,8 @@ def train_prompt_dtla(
     def batch_loss() -> torch.Tensor:
         p = turns.probability_at(next(step), total) if turns is not None else 0.0
         door_weight = turns.door_weight if turns is not None else 0.0
-        tokens = assembler.batch(config.batch_size, config.augmentation, rng, p, levers.hidden_ball_share)
+        tokens = assembler.batch(config.batch_size, config.augmentation, rng, p, levers.hidden_ball_share,
+                                 levers.conflicting_ball_share)
         return training_loss(model, tokens, bf16, door_weight, levers)
 
     return train_with_checkpoints(model, optimiser, batch_loss, checkpoint_steps, on_checkpoint)
