@@ -15,6 +15,8 @@ Run it from a folder whose ``data/`` holds the dataset, LAM and decoder of the s
 (``dvc repro decoder`` outputs), e.g.::
 
     nice -n 10 python scripts/reading_pilot.py --settings full ours --out pilot.json
+    nice -n 10 python scripts/reading_pilot.py --settings full --set conflicting_ball_share=0.5 \
+        hidden_ball_share=0.25 --out pilot_conflict.json
 """
 
 from __future__ import annotations
@@ -26,9 +28,10 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import yaml
 
-from dtla.config import READING_VARIANTS, load_params
-from dtla.envs import ENV_NAMES, split_tasks
+from dtla.config import READING_VARIANTS, PromptDTLAReadingConfig, load_params
+from dtla.envs import ENV_NAMES, all_tasks, split_tasks
 from dtla.models.transformer import PromptTransformer, TransformerConfig
 from dtla.stages.policy_stage import load_subset
 from dtla.stages.prompt_dtla import label_store, segments
@@ -38,7 +41,7 @@ from dtla.training.evaluation import Evaluator, EvaluationPlan, checkpoint_steps
 from dtla.training.loading import load_decoder, load_lam
 from dtla.training.outputs import prompt_store, train_store
 from dtla.training.prompt_dtla import LabelledTrajectories, PromptDTLAPolicy, ReadingLevers, train_prompt_dtla
-from dtla.training.reading import conflict_bonus, conflict_episodes
+from dtla.training.reading import conflict_bonus, conflict_episodes, pool_of_tasks
 from dtla.training.rollout import cycled_specs, run_episodes, score_episodes
 from dtla.training.shift import PromptPool, choose_prompts, destination, destination_shares
 
@@ -79,8 +82,6 @@ def main() -> None:
     args = parser.parse_args()
     params = load_params()
     if args.set:
-        import yaml
-        from dtla.config import PromptDTLAReadingConfig
         values = {k: yaml.safe_load(v) for k, v in (item.split("=", 1) for item in args.set)}
         reading = PromptDTLAReadingConfig.model_validate({**params.prompt_dtla_reading.model_dump(), **values})
         params = params.model_copy(update={"prompt_dtla_reading": reading})
@@ -106,8 +107,7 @@ def main() -> None:
     stores = {env: prompt_store(env, seed) for env in ENV_NAMES}
     pools = {env: segments(stores[env], label_store(lam, stores[env], latent)) for env in ENV_NAMES}
     # Prompts from validation tasks only (demonstrations of the quarter's rooms).
-    from dtla.training.reading import pool_of_tasks
-    new_index = {t: i for i, t in enumerate(__import__("dtla.envs", fromlist=["all_tasks"]).all_tasks("GoToDoorNew"))}
+    new_index = {t: i for i, t in enumerate(all_tasks("GoToDoorNew"))}
     allowed = {"GoToDoorRandom": pool_of_tasks(stores["GoToDoorRandom"], valid["GoToDoorRandom"]),
                "GoToDoorNew": np.flatnonzero(np.isin(stores["GoToDoorNew"].task_index,
                                                      [new_index[t] for t in valid["GoToDoorNew"]]))}
