@@ -60,6 +60,7 @@ from dtla.report.figures import (
     latent_actions_figure, series_csv,
 )
 from dtla.report.reading import reading_families
+from dtla.report.reading_study import render_reading_study
 from dtla.report.shift import render_shift, shift_families
 from dtla.report.results import (
     COLUMNS, ENVS, ResultsError, code_purity, gather_results, headline_metrics, lacking_row, read_csv, read_metrics,
@@ -307,6 +308,7 @@ def check_inputs(params: Params) -> tuple[list[str], list[dict[str, Any]]]:
     :func:`expected_inputs`), and a draft's placeholder rows for the results rows lacking."""
     problems, placeholders = _results_shortfalls(results_files(params))
     problems += [f"{path}: missing" for path in lam_metrics_files(params) if not path.is_file()]
+    problems += [f"{path}: missing" for path in reading_files(params) if not path.is_file()]
     return problems + _shift_shortfalls(params), placeholders
 
 
@@ -315,6 +317,22 @@ def refuse(problems: Sequence[str]) -> None:
     raise IncompleteInputs(f"the report's inputs are incomplete ({len(problems)} shortfall(s)); nothing was "
                            "written:\n  " + "\n  ".join(problems) + "\nrun the stages that write them (dvc repro), "
                            "or pass --draft to render a draft that says what is lacking")
+
+
+def reading_inputs(params: Params) -> dict[tuple[str, int], tuple[dict | None, dict | None]]:
+    """The reading study's models (``outputs.reading_study_stages``) at each N: (policy metrics,
+    prompt_shift metrics), None where a file is not there (only in a draft: the study's table says which)."""
+    def read(path: Path, key: str) -> dict | None:
+        return read_metrics(path, key) if path.is_file() else None
+
+    return {(stage, n): (read(out.policy_metrics(stage, n), "results"), read(out.shift_metrics(stage, n), "seeds"))
+            for stage in out.reading_study_stages(params) for n in params.prompt_dtla_reading.n_unlabelled}
+
+
+def reading_files(params: Params) -> list[Path]:
+    """The reading study's files: each model's policy metrics and prompt_shift metrics at each N."""
+    return [path for stage in out.reading_study_stages(params) for n in params.prompt_dtla_reading.n_unlabelled
+            for path in (out.policy_metrics(stage, n), out.shift_metrics(stage, n))]
 
 
 @run_stage
@@ -332,6 +350,7 @@ def main() -> None:
         refuse(problems)
     rows, _ = gather_results(expected_metrics_files(params))
     shift, shift_policies, baselines, baseline_n = shift_inputs(params, draft)
+    reading = reading_inputs(params)
     lams = lam_statistics(params)
     # The per-seed figures show the seeds of seeds (one panel or curve each), the tables every seed.
     counts = {seed: by_env[FIGURE_ENV] for seed, by_env in code_counts_by_seed(params, replicates=(out.BASE,)).items()}
@@ -354,7 +373,8 @@ def main() -> None:
     sensitivity = {1.0: families, **{scale: families_at(scaled_margins(params.claims, scale))
                                      for scale in MARGIN_SCALES}}
     write_text(TABLES, render_tables(rows, params, problems, lams, families, sensitivity) + "\n"
-               + render_shift(shift, shift_policies, baselines, baseline_n, params.prompt_shift.episodes))
+               + render_shift(shift, shift_policies, baselines, baseline_n, params.prompt_shift.episodes)
+               + "\n" + render_reading_study(reading))
     claims_figure(families, CLAIMS_FIGURE)
     destination_shares_figure(destination_share_rows(shift), DESTINATIONS_FIGURE)
     write_json(HEADLINE, headline_metrics(rows, params.policies.table5_n_labelled, max(params.policies.n_unlabelled),
