@@ -308,7 +308,6 @@ def check_inputs(params: Params) -> tuple[list[str], list[dict[str, Any]]]:
     :func:`expected_inputs`), and a draft's placeholder rows for the results rows lacking."""
     problems, placeholders = _results_shortfalls(results_files(params))
     problems += [f"{path}: missing" for path in lam_metrics_files(params) if not path.is_file()]
-    problems += [f"{path}: missing" for path in reading_files(params) if not path.is_file()]
     return problems + _shift_shortfalls(params), placeholders
 
 
@@ -327,12 +326,6 @@ def reading_inputs(params: Params) -> dict[tuple[str, int], tuple[dict | None, d
 
     return {(stage, n): (read(out.policy_metrics(stage, n), "results"), read(out.shift_metrics(stage, n), "seeds"))
             for stage in out.reading_study_stages(params) for n in params.prompt_dtla_reading.n_unlabelled}
-
-
-def reading_files(params: Params) -> list[Path]:
-    """The reading study's files: each model's policy metrics and prompt_shift metrics at each N."""
-    return [path for stage in out.reading_study_stages(params) for n in params.prompt_dtla_reading.n_unlabelled
-            for path in (out.policy_metrics(stage, n), out.shift_metrics(stage, n))]
 
 
 @run_stage

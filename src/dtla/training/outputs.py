@@ -494,8 +494,10 @@ def shift_n_unlabelled(params: Params, stage: str) -> list[int]:
 
 
 def shift_grid(params: Params) -> list[tuple[str, int]]:
-    """(stage, N) of every Prompt-DTLA model the shift conditions score (stages ``prompt_shift*``)."""
-    return [(stage, n) for stage in SHIFT_STAGES for n in shift_n_unlabelled(params, stage)]
+    """(stage, N) of every Prompt-DTLA model the shift conditions score (stages ``prompt_shift*``): the
+    three recipes, then the reading study's models (:func:`reading_study_stages`)."""
+    return [(stage, n) for stage in (*SHIFT_STAGES, *reading_study_stages(params))
+            for n in shift_n_unlabelled(params, stage)]
 
 
 def shift_n_unlabelled_of(params: Params, stage: str, replicates: Replicates = BASE) -> list[int]:
