@@ -50,7 +50,7 @@ expert:                   # goal-conditioned PPO oracle (paper section 4), one p
   gamma: 0.99
   gae_lambda: 0.95
   clip_coef: 0.2
-  entropy_coef: 0.01
+  entropy_coef: 0.05       # the authors' oracle's; at 0.01 most first PPO runs miss the bar (docs/deviations.md)
   value_coef: 0.5
   max_grad_norm: 0.5
   hidden_sizes:

@@ -220,8 +220,11 @@ def test_an_expert_retries_from_its_own_seed_until_it_clears_the_bar():
     kept = expert_stage.first_at_bar(trained([0.54, 0.96, 0.98, 0.99]), misses, max_attempts=6)
     assert kept.ppo_seed == 102 and [miss["ppo_seed"] for miss in kept.missed_attempts] == [100, 101]
     assert kept.missed_attempts[1]["GoToDoorNew"] == {"fraction_of_optimal": 0.96}
+    entry = expert_stage.record(kept)
+    assert entry["ppo_seed"] == 102 and entry["attempts"] == 3 and entry["GoToDoorNew"] == {"fraction_of_optimal": 0.98}
+    assert [miss["ppo_seed"] for miss in entry["missed_attempts"]] == [100, 101]
     first = expert_stage.first_at_bar(trained([0.98]), misses, max_attempts=6)
-    assert first.ppo_seed == 100 and first.missed_attempts == []
+    assert first.ppo_seed == 100 and first.missed_attempts == [] and expert_stage.record(first)["attempts"] == 1
     # Every attempt short: the last one comes back, with its misses for the stage to name.
     last = expert_stage.first_at_bar(trained([0.50, 0.60, 0.70]), misses, max_attempts=3)
     assert last.ppo_seed == 102 and len(last.missed_attempts) == 2 and misses(last) == ["short"]

@@ -36,8 +36,10 @@ def test_tiny_ppo_run_improves_return():
     before = greedy_return(untrained)
     logs = []
     config = ExpertConfig(total_env_steps=40_960, num_envs=16, rollout_steps=64, learning_rate=2.5e-3)
-    agent = train_ppo(config, max_steps=30, log=logs.append)
+    seen = []
+    agent = train_ppo(config, max_steps=30, log=logs.append, inspect=lambda steps, net: seen.append((steps, net)))
     assert len(logs) == 40 and logs[-1].step == 40_960
+    assert [steps for steps, _ in seen] == [1024 * k for k in range(1, 41)] and seen[-1][1] is agent
     assert {"losses/policy_loss", "losses/value_loss", "losses/entropy", "charts/episode_return"} <= set(logs[-1].values)
     after = greedy_return(agent)
     assert after > before + 0.2, (before, after)

@@ -38,6 +38,8 @@ BAD_PARAMS: list[tuple[str, dict[str, Any], list[str]]] = [
     ("expert-learning-rate-negative", {"expert": {"learning_rate": -1e-3}},
      ["expert.learning_rate = -0.001", "greater than 0"]),
     ("empty-seed-list", {"seeds": []}, ["seeds = []", "at least 1 item"]),
+    ("expert-entropy-negative", {"expert": {"entropy_coef": -0.05}},
+     ["expert.entropy_coef = -0.05", "greater than or equal to 0"]),
     ("expert-bar-above-one", {"expert": {"min_success_rate": 1.5}},
      ["expert.min_success_rate = 1.5", "less than or equal to 1"]),
     ("expert-bar-negative", {"expert": {"min_fraction_of_optimal": -0.1}},

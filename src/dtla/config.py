@@ -90,7 +90,9 @@ class ExpertConfig(Section):
     gamma: Annotated[float, Field(gt=0.0, le=1.0)] = 0.99
     gae_lambda: Annotated[float, Field(ge=0.0, le=1.0)] = 0.95
     clip_coef: Annotated[float, Field(gt=0.0, le=1.0)] = 0.2
-    entropy_coef: Annotated[float, Field(ge=0.0)] = 0.01
+    # The authors' oracle's coefficient: at CleanRL's 0.01 the greedy policy stops changing after
+    # ~200k of the 500k steps, mistakes and all (docs/deviations.md, scripts/pilot_expert.py).
+    entropy_coef: Annotated[float, Field(ge=0.0)] = 0.05
     value_coef: Annotated[float, Field(ge=0.0)] = 0.5
     max_grad_norm: Annotated[float, Field(gt=0.0)] = 0.5
     hidden_sizes: Annotated[list[PositiveInt], Field(min_length=1)] = [64, 64]

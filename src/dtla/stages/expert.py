@@ -15,8 +15,9 @@ the bar or collapses. A seed whose every attempt misses stops the stage, naming 
 the numbers, before any model or metrics file is written: its dataset, prompts and every policy of
 its seed would inherit its mistakes (the last attempt's training curves, logged with DVCLive to
 ``reports/expert/seed_<s>/`` as PPO runs, stay to show why). Otherwise it writes
-``data/expert/seed_<s>/model.pt`` and ``reports/metrics/expert.json`` (one entry per seed, with the
-scores of the attempts that missed, ``missed_attempts``).
+``data/expert/seed_<s>/model.pt`` and ``reports/metrics/expert.json`` (one entry per seed,
+:func:`record`: the PPO runs it took, ``attempts``, and the scores of those that missed,
+``missed_attempts``).
 ``--replicates claims`` (stage ``expert_claims``): the seeds of ``claims.seeds``, into ``data/claims/expert``,
 ``reports/metrics/claims/expert.json`` and ``reports/claims/expert``.
 """
@@ -85,6 +86,13 @@ def first_at_bar(train: Callable[[int], SeedExpert], misses: Callable[[SeedExper
         result = train(max_attempts - 1)
     result.missed_attempts = missed
     return result
+
+
+def record(result: SeedExpert) -> dict:
+    """A seed's entry in ``expert.json``: the kept expert's PPO seed and scores, how many PPO runs
+    the seed took (``attempts``, 1 where the first cleared the bar) and the scores of those that missed."""
+    return {"ppo_seed": result.ppo_seed, "attempts": len(result.missed_attempts) + 1, **result.metrics,
+            "missed_attempts": result.missed_attempts}
 
 
 def evaluate(policy: ExpertPolicy, params: Params) -> dict[str, dict]:
@@ -160,8 +168,7 @@ def main() -> None:
             path.parent.mkdir(parents=True)
             save_checkpoint(path, kind="expert", config={"hidden_sizes": list(config.hidden_sizes)},
                             state_dict=result.state_dict)
-    write_json(out.expert_metrics(replicates), {
-        f"seed_{r.seed}": {"ppo_seed": r.ppo_seed, **r.metrics, "missed_attempts": r.missed_attempts} for r in results})
+    write_json(out.expert_metrics(replicates), {f"seed_{r.seed}": record(r) for r in results})
     for result in results:
         summary = ", ".join(f"{name}: success {m['success_rate']:.3f}, {m['fraction_of_optimal']:.3f} of optimal"
                             for name, m in result.metrics.items())

@@ -48,8 +48,13 @@ def train_ppo(
     max_steps: int,
     device: str = "cpu",
     log: Callable[[PPOUpdateLog], None] | None = None,
+    inspect: Callable[[int, ExpertActorCritic], None] | None = None,
 ) -> ExpertActorCritic:
-    """Train the expert on GoToDoorRandom from scratch; return the trained network."""
+    """Train the expert on GoToDoorRandom from scratch; return the trained network.
+
+    ``inspect(env_steps, agent)``, if given, sees the network after every update (a pilot's
+    learning curve of greedy scores); it must leave the network and the global RNGs as it found them.
+    """
     torch.manual_seed(config.seed)
     np.random.seed(config.seed)
     envs = TwinVectorEnv("random", config.num_envs, max_steps)  # make_vector_env's episodes, faster
@@ -116,6 +121,8 @@ def train_ppo(
             losses["charts/episode_return"] = float(np.mean(recent)) if recent else 0.0
             losses["charts/learning_rate"] = optimiser.param_groups[0]["lr"]
             log(PPOUpdateLog(step=update * batch_size, values=losses))
+        if inspect is not None:
+            inspect(update * batch_size, agent)
     envs.close()
     return agent
 
