@@ -58,6 +58,7 @@ def test_repro_makes_every_declared_output(built_repo):
     for seed in SEEDS:
         entry = expert[f"seed_{seed}"]
         assert entry["ppo_seed"] == REPLICATE_SEEDS[0][seed]  # tiny_params' expert.seed is 0
+        assert entry["attempts"] == 1 and entry["missed_attempts"] == []  # the tiny params set no bar
         for env_name in ("GoToDoorRandom", "GoToDoorNew"):
             assert set(entry[env_name]) >= {"episodes", "success_rate", "return_mean", "optimal_return_mean",
                                             "fraction_of_optimal"}

@@ -104,9 +104,9 @@ class ExpertConfig(Section):
     min_success_rate: Fraction = 0.99
     min_fraction_of_optimal: Fraction = 0.97
     # A seed whose expert misses the bar trains again from a PPO seed of its own, up to this many
-    # runs in all (stages/expert.py: attempt_seed). At 500k steps 8 of the 18 PPO runs that gave
-    # seeds 0-7 their experts cleared the bar (docs/deviations.md): at that rate a seed misses ten
-    # times in a row with probability 0.3%.
+    # runs in all (stages/expert.py: attempt_seed). A safety net: at entropy_coef 0.05 seeds 0-9's
+    # first runs cleared the bar (docs/deviations.md); even at 0.01's rate (10 of 25 runs) a seed
+    # would miss ten times in a row with probability 0.6%.
     max_attempts: Annotated[int, Field(ge=1, le=20)] = 10
     # The seeds' experts train side by side in this many processes (one thread each).
     num_workers: Workers = "auto"
