@@ -7,7 +7,7 @@ scores each expert with the stage's ``evaluate`` and ``shortfalls``, and prints 
 seed plus a summary: how many seeds cleared the bar on attempt 0, and how they missed (stopped
 short with every episode a success, or collapsed). Nothing is written but the ``--out`` file.
 
-    nice -n 10 python scripts/pilot_expert.py --seeds 0-9 --set entropy_coef=0.005 --out pilot.jsonl
+    nice -n 10 python scripts/pilot_expert.py --seeds 0-9 --set entropy_coef=0.01 --out pilot.jsonl
 
 ``--curve-every K`` also scores the greedy expert every K updates, with the policy's entropy (a
 learning curve; its evaluations count in the seed's seconds).
