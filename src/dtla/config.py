@@ -103,7 +103,9 @@ class ExpertConfig(Section):
     gamma: Annotated[float, Field(gt=0.0, le=1.0)] = 0.99
     gae_lambda: Annotated[float, Field(ge=0.0, le=1.0)] = 0.95
     clip_coef: Annotated[float, Field(gt=0.0, le=1.0)] = 0.2
-    entropy_coef: Annotated[float, Field(ge=0.0)] = 0.01
+    # The authors' oracle's coefficient: at CleanRL's 0.01 the greedy policy stops changing after
+    # ~200k of the 500k steps, mistakes and all (docs/deviations.md, scripts/pilot_expert.py).
+    entropy_coef: Annotated[float, Field(ge=0.0)] = 0.05
     value_coef: Annotated[float, Field(ge=0.0)] = 0.5
     max_grad_norm: Annotated[float, Field(gt=0.0)] = 0.5
     hidden_sizes: Annotated[list[PositiveInt], Field(min_length=1)] = [64, 64]
@@ -115,9 +117,9 @@ class ExpertConfig(Section):
     min_success_rate: Fraction = 0.99
     min_fraction_of_optimal: Fraction = 0.97
     # A seed whose expert misses the bar trains again from a PPO seed of its own, up to this many
-    # runs in all (stages/expert.py: attempt_seed). At 500k steps 10 of the 25 PPO runs that gave
-    # seeds 0-9 their experts cleared the bar (reports/metrics/[claims/]expert.json, missed_attempts):
-    # at that rate a seed misses ten times in a row with probability 0.6^10 = 0.6%.
+    # runs in all (stages/expert.py: attempt_seed). A safety net: at entropy_coef 0.05 seeds 0-9's
+    # first runs cleared the bar (docs/deviations.md); even at 0.01's rate (10 of 25 runs) a seed
+    # would miss ten times in a row with probability 0.6%.
     max_attempts: Annotated[int, Field(ge=1, le=20)] = 10
     # The seeds' experts train side by side in this many processes (one thread each).
     num_workers: Workers = "auto"
