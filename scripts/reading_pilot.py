@@ -36,28 +36,14 @@ from dtla.models.transformer import PromptTransformer, TransformerConfig
 from dtla.stages.policy_stage import load_subset
 from dtla.stages.prompt_dtla import label_store, segments
 from dtla.training import evaluation
-from dtla.training.augmentation import HeldoutRooms, hide_ball
+from dtla.training.augmentation import HeldoutRooms
 from dtla.training.evaluation import Evaluator, EvaluationPlan, checkpoint_steps, start_poses
 from dtla.training.loading import load_decoder, load_lam
 from dtla.training.outputs import prompt_store, train_store
 from dtla.training.prompt_dtla import LabelledTrajectories, PromptDTLAPolicy, ReadingLevers, train_prompt_dtla
 from dtla.training.reading import conflict_bonus, conflict_episodes, pool_of_tasks
 from dtla.training.rollout import cycled_specs, run_episodes, score_episodes
-from dtla.training.shift import PromptPool, choose_prompts, destination, destination_shares
-
-
-class WithoutBall:
-    """A policy that sees the room without its ball: condition (f)'s evaluated room (the ball is
-    static and never entered, so removing it from what the policy sees is removing it from the room)."""
-
-    def __init__(self, policy) -> None:
-        self.policy = policy
-
-    def reset(self, episode_ids: np.ndarray) -> None:
-        self.policy.reset(episode_ids)
-
-    def act(self, observations: np.ndarray) -> np.ndarray:
-        return self.policy.act(hide_ball(observations))
+from dtla.training.shift import PromptPool, WithoutBall, choose_prompts, destination, destination_shares
 
 
 def validation_tasks(params, env: str):

@@ -1,5 +1,6 @@
-"""Condition (f), no cue: a room whose ball names no door, a prompt whose colour alone names the
-target (its position another door), its paired no-prompt twin, and where its episodes went."""
+"""Condition (f), no cue: the policy sees the room without its ball (the env keeps it), a prompt
+whose colour alone names the target (its position another door), its paired no-prompt twin, and
+where its episodes went."""
 
 from __future__ import annotations
 
@@ -8,13 +9,13 @@ import pytest
 
 from dtla.data.trajectories import TrajectoryStore
 from dtla.envs import GoToDoorEnv, Task, all_tasks, split_tasks
-from dtla.envs.batched import BatchedGoToDoor
 from dtla.envs.colours import constants
-from dtla.envs.gotodoor import CENTRE, FORWARD, TURN_CLOCKWISE
+from dtla.envs.gotodoor import CENTRE
+from dtla.training.augmentation import EMPTY_CELL
 from dtla.training.evaluation import first_poses, start_poses
 from dtla.training.rollout import EpisodeSpec, OraclePolicy, cycled_specs, run_episodes
 from dtla.training.shift import (
-    CONDITIONS, PROMPTED, NO_DOOR, PromptPool, choose_prompts, decoy_ball_colour, destination_shares, without_cue,
+    CONDITIONS, PROMPTED, NO_DOOR, PromptPool, WithoutBall, choose_prompts, destination, destination_shares,
 )
 
 BALL = constants.OBJECT_TO_IDX["ball"]
@@ -27,44 +28,69 @@ def test_condition_f_is_placed_before_no_prompt_with_its_twin():
     assert CONDITIONS[:5] == ("same_room", "same_wall", "other_wall", "turned", "cue_conflict")
 
 
-def test_the_decoy_ball_has_a_colour_no_door_has():
-    room = Task(("red", "green", "blue", "yellow"), 0)  # orange and purple are left
-    assert [decoy_ball_colour(room, seed) for seed in (4, 7, 10)] == ["orange", "purple", "orange"]
-    new = Task(("pink", "red", "green", "blue"), 0)  # yellow, orange and purple are left
-    assert [decoy_ball_colour(new, seed) for seed in (0, 1, 2, 3)] == ["yellow", "orange", "purple", "yellow"]
+class Seeing:
+    """A policy that knows each episode's target (by its position in the episode list) and walks
+    there as the BFS oracle does, recording every observation it is given. The oracle reads only
+    the agent's cell and heading and assumes the ball at the centre, so its walk is optimal in the
+    env's room whether or not it is shown the ball."""
+
+    def __init__(self, targets, seen):
+        self.targets, self.seen = np.asarray(targets), seen
+
+    def reset(self, episode_ids):
+        self.ids = episode_ids
+
+    def act(self, observations):
+        self.seen.append(observations.copy())
+        return OraclePolicy().act(observations, self.targets[self.ids])
 
 
 @pytest.mark.parametrize("variant, task", [("random", Task(("red", "green", "blue", "yellow"), 2)),
                                            ("new", Task(("red", "pink", "blue", "yellow"), 1))])
-def test_the_room_without_a_cue(variant, task):
-    """The ball keeps its cell (the room's layout, start and reward unchanged) in a colour that no
-    door has; the batched twin steps it as the minigrid env does."""
-    env = GoToDoorEnv(variant=variant)
-    plain, _ = env.reset(seed=3, options={"task": task})
-    colour = decoy_ball_colour(task, 3)
-    decoyed, _ = env.reset(seed=3, options={"task": task, "ball_colour": colour})
-    differs = np.argwhere((plain != decoyed).any(axis=-1))
-    assert differs.tolist() == [list(CENTRE)]  # only the ball's cell, and only its colour
-    assert decoyed[CENTRE][0] == BALL and decoyed[CENTRE][1] == constants.COLOR_TO_IDX[colour]
-    assert decoyed[CENTRE][1] not in task.colour_indices()
-    twin = BatchedGoToDoor(variant)
-    assert (twin.reset([task], [3], [colour])[0] == decoyed).all()
-    for action in (FORWARD, TURN_CLOCKWISE, FORWARD, FORWARD):
-        obs, reward, _, _, _ = env.step(action)
-        stepped, rewards, _, _ = twin.step(np.array([action]))
-        assert (stepped[0] == obs).all() and rewards[0] == reward
-    with pytest.raises(ValueError, match="ball_colour 'teal'"):
-        env.reset(seed=3, options={"task": task, "ball_colour": "teal"})
+def test_without_ball_shows_the_room_with_an_empty_centre(variant, task):
+    """The wrapped policy gets the env's observation with the centre cell empty and every other
+    cell (doors, agent) as it is; its reset is the wrapped policy's."""
+    plain, _ = GoToDoorEnv(variant=variant).reset(seed=3, options={"task": task})
+    assert plain[CENTRE][0] == BALL and plain[CENTRE][1] == task.colour_indices()[task.target_door]
+    seen = []
+    policy = WithoutBall(Seeing([task.target_door], seen))
+    policy.reset(np.array([0]))
+    assert policy.policy.ids.tolist() == [0]
+    action = policy.act(plain[None])
+    shown = seen[0][0]
+    assert (shown[CENTRE] == EMPTY_CELL).all()
+    assert np.argwhere((shown != plain).any(axis=-1)).tolist() == [list(CENTRE)]  # only the ball's cell
+    assert plain[CENTRE][0] == BALL  # the env's own observation keeps its ball
+    assert action.tolist() == OraclePolicy().act(plain[None], np.array([task.target_door])).tolist()
 
 
-def test_an_episode_without_a_cue_has_its_optimal_return():
-    """The oracle walks the decoyed room as the plain one: the same return from the same start."""
-    specs = cycled_specs(all_tasks("GoToDoorRandom")[:8], 8, seed=1)
-    plain, decoyed = run_episodes(OraclePolicy(), specs), run_episodes(OraclePolicy(), without_cue(specs))
-    assert [e.episode_return for e in plain] == [e.episode_return for e in decoyed]
-    for episode, spec in zip(decoyed, specs):
-        ball = episode.observations[0][CENTRE]
-        assert ball[0] == BALL and ball[1] not in spec.task.colour_indices()
+@pytest.mark.parametrize("env", ["GoToDoorRandom", "GoToDoorNew"])
+def test_f_hides_the_ball_from_the_policy_in_the_plain_room_s_episodes(env):
+    """(f) and its twin: every observation the policy gets has an empty centre, while the env plays
+    the plain room's episodes (the given specs, the oracle's return and destinations unchanged, the
+    ball, of the target's colour, in the recorded observations); (c) shows the ball."""
+    from dtla.stages.prompt_shift import play_condition
+
+    tasks = split_tasks(190, 0).heldout if env == "GoToDoorRandom" else all_tasks("GoToDoorNew")[::4]
+    store = TrajectoryStore.from_trajectories(run_episodes(OraclePolicy(), [EpisodeSpec(t, 9 + i)
+                                                                            for i, t in enumerate(tasks)]))
+    specs = cycled_specs(tasks, 24, seed=2)
+    targets = [s.task.target_door for s in specs]
+    plain = run_episodes(OraclePolicy(), specs)
+    for condition in ("no_cue", "no_cue_no_prompt", "other_wall"):
+        seen = []
+        played = play_condition(lambda prompts, episodes: Seeing(targets, seen), specs, store, condition,
+                                np.random.default_rng(5), frozenset(split_tasks(190, 0).train), 30)
+        assert played.specs == specs  # every episode kept: the plain room's, from the same starts
+        centres = np.concatenate(seen)[:, CENTRE[0], CENTRE[1]]  # (steps * B, 3)
+        hidden = (centres == EMPTY_CELL).all(axis=1)
+        assert hidden.all() if condition != "other_wall" else (centres[:, 0] == BALL).all()
+        assert [e.episode_return for e in played.episodes] == [e.episode_return for e in plain]
+        assert [e.episode_return for e in played.episodes] == pytest.approx([e.optimal_return for e in played.episodes])
+        assert [destination(e.observations) for e in played.episodes] == targets
+        for episode, spec in zip(played.episodes, specs):
+            ball = episode.observations[:, CENTRE[0], CENTRE[1]]  # the env kept its ball throughout
+            assert (ball[:, 0] == BALL).all() and (ball[:, 1] == spec.task.colour_indices()[spec.task.target_door]).all()
 
 
 @pytest.mark.parametrize("env", ["GoToDoorRandom", "GoToDoorNew"])
@@ -75,7 +101,7 @@ def test_the_no_cue_prompts_on_many_draws(env):
     training = frozenset(split_tasks(190, 0).train)
     store = TrajectoryStore.from_trajectories(run_episodes(OraclePolicy(), [EpisodeSpec(t, 50 + i)
                                                                             for i, t in enumerate(tasks)]))
-    specs = without_cue([EpisodeSpec(s.task, 50 + e % len(tasks)) for e, s in enumerate(cycled_specs(tasks, 300, 4))])
+    specs = [EpisodeSpec(s.task, 50 + e % len(tasks)) for e, s in enumerate(cycled_specs(tasks, 300, 4))]
     poses = start_poses(specs)
     choice = choose_prompts("no_cue", [s.task for s in specs], poses, PromptPool.of(store), np.random.default_rng(2),
                             training)
@@ -137,11 +163,10 @@ def test_the_no_prompt_twin_plays_f_s_episodes_without_their_prompt():
         runs[condition] = played, shown, np.concatenate(seen)
     (f, f_shown, f_seen), (twin, twin_shown, twin_seen) = runs["no_cue"], runs["no_cue_no_prompt"]
     assert len(f_shown[0]) == len(f.specs) == len(specs) and twin_shown == [None]
-    assert twin.specs == f.specs  # the same episodes, the same decoy balls
+    assert twin.specs == f.specs == specs  # the same episodes, the plain room's
     assert (twin.prompt_target_door == f.prompt_target_door).all() and (f.prompt_target_door != NO_DOOR).all()
     assert (f_seen == twin_seen).all()
-    for first, spec in zip(f_seen, f.specs):
-        assert first[CENTRE][1] not in spec.task.colour_indices()
+    assert (f_seen[:, CENTRE[0], CENTRE[1]] == EMPTY_CELL).all()  # neither sees the ball
 
 
 def test_the_twin_draws_f_s_prompts():

@@ -34,14 +34,11 @@ def _reference(variant: str) -> GoToDoorEnv:
 
 
 @functools.lru_cache(maxsize=1 << 16)
-def start_state(variant: str, task: Task, seed: int, ball_colour: str | None = None
-                ) -> tuple[np.ndarray, tuple[int, int], int]:
-    """The reference env's start from (task, seed) (``ball_colour``: the ball painted so, None: the
-    target's colour): the room without its agent, the agent's cell and heading. Kept: evaluation
-    starts the same episodes at every checkpoint."""
+def start_state(variant: str, task: Task, seed: int) -> tuple[np.ndarray, tuple[int, int], int]:
+    """The reference env's start from (task, seed): the room without its agent, the agent's cell
+    and heading. Kept: evaluation starts the same episodes at every checkpoint."""
     env = _reference(variant)
-    options = {"task": task} if ball_colour is None else {"task": task, "ball_colour": ball_colour}
-    obs, _ = env.reset(seed=seed, options=options)
+    obs, _ = env.reset(seed=seed, options={"task": task})
     return _state(env, obs)
 
 
@@ -61,12 +58,9 @@ class BatchedGoToDoor:
         self.variant = variant
         self.max_steps = max_steps
 
-    def reset(self, tasks: Sequence[Task], seeds: Sequence[int],
-              ball_colours: Sequence[str | None] | None = None) -> np.ndarray:
-        """Start every episode as the reference env would (``ball_colours``: each one's ball colour,
-        None: the target's); (B, 9, 9, 3) observations."""
-        colours = [None] * len(tasks) if ball_colours is None else ball_colours
-        starts = [start_state(self.variant, task, int(seed), colour) for task, seed, colour in zip(tasks, seeds, colours)]
+    def reset(self, tasks: Sequence[Task], seeds: Sequence[int]) -> np.ndarray:
+        """Start every episode as the reference env would; (B, 9, 9, 3) observations."""
+        starts = [start_state(self.variant, task, int(seed)) for task, seed in zip(tasks, seeds)]
         self._start(starts, [task.target_door for task in tasks])
         return self.observations()
 

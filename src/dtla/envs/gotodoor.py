@@ -39,10 +39,7 @@ reward is 0, and the episode is truncated after ``max_steps`` (30) steps.
 ## Registered ids
 ``dtla/GoToDoorRandom-v0`` and ``dtla/GoToDoorNew-v0``. ``reset(seed=..., options={"task": Task})``
 starts a chosen task; ``options={"tasks": [...]}`` samples from a list (for example the
-training tasks). ``options={"ball_colour": colour}`` paints the ball another colour than the
-target's (the shift study's room without a cue, :mod:`dtla.training.shift`); the room, the start
-state and the reward are unchanged. ``info`` carries ``target_door`` (0-3) and ``door_colours``
-(4 indices).
+training tasks). ``info`` carries ``target_door`` (0-3) and ``door_colours`` (4 indices).
 """
 
 from __future__ import annotations
@@ -109,7 +106,6 @@ class GoToDoorEnv(MiniGridEnv):
         self.task: Task | None = None
         self._requested_task: Task | None = None
         self._task_pool: Sequence[Task] | None = None
-        self._ball_colour: str | None = None
         self._start_cells = free_interior_cells()
         super().__init__(
             mission_space=MissionSpace(mission_func=lambda: "go to the door with the ball's colour"),
@@ -128,9 +124,6 @@ class GoToDoorEnv(MiniGridEnv):
         options = options or {}
         self._requested_task = options.get("task")
         self._task_pool = options.get("tasks")
-        self._ball_colour = options.get("ball_colour")
-        if self._ball_colour is not None and self._ball_colour not in constants.COLOR_TO_IDX:
-            raise ValueError(f"ball_colour {self._ball_colour!r}; allowed: {', '.join(constants.COLOR_TO_IDX)}")
         if self._requested_task is not None:
             self._check_task(self._requested_task)
         obs, _ = super().reset(seed=seed)
@@ -158,7 +151,7 @@ class GoToDoorEnv(MiniGridEnv):
         self.grid.wall_rect(0, 0, width, height)
         for (x, y), colour in zip(DOOR_POSITIONS, self.task.door_colours):
             self.grid.set(x, y, Door(colour, is_open=False, is_locked=True))
-        self.grid.set(*CENTRE, Ball(self._ball_colour or self.task.target_colour))
+        self.grid.set(*CENTRE, Ball(self.task.target_colour))
         cell = self._start_cells[int(self.np_random.integers(len(self._start_cells)))]
         self.agent_pos = cell
         self.agent_dir = int(self.np_random.integers(4))

@@ -8,9 +8,9 @@ reading recipe; ``--leave-out V``: the reading recipe's variant V) plays
 ``prompt_shift.episodes`` episodes per env under each condition of :mod:`dtla.training.shift`
 ((a) same room, (b) other room same wall, (c) other room other wall, (d) its own task turned,
 (e) cue conflict: the prompt's target colour names another door than the ball, (f) no cue: the
-ball names no door and only the prompt's colour names the target, no prompt, and (f)'s episodes
-without their prompt), the same start states for every model and condition of a replicate (each
-replicate's own: :func:`dtla.training.evaluation.episode_seed`). The episodes are of the test tasks
+policy sees the room without its ball and only the prompt's colour names the target, no prompt,
+and (f)'s episodes without their prompt), the same start states for every model and condition of
+a replicate (each replicate's own: :func:`dtla.training.evaluation.episode_seed`). The episodes are of the test tasks
 (:func:`dtla.training.evaluation.test_tasks`), and so are the prompts: the test tasks'
 demonstrations by the seed's own expert (``outputs.prompt_store``; (e) on GoToDoorNew from
 GoToDoorRandom's), labelled by the seed's LAM; the decoder is that of Prompt-DTLA's own stage.
@@ -46,8 +46,8 @@ from dtla.training.parallel import map_jobs
 from dtla.training.prompt_dtla import PromptDTLAPolicy
 from dtla.training.rollout import EpisodeSpec, cycled_specs, run_episodes, score_episodes
 from dtla.training.shift import (
-    CONDITIONS, NO_DOOR, NO_PROMPT_TWIN, WITHOUT_CUE, PromptPool, choose_prompts, destination, destination_shares,
-    turn_store, turnable_tasks, without_cue,
+    CONDITIONS, NO_DOOR, NO_PROMPT_TWIN, WITHOUT_CUE, PromptPool, WithoutBall, choose_prompts, destination,
+    destination_shares, turn_store, turnable_tasks,
 )
 
 # Seed streams of the shift episodes and of each condition's prompt choice.
@@ -71,15 +71,14 @@ def play_condition(policy_for: Callable[[TrajectoryStore | None, int], PromptDTL
                    training_tasks: frozenset[Task], max_steps: int) -> ConditionEpisodes:
     """Each episode's prompt chosen under ``condition`` from ``store`` and shown (turned for
     ``turned``; none for ``no_prompt``) to the policy ``policy_for(prompts, episodes)`` builds; the
-    episodes played. (f) and its twin play in rooms without a cue (:func:`without_cue`); the twin
-    (``NO_PROMPT_TWIN``, given its prompted condition's ``rng`` draw) keeps the episodes and prompt
-    doors of its prompted condition and shows no prompt."""
+    episodes played. In (f) and its twin the policy sees every room without its ball
+    (:class:`~dtla.training.shift.WithoutBall`; the env, and the observations the destinations are
+    read from, keep it); the twin (``NO_PROMPT_TWIN``, given its prompted condition's ``rng`` draw)
+    keeps the episodes and prompt doors of its prompted condition and shows no prompt."""
     if condition == "no_prompt":
         none = np.full(len(specs), NO_DOOR)
         episodes = run_episodes(policy_for(None, len(specs)), specs, batch_size=len(specs), max_steps=max_steps)
         return ConditionEpisodes(list(specs), None, none, none, none, episodes)
-    if condition in WITHOUT_CUE:
-        specs = without_cue(specs)
     choice = choose_prompts(NO_PROMPT_TWIN.get(condition, condition), [s.task for s in specs], start_poses(specs),
                             PromptPool.of(store), rng, training_tasks)
     kept = np.flatnonzero(choice.index >= 0)  # all but in a pool too small to hold every condition
@@ -89,7 +88,9 @@ def play_condition(policy_for: Callable[[TrajectoryStore | None, int], PromptDTL
     if condition == "turned":
         shown = turn_store(shown, choice.quarter_turns[kept])
     played = [specs[i] for i in kept]
-    episodes = run_episodes(policy_for(shown, len(played)), played, batch_size=len(played), max_steps=max_steps)
+    policy = policy_for(shown, len(played))
+    episodes = run_episodes(WithoutBall(policy) if condition in WITHOUT_CUE else policy, played,
+                            batch_size=len(played), max_steps=max_steps)
     return ConditionEpisodes(played, shown, choice.index[kept], choice.prompt_target_door[kept],
                              choice.prompt_colour_door[kept], episodes)
 

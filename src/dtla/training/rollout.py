@@ -21,12 +21,10 @@ from dtla.envs.oracle import optimal_return
 
 @dataclass(frozen=True)
 class EpisodeSpec:
-    """One episode to run: which task, reset with which seed, and (None: the target's) the ball's
-    colour."""
+    """One episode to run: which task, reset with which seed."""
 
     task: Task
     reset_seed: int
-    ball_colour: str | None = None
 
 
 class BatchPolicy(Protocol):
@@ -108,8 +106,7 @@ def run_episodes(
 
 def _run_batch(policy, batch, episode_ids, envs: BatchedGoToDoor, task_index, max_steps) -> list[Trajectory]:
     policy.reset(episode_ids)
-    current = envs.reset([spec.task for spec in batch], [spec.reset_seed for spec in batch],
-                         [spec.ball_colour for spec in batch])  # (B, 9, 9, 3)
+    current = envs.reset([spec.task for spec in batch], [spec.reset_seed for spec in batch])  # (B, 9, 9, 3)
     first = current.copy()
     observations = [[obs] for obs in first]
     actions: list[list[int]] = [[] for _ in batch]

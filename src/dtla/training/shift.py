@@ -18,14 +18,17 @@ apart. These conditions can (every prompt an expert demonstration of a held-out 
   room whose target colour is not the ball's but is a door of the episode's room, and whose
   target door stands at a third position (neither the ball's door nor that door). GoToDoorNew's
   targets are all pink, so its episodes draw from GoToDoorRandom's held-out demonstrations;
-- ``no_cue`` (f): a test only reading the prompt can pass. The room's ball takes a colour no door
-  of the room has (:func:`decoy_ball_colour`), so nothing in the room names the target; the prompt
-  is a demonstration of another room whose target has the episode's target colour on another wall
-  (as in (c)), so its colour names the door to reach and its end position another. On GoToDoorNew
-  the prompt is another GoToDoorNew room's: find the pink door;
+- ``no_cue`` (f): a test only reading the prompt can pass. The policy sees the room without its
+  ball (:class:`WithoutBall`: the centre cell shown empty, as in the reading recipe's training
+  frames), so nothing it sees names the target; the env keeps its ball, so the room's dynamics,
+  start states and optimal return are those of every other condition. The prompt is a
+  demonstration of another room whose target has the episode's target colour on another wall (as
+  in (c)), so its colour names the door to reach and its end position another. On GoToDoorNew the
+  prompt is another GoToDoorNew room's: find the pink door;
 - ``no_prompt``: the same episodes without a prompt, what a model that ignores its prompt does;
-- ``no_cue_no_prompt``: (f)'s episodes (the same rooms with the same decoy ball, the same episodes
-  kept) without their prompt, so that (f) against no prompt is paired episode by episode. Its
+- ``no_cue_no_prompt``: (f)'s episodes (the same rooms, the ball hidden from the policy too, the
+  same episodes kept) without their prompt, so that (f) against no prompt is paired episode by
+  episode. Its
   destination shares name the doors of (f)'s unshown prompt: how often a model that sees no
   prompt goes where the prompt would have pointed.
 
@@ -49,10 +52,9 @@ from dtla.envs import Task, all_tasks
 from dtla.envs.gotodoor import GRID_SIZE, door_approach_cell
 from dtla.envs.tasks import DOOR_POSITIONS
 from dtla.envs.oracle import agent_state
-from dtla.envs.tasks import TRAINING_COLOURS
-from dtla.training.augmentation import rotate
+from dtla.training.augmentation import hide_ball, rotate
 from dtla.training.evaluation import away_from_start, first_poses
-from dtla.training.rollout import EpisodeSpec
+from dtla.training.rollout import BatchPolicy, EpisodeSpec
 
 CONDITIONS = ("same_room", "same_wall", "other_wall", "turned", "cue_conflict", "no_cue", "no_prompt",
               "no_cue_no_prompt")
@@ -60,7 +62,7 @@ CONDITIONS = ("same_room", "same_wall", "other_wall", "turned", "cue_conflict", 
 # prompted condition keeps, without the prompt.
 PROMPTED = ("same_room", "same_wall", "other_wall", "turned", "cue_conflict", "no_cue")
 NO_PROMPT_TWIN = {"no_cue_no_prompt": "no_cue"}
-# The conditions played in rooms whose ball names no door.
+# The conditions whose policy sees the room without its ball (:class:`WithoutBall`).
 WITHOUT_CUE = ("no_cue", "no_cue_no_prompt")
 # Where an episode went (see destination), a partition: the door of the ball's colour, of the
 # prompt's target colour (where it differs), at the prompt's target position (where it differs
@@ -74,17 +76,21 @@ _FACING = tuple(_STEP_HEADING[(DOOR_POSITIONS[d][0] - _APPROACH[d][0], DOOR_POSI
                 for d in range(4))
 
 
-def decoy_ball_colour(task: Task, reset_seed: int) -> str:
-    """The ball's colour in an episode of (f): a training colour that no door of the room has (two
-    in a GoToDoorRandom room, three in a GoToDoorNew one), picked by the reset seed, so that the
-    same episode always gets the same ball and (f)'s no-prompt twin sees the very same room."""
-    absent = [colour for colour in TRAINING_COLOURS if colour not in task.door_colours]
-    return absent[reset_seed % len(absent)]
+class WithoutBall:
+    """``policy`` shown the room without its ball: every observation it is given passes through
+    :func:`dtla.training.augmentation.hide_ball` (the centre cell encoded empty), as lever (i) of
+    the reading recipe trains it. The env keeps its ball, an obstacle the agent cannot see: the
+    episodes, their dynamics and optimal returns are the plain room's, and the recorded
+    observations (which :func:`destination` reads) still show it."""
 
+    def __init__(self, policy: BatchPolicy) -> None:
+        self.policy = policy
 
-def without_cue(specs: Sequence[EpisodeSpec]) -> list[EpisodeSpec]:
-    """The episodes in rooms whose ball takes :func:`decoy_ball_colour`: the same tasks and starts."""
-    return [EpisodeSpec(s.task, s.reset_seed, decoy_ball_colour(s.task, s.reset_seed)) for s in specs]
+    def reset(self, episode_ids: np.ndarray) -> None:
+        self.policy.reset(episode_ids)
+
+    def act(self, observations: np.ndarray) -> np.ndarray:
+        return self.policy.act(hide_ball(observations))
 
 
 def turn_task(task: Task, quarter_turns: int) -> Task:
