@@ -85,8 +85,9 @@ def test_f_hides_the_ball_from_the_policy_in_the_plain_room_s_episodes(env):
         centres = np.concatenate(seen)[:, CENTRE[0], CENTRE[1]]  # (steps * B, 3)
         hidden = (centres == EMPTY_CELL).all(axis=1)
         assert hidden.all() if condition != "other_wall" else (centres[:, 0] == BALL).all()
-        assert [e.episode_return for e in played.episodes] == [e.episode_return for e in plain]
-        assert [e.episode_return for e in played.episodes] == pytest.approx([e.optimal_return for e in played.episodes])
+        returns = [e.episode_return for e in played.episodes]
+        assert returns == [e.episode_return for e in plain]
+        assert returns == pytest.approx([e.optimal_return for e in played.episodes])
         assert [destination(e.observations) for e in played.episodes] == targets
         for episode, spec in zip(played.episodes, specs):
             ball = episode.observations[:, CENTRE[0], CENTRE[1]]  # the env kept its ball throughout

@@ -5,8 +5,8 @@ prompt, does it keep our recipe's result, and does Insight #2 hold for it?
   - under (e) cue conflict and (f) no cue (:mod:`dtla.training.shift`), on each env, the share of
     episodes that go to the door of the prompt's target colour is above every other destination's
     share of the partition (:data:`dtla.report.shift.WENT`: under (e) the ball's door, the prompt's
-    position, another door, none; under (f), where the ball names no door and the prompt's colour
-    is the target's, the prompt's position, another door, none), all at once (margin
+    position, another door, none; under (f), where the policy does not see the ball and the
+    prompt's colour is the target's, the prompt's position, another door, none), all at once (margin
     ``claims.margin_share``);
   - under (f), on each env, the return above that of the same episodes without their prompt (the
     twin ``no_cue_no_prompt``; margin ``claims.margin_shift_return``).

@@ -63,7 +63,7 @@ def render_reading_study(study: dict[tuple[str, int], tuple[dict[str, Any] | Non
              "lever off (docs/deviations.md, \"Does it read its prompt?\"). Returns on held-out tasks, mean ± "
              "standard error over seeds (seeds in brackets): *final* the last checkpoint, *best* the checkpoint "
              "chosen on the selection episodes, re-scored on its own test episodes. Conditions as in the "
-             "distribution-shift section; (f) no cue: the evaluated room without its ball, the prompt another "
+             "distribution-shift section; (f) no cue: the ball hidden from the policy's view, the prompt another "
              "room's demonstration whose target has this target's colour at another door.", ""]
     if not any(policy or shift for policy, shift in study.values()):
         return "\n".join(lines + ["No reading-study results yet: `dvc repro` runs the `prompt_dtla_reading*` and "

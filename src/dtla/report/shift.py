@@ -46,7 +46,7 @@ SHIFTED = ("other_wall", "turned")  # where colour and position disagree: the sh
 # names the target's own door by construction ((a): the prompt's colour and position are the
 # target's; (c), (d): its colour).
 DESTINATION_KEYS = ("target", "prompt_colour", "prompt_position", "other_door", "no_door")
-# (f): the target is the door of the prompt's colour (the ball names no door); its twin's shares
+# (f): the target is the door of the prompt's colour (the ball hidden from the policy); its twin's shares
 # name the doors of the prompt it was not shown.
 WENT = {"same_room": ("target", "other_door", "no_door"),
         "other_wall": ("target", "prompt_position", "other_door", "no_door"),
@@ -212,10 +212,10 @@ def render_shift(shift: dict[tuple[str, int], dict[str, Any] | None], policies: 
              "episode's own task turned by 1-3 quarter turns, the turned room no training task; (e) cue conflict: "
              "another room whose target colour is another door of the episode's room than the ball's, its target "
              "position a third door (on GoToDoorNew from GoToDoorRandom's demonstrations: every GoToDoorNew "
-             "target is pink, the ball's colour); (f) no cue: the ball painted a colour no door has, the prompt (c)'s, "
-             "so only the prompt's colour names the target and its position another door; *no prompt*: the same "
-             "episodes without one; *(f) without its prompt*: (f)'s very episodes, decoy ball included, without "
-             "their prompt. *controls*: the policy stage's own "
+             "target is pink, the ball's colour); (f) no cue: the ball hidden from the policy's view (still in the "
+             "room, an obstacle it cannot see), the prompt (c)'s, so only the prompt's colour names the target and "
+             "its position another door; *no prompt*: the same episodes without one; *(f) without its prompt*: "
+             "(f)'s very episodes, the ball hidden too, without their prompt. *controls*: the policy stage's own "
              "right / same-room wrong / no prompt returns. The baselines take no prompt: one reference row.", "",
              "*Went*: the door each episode reached, the first whose approach cell the agent arrives at facing that "
              "door and stays at, still facing it, for its next step, else the one where the episode ends (walking "

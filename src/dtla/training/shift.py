@@ -54,7 +54,7 @@ from dtla.envs.tasks import DOOR_POSITIONS
 from dtla.envs.oracle import agent_state
 from dtla.training.augmentation import hide_ball, rotate
 from dtla.training.evaluation import away_from_start, first_poses
-from dtla.training.rollout import BatchPolicy, EpisodeSpec
+from dtla.training.rollout import BatchPolicy
 
 CONDITIONS = ("same_room", "same_wall", "other_wall", "turned", "cue_conflict", "no_cue", "no_prompt",
               "no_cue_no_prompt")
@@ -195,7 +195,7 @@ def choose_prompts(condition: str, tasks: list[Task], poses: np.ndarray, pool: P
         fits = {"same_room": same_room & same_wall,
                 "same_wall": ~same_room & same_colour & same_wall,
                 "other_wall": ~same_room & same_colour & ~same_wall,
-                # (c)'s prompts: its colour the only cue in a room whose ball names no door.
+                # (c)'s prompts: its colour the only cue in a room whose ball the policy does not see.
                 "no_cue": ~same_room & same_colour & ~same_wall,
                 # The ball's door, the prompt colour's door and the prompt's target position all differ.
                 "cue_conflict": ~same_room & (colour_door != NO_DOOR) & (colour_door != task.target_door)
