@@ -23,8 +23,10 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 TINY_OVERRIDES: dict[str, Any] = {
     "env": {"heldout_tasks": 10},
     # The tiny expert is far from the oracle: no bar (tests/test_dataset.py checks the bar itself).
+    # One worker: a stage of both seed lists trains two seeds here, and the params tracer
+    # (tests/params_tracer.py) sees only the stage's own process, not forked workers.
     "expert": {"total_env_steps": 2048, "num_envs": 4, "rollout_steps": 64, "eval_episodes": 8,
-               "min_success_rate": 0.0, "min_fraction_of_optimal": 0.0},
+               "min_success_rate": 0.0, "min_fraction_of_optimal": 0.0, "num_workers": 1},
     "dataset": {"n_trajectories": 48, "trajectories_per_task": 4, "prompts_per_task": 2,
                 "new_tasks": 6, "rollout_batch": 16},
     # One worker: a lone seed would get the spare core's thread, and two-thread convolutions are
