@@ -335,7 +335,9 @@ STAGE_CASES = ["lam-num-codes-zero", "lam-code-dim-zero", "expert-learning-rate-
                "claims-shift-n-untrained", "expert-workers-zero", "lam-workers-word", "labelled-workers-too-many",
                "policies-workers-bool", "expert-workers-float", "expert-bar-negative", "lam-num-codes-float",
                "lam-num-codes-string", "lam-num-codes-bool", "lam-unknown-key", "no-prior-without-a-lam",
-               "one-trajectory-per-task", "expert-attempts-zero"]
+               "one-trajectory-per-task", "expert-attempts-zero",
+               # The reading recipe's stages (four groups) meet its keys' cases among the rest.
+               "reading-hidden-ball-share-above-one", "reading-variant-repeated", "reading-hidden-ball-with-pair-idm"]
 CASES = {name: (override, expected) for name, override, expected in BAD_PARAMS}
 CASES["invalid-yaml"] = (None, ["params.yaml is not valid YAML at line 2"])
 
