@@ -184,7 +184,7 @@ prompt_dtla:              # the causal transformer (paper section 3, Table 2)
   embedding_dim: 128
   feedforward_dim: 128
   dropout: 0.1
-  learning_rate: 3.0e-4   # Table 2 (params.yaml: 2e-3 with augmentation, docs/deviations.md)
+  learning_rate: 3.0e-4   # Table 2 (params.yaml: 8e-3 with augmentation, docs/deviations.md)
   weight_decay: 0.0
   batch_size: 128
   train_steps: 50000      # paper A.2: 50k transformer updates for every N

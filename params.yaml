@@ -183,7 +183,7 @@ prompt_dtla:              # the causal transformer (paper section 3, Table 2)
   embedding_dim: 128
   feedforward_dim: 128
   dropout: 0.1
-  learning_rate: 2.0e-3   # paper: 3e-4 (docs/deviations.md)
+  learning_rate: 8.0e-3   # paper: 3e-4; chosen on validation tasks (docs/deviations.md)
   weight_decay: 0.0
   batch_size: 128
   train_steps: 4500       # steps = clip(steps_per_trajectory * N, min_train_steps, train_steps); paper: 50k
