@@ -820,7 +820,7 @@ stages:
       - prompt_dtla.min_train_steps
       - prompt_dtla.steps_per_trajectory
       - prompt_dtla.bf16_autocast
-      - prompt_dtla.learning_rate
+      - prompt_dtla_reading.learning_rate   # the recipe's own, in place of prompt_dtla.learning_rate
       - prompt_dtla.augmentation
       - prompt_dtla.stitch_across_tasks
       - prompt_dtla_reading.hidden_ball_share
@@ -891,7 +891,7 @@ stages:
       - prompt_dtla.min_train_steps
       - prompt_dtla.steps_per_trajectory
       - prompt_dtla.bf16_autocast
-      - prompt_dtla.learning_rate
+      - prompt_dtla_reading.learning_rate   # the recipe's own, in place of prompt_dtla.learning_rate
       - prompt_dtla.augmentation
       - prompt_dtla.stitch_across_tasks
       - prompt_dtla_reading.hidden_ball_share

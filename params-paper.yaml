@@ -238,6 +238,7 @@ prompt_dtla_reading:      # the reading recipe: ours with five levers that leave
   colour_head_weight: 0.5 # (iv) auxiliary head: the prompt's target colour from its tokens (0: off)
   selection_conflict_weight: 1.0  # (v) best checkpoint: return + this x cue-conflict prompt-colour share (0: return)
   weight_decay: 0.05      # AdamW (Singh et al. 2023)
+  learning_rate: 2.0e-3   # its own (its pilot's), in place of prompt_dtla.learning_rate
   leave_one_out:          # the study's variants, each the full recipe with one lever off: ball, door_pairs,
   - ball                  # full_loss, no_colour_head, return_selection (stage prompt_dtla_reading_<variant>)
   - door_pairs

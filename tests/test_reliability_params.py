@@ -86,6 +86,8 @@ BAD_PARAMS: list[tuple[str, dict[str, Any], list[str]]] = [
      ["prompt_dtla_reading.selection_conflict_weight = -0.5", "greater than or equal to 0"]),
     ("reading-weight-decay-too-large", {"prompt_dtla_reading": {"weight_decay": 11}},
      ["prompt_dtla_reading.weight_decay = 11", "less than or equal to 10"]),
+    ("reading-learning-rate-zero", {"prompt_dtla_reading": {"learning_rate": 0}},
+     ["prompt_dtla_reading.learning_rate = 0", "greater than 0"]),
     ("reading-colour-pairs-not-bool", {"prompt_dtla_reading": {"colour_pairs": "maybe"}},
      ["prompt_dtla_reading.colour_pairs = 'maybe'", "valid boolean"]),
     ("reading-prompted-loss-not-bool", {"prompt_dtla_reading": {"prompted_loss": "sometimes"}},

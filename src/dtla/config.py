@@ -384,6 +384,9 @@ class PromptDTLAReadingConfig(Section):
     selection_conflict_weight: Annotated[float, Field(ge=0.0, le=100.0)] = 1.0
     # AdamW weight decay (Singh et al. 2023: L2 regularisation keeps in-context learning).
     weight_decay: Annotated[float, Field(ge=0.0, le=10.0)] = 0.05
+    # Its own learning rate, in place of prompt_dtla.learning_rate: the rate its pilot ran at
+    # (docs/deviations.md, "Does it read its prompt?").
+    learning_rate: Annotated[float, Field(gt=0.0, le=1.0)] = 2.0e-3
     # The study's leave-one-out variants, each a stage beside the full recipe.
     leave_one_out: list[Literal[READING_VARIANTS]] = ["ball", "door_pairs", "full_loss"]  # type: ignore[valid-type]
 

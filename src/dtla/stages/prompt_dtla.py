@@ -145,7 +145,8 @@ def main() -> None:
         reading.hidden_ball_share, reading.colour_pairs, reading.prompted_loss, reading.colour_head_weight,
         reading.conflicting_ball_share)
     if reading is not None:
-        config = config.model_copy(update={"weight_decay": reading.weight_decay})
+        config = config.model_copy(update={"weight_decay": reading.weight_decay,
+                                           "learning_rate": reading.learning_rate})
     if args.recipe == "paper":
         config = config.model_copy(update={"learning_rate": config.paper_recipe_learning_rate,
                                            "augmentation": AugmentationConfig(colour_permutation=False, rotation=False),
