@@ -9,10 +9,11 @@ episodes went). A renderer only: the files are read by the report stage.
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
+
+from dtla.report.shift import mean_cell
 
 ENVS = ("GoToDoorRandom", "GoToDoorNew")
 # What each leave-one-out variant turns off (config.READING_VARIANTS).
@@ -31,15 +32,6 @@ def model_label(stage: str) -> str:
     """``prompt_dtla_reading`` -> the full recipe; ``prompt_dtla_reading_<v>`` -> the lever it turns off."""
     variant = stage.removeprefix("prompt_dtla_reading").removeprefix("_")
     return "reading recipe (full)" if not variant else f"reading recipe, {VARIANT_NAMES.get(variant, variant)}"
-
-
-def _cell(values: list[float]) -> str:
-    if not values:
-        return "—"
-    mean = float(np.mean(values))
-    if len(values) < 2:
-        return f"{mean:.2f} (1)"
-    return f"{mean:.2f} ± {np.std(values, ddof=1) / math.sqrt(len(values)):.2f} ({len(values)})"
 
 
 def _metric(policy: dict[str, Any] | None, env: str, metric: str) -> list[float]:
@@ -73,8 +65,8 @@ def render_reading_study(study: dict[tuple[str, int], tuple[dict[str, Any] | Non
                   "| model | final | best (re-scored) | " + " | ".join(name for _, name in CONDITIONS) + " |",
                   "|---|---|---|" + "---|" * len(CONDITIONS)]
         for (stage, n), (policy, shift) in study.items():
-            cells = [_cell(_metric(policy, env, "final_return")), _cell(_metric(policy, env, "best_test_return"))]
-            cells += [_cell(_condition(shift, env, condition, "return")) for condition, _ in CONDITIONS]
+            cells = [mean_cell(_metric(policy, env, "final_return")), mean_cell(_metric(policy, env, "best_test_return"))]
+            cells += [mean_cell(_condition(shift, env, condition, "return")) for condition, _ in CONDITIONS]
             lines.append(f"| {model_label(stage)}, N = {n} | " + " | ".join(cells) + " |")
         for condition, keys in SHARES:
             title = dict(CONDITIONS)[condition]

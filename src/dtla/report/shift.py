@@ -165,7 +165,7 @@ def final_returns_by_seed(policy_metrics: dict[str, Any] | None, env: str, metri
                                        if row["env"] == env and row["metric"] == metric})
 
 
-def _cell(values: list[float], digits: int = 2) -> str:
+def mean_cell(values: list[float], digits: int = 2) -> str:
     if not values:
         return "—"
     mean = float(np.mean(values))
@@ -234,12 +234,12 @@ def render_shift(shift: dict[tuple[str, int], dict[str, Any] | None], policies: 
             own = policies.get((stage, n))
             controls = " / ".join(f"{np.mean(v):.2f}" if (v := final_returns(own, env, m)) else "—"
                                   for m in ("final_return", "final_return_wrong_prompt", "final_return_no_prompt"))
-            cells = ([_cell(condition_values(metrics, env, c)) for c in CONDITION_NAMES] if metrics is not None
+            cells = ([mean_cell(condition_values(metrics, env, c)) for c in CONDITION_NAMES] if metrics is not None
                      else ["—"] * len(CONDITION_NAMES))
             lines.append(f"| {label} | {' | '.join(cells)} | {controls} |")
         for method, metrics in baselines.items():
             lines.append(f"| {BASELINE_NAMES[method]}, N = {baseline_n} (no prompt) | "
-                         f"{_cell(final_returns(metrics, env))} |" + " — |" * len(COLUMN_NAMES))
+                         f"{mean_cell(final_returns(metrics, env))} |" + " — |" * len(COLUMN_NAMES))
         lines += ["", f"Where the episodes went on {env} (target / prompt's colour / prompt's position / other door / "
                   "no door):", "",
                   f"| method | {' | '.join(COLUMN_NAMES[c] for c in WENT)} |",
