@@ -230,8 +230,9 @@ def test_subsets_are_the_same_for_every_method(built):
     subsets = {path.stem: json.loads(path.read_text())["seeds"]["0"]["subset"]
                for path in (built / "reports/metrics/policies").glob("*_n16.json")}
     # BC, VPT-BC at 2 L, the LA policy scored at 2 L, Prompt-DTLA in its three recipes; and without
-    # the prior VPT-BC at 2 L, the LA policy at 2 L and Prompt-DTLA in both recipes.
-    assert len(subsets) == 14 and len({json.dumps(s, sort_keys=True) for s in subsets.values()}) == 1
+    # the prior VPT-BC at 2 L, the LA policy at 2 L and Prompt-DTLA in both recipes; the reading recipe
+    # and its one tiny leave-one-out variant.
+    assert len(subsets) == 16 and len({json.dumps(s, sort_keys=True) for s in subsets.values()}) == 1
 
 
 # The stages downstream of a decoder at Table 5's L, prior and vanilla: Prompt-DTLA (every recipe)
