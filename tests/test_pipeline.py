@@ -240,7 +240,9 @@ def test_subsets_are_the_same_for_every_method(built):
 PROMPT_DTLA = {"prompt_dtla@16", "prompt_dtla_paper@16", "prompt_dtla_turned@16",
                f"prompt_dtla_no_prior@{NO_PRIOR_K}-16", f"prompt_dtla_paper_no_prior@{NO_PRIOR_K}-16",
                "prompt_shift@16", "prompt_shift_paper@16", "prompt_shift_turned@16",
-               "prompt_dtla_claims@16", "prompt_shift_claims@16"}
+               "prompt_dtla_claims@16", "prompt_shift_claims@16",
+               "prompt_dtla_reading@16", "prompt_shift_reading@16",  # the reading study (tiny: one variant)
+               "prompt_dtla_reading_study@ball-16", "prompt_shift_reading_study@ball-16"}
 
 
 def test_lam_param_change_reruns_the_lam_and_downstream_only(built):
