@@ -2,8 +2,8 @@
 #   cp params-paper.yaml params.yaml && dvc repro        (device: auto picks CUDA when present)
 # What differs from params.yaml: the step counts and the evaluation schedule; the paper's recipe
 # (no augmentation, stitching within one task, Table 2's transformer learning rate), so that
-# prompt_dtla is the paper's recipe here, as prompt_dtla_paper is; a 20M-step PPO expert; and one
-# worker per stage. tests/test_params_paper.py checks that nothing else does.
+# prompt_dtla is the paper's recipe here, as prompt_dtla_paper is; and a 20M-step PPO expert.
+# tests/test_params_paper.py checks that nothing else does.
 
 seeds:                    # one run of each learned stage per seed (paper: three seeds)
 - 0

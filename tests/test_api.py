@@ -95,6 +95,12 @@ def test_bc_acts_as_the_evaluation_step_for_step(in_repo):
     params = load_params()
     specs = evaluation_plan(params, 1, 0).final_specs["GoToDoorRandom"]
     policy = api.load_policy("bc", N)
+    # The tiny expert's data is mostly one action, and so is BC trained on it: random weights make
+    # the policy act on what it sees, so a step out of line shows.
+    torch.manual_seed(0)
+    with torch.no_grad():
+        for parameter in policy.model.parameters():
+            parameter.normal_()
     expected = run_episodes(MLPPolicy(policy.model), specs, batch_size=len(specs), max_steps=params.env.max_steps)
     played, _ = api.play_episodes(policy, specs, None, params.env.max_steps)
     for ours, theirs in zip(played, expected, strict=True):

@@ -40,9 +40,10 @@ def test_benchmark_times_a_repro_in_a_fresh_clone(tmp_path):
     assert 0 < summary["mean_busy_cores"] <= summary["machine"]["cpu_cores"]
     assert summary["throughput"]["env_steps_per_s"] > 100
     assert set(summary["machine"]["isa_flags"]) == {"avx2", "avx512f", "avx512_bf16", "amx"}
-    # The time outside a stage's seed jobs, from the job times its process noted (one seed: one job).
+    # The time outside a stage's seed jobs, from the job times its process noted (a seed a job: the
+    # decoder trains seed 0 and the claims' seed 3).
     decoder = stages[names.index("decoder@2")]
-    assert decoder["jobs"] == 1 and 0 < decoder["jobs_s"] < decoder["wall_s"]
+    assert decoder["jobs"] == 2 and 0 < decoder["jobs_s"] < decoder["wall_s"]
     assert decoder["outside_jobs_s"] == pytest.approx(decoder["wall_s"] - decoder["jobs_s"], abs=1e-3)
     assert figure["jobs_s"] is None and figure["outside_jobs_s"] is None  # no seed jobs: nothing to subtract
 

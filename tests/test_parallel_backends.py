@@ -96,8 +96,9 @@ def test_a_stage_run_on_submitit_writes_the_outputs_of_its_local_run(tmp_path_fa
         shutil.rmtree(root / name) if (root / name).is_dir() else (root / name).unlink()
     env = {**real_interpreter_env(), "PYTHONPATH": str(root / "src"), "DTLA_PARALLEL": "submitit",
            "DTLA_SUBMITIT_CLUSTER": "local", "DTLA_SUBMITIT_FOLDER": str(tmp_path / "jobs")}
-    run([sys.executable, "-m", "dtla.stages.decoder", "--n-labelled", "2"], root, env=env)
-    assert job_folders(tmp_path / "jobs") == 1  # one seed, one submitit job
+    # dvc.yaml's command: both seed lists, seed 0 and the claims' seed 3, a submitit job each.
+    run([sys.executable, "-m", "dtla.stages.decoder", "--n-labelled", "2", "--replicates", "all"], root, env=env)
+    assert job_folders(tmp_path / "jobs") == 2
     assert out_hashes(root, outs) == out_hashes(built, outs)
 
 

@@ -114,7 +114,8 @@ def test_tiny_twin_keeps_the_recipe_and_shrinks_the_budgets():
 # (no augmentation, stitching within tasks, Table 2's learning rate, a fixed number of updates).
 POLICY_GROUPS = {"bc", "vpt_bc", "la_policy", "la_policy_eval", "prompt_dtla", "prompt_dtla_paper", "prompt_dtla_turned",
                  "vpt_bc_no_prior",
-                 "la_policy_no_prior", "la_policy_eval_no_prior", "prompt_dtla_no_prior", "prompt_dtla_paper_no_prior"}
+                 "la_policy_no_prior", "la_policy_eval_no_prior", "prompt_dtla_no_prior", "prompt_dtla_paper_no_prior",
+                 "prompt_dtla_reading", "prompt_dtla_reading_study"}  # ours with the reading levers: its recipe too
 # Their twins on the claims' seeds (claims.seeds), at the claims' cells: the same recipes.
 POLICY_GROUPS |= {f"{group}_claims" for group in ("bc", "vpt_bc", "vpt_bc_no_prior", "la_policy", "la_policy_eval",
                                                   "la_policy_no_prior", "la_policy_eval_no_prior", "prompt_dtla")}

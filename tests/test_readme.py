@@ -613,10 +613,9 @@ def test_params_paper_is_described_as_what_it_differs_in():
     for (section, key), phrase in named.items():
         assert paper[section][key] != default[section][key], (section, key)
         assert phrase in readme and phrase in header, phrase
-    workers = {section for section, values in paper.items() if isinstance(values, dict)
-               and values.get("num_workers") != default[section].get("num_workers")}
-    assert workers and all(paper[section]["num_workers"] == 1 for section in workers)
-    assert "one worker per stage" in readme and "one worker per stage" in header
+    # Its workers follow the machine as the default's do: nothing there to describe.
+    assert all(values.get("num_workers") == default[section].get("num_workers")
+               for section, values in paper.items() if isinstance(values, dict))
     assert "the paper's whole recipe at its" in readme and "The paper's whole recipe at its" in header
 
 

@@ -187,11 +187,10 @@ def test_report_stage_expects_every_no_prior_file_and_reads_the_lams(tmp_path, m
             for k in params.no_prior.lam_num_codes:
                 assert out.table1_metrics("decoder", seed, n, out.no_prior(k)) in files
             assert out.table1_metrics("idm", seed, n, out.no_prior()) in files
-    # Two default models, one per vanilla LAM, the plain IDM: each seed x n; then every policy stage.
+    # Two default models, one per vanilla LAM, the plain IDM: each seed of both lists x n (every Table 1
+    # cell holds ten replicates); then every policy stage.
     n_models = 2 + len(params.no_prior.lam_num_codes) + 1
-    # The claims' seeds: the same models at n = table5_n_labelled alone, the vanilla LAMs of policy_num_codes.
-    n_claims_models = 2 + len(params.no_prior.policy_num_codes) + 1
-    assert len(files) == (n_models * len(seeds_) * len(ns) + n_claims_models * len(params.claims.seeds)
+    assert len(files) == (n_models * (len(seeds_) + len(params.claims.seeds)) * len(ns)
                           + len(out.policy_metrics_files(params)))
     assert len(set(files)) == len(files)
 
