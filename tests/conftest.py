@@ -184,11 +184,15 @@ def in_tmp_dir(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
 # The order in which pytest-xdist hands out the modules (`--dist loadfile --no-loadscope-reorder`,
 # pyproject.toml; a worker gets the next module when at most two of its tests are left): first
 # the module whose first test builds the shared tiny pipeline (tests/reliability_pipeline.py),
-# beside the modules that make their own repositories, so that no worker waits for the shared
+# beside the modules that make their own repositories and a minute or two of modules that need none,
+# so that no worker waits for the shared
 # build with nothing to do; then the shared pipeline's readers, the longest first; the quick
 # modules, in collection order, fill the gaps at the end.
 MODULES_FIRST = (
     "test_reliability_determinism", "test_dataset", "test_minari", "test_ppo",
+    # Modules of their own, a minute or two in all, while the shared pipeline is built.
+    "test_policies", "test_report", "test_report_inputs", "test_shift", "test_evaluation", "test_reading",
+    "test_no_cue", "test_reading_claims", "test_statistics",
     "test_pipeline", "test_sweep", "test_params_paper", "test_benchmark", "test_api", "test_params_tracking",
     "test_reliability_params", "test_reliability_interrupt", "test_reliability_remote", "test_reliability_split",
     "test_exp_show",
