@@ -18,7 +18,7 @@ prompt, does it keep our recipe's result, and does Insight #2 hold for it?
 
 Every contrast is paired over the seeds both arms have (a model's conditions share its seeds; the
 reading recipe's seed s shares seed s's expert, dataset and LAM with ours and with the baselines),
-Holm-corrected within its family (:func:`dtla.report.claims.family`). One small function per
+Bonferroni-corrected within its family (:func:`dtla.report.claims.family`). One small function per
 claim; :func:`reading_families` builds them from the metrics files the report stage read, and
 builds none where the reading recipe is no model of the params' grid.
 """
