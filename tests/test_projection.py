@@ -15,7 +15,7 @@ sys.path.insert(0, str(REPO_ROOT / "scripts"))
 from benchmarking import projection as pj  # noqa: E402
 
 BENCHMARK = json.loads((REPO_ROOT / "reports" / "metrics" / "benchmark.json").read_text())
-DOCUMENTS = ("docs/performance.md", "README.md")  # each quotes the table under the marker
+DOCUMENTS = ("docs/performance.md",)  # quotes the table under the marker (the README links to it)
 
 
 @pytest.mark.parametrize("jobs, workers, cores, wall", [

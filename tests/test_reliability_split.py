@@ -1,4 +1,4 @@
-"""One reproduction split over two machines and assembled on a third (README, "Sharing and scaling").
+"""One reproduction split over two machines and assembled on a third (docs/guarantees.md, "Sharing and scaling").
 
 Machine 1 reproduces ``prompt_dtla@16`` with the stages that read only it (its shift conditions and
 the rollout figure) and what they need, machine 2 every stage that does not depend on it; each pushes its cached outputs and run-cache to one DVC remote and its ``dvc.lock``

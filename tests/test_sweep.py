@@ -1,4 +1,4 @@
-"""A parameter sweep through DVC's experiment queue, as README "Sharing and scaling" shows.
+"""A parameter sweep through DVC's experiment queue, as docs/guarantees.md "Sharing and scaling" shows.
 
 Two values of the turned recipe's door-head weight (``prompt_dtla.turned_recipe_door_weight``, the
 lever docs/deviations.md weighs) are queued with one ``dvc exp run --queue -S key=a,b``, run by
