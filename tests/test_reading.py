@@ -84,12 +84,18 @@ def three_rooms() -> tuple[list[Segment], LabelledTrajectories]:
     return segments, LabelledTrajectories(segments, [np.array([0]), np.array([1]), np.array([2])])
 
 
-def test_a_hidden_ball_is_removed_from_the_last_trajectory_of_flagged_sequences_only():
+def six_colour_pair_sequences(seed: int):
+    """The three rooms, their assembler with colour pairs, six sequences drawn (no augmentation)."""
     segments, data = three_rooms()
     assembler = BatchAssembler(data, 2, True, NO_HELDOUT, row_length=None, colour_pairs=True)
-    rng = np.random.default_rng(0)
+    rng = np.random.default_rng(seed)
     chosen = assembler.sample(6, rng)
     tables, _ = assembler.draws(chosen, AugmentationConfig(colour_permutation=False, rotation=False), rng)
+    return segments, assembler, chosen, tables
+
+
+def test_a_hidden_ball_is_removed_from_the_last_trajectory_of_flagged_sequences_only():
+    _, assembler, chosen, tables = six_colour_pair_sequences(0)
     hidden = np.array([True, False, True, False, True, False])
     tokens = assembler.tokens(chosen, tables, hidden_ball=hidden)
     centre = tokens.observations[:, :, CENTRE[0], CENTRE[1], 0]  # (B, T) tiles
@@ -105,11 +111,7 @@ def test_a_hidden_ball_is_removed_from_the_last_trajectory_of_flagged_sequences_
 
 
 def test_a_conflicting_ball_takes_another_door_s_colour_in_the_last_trajectory_only():
-    segments, data = three_rooms()
-    assembler = BatchAssembler(data, 2, True, NO_HELDOUT, row_length=None, colour_pairs=True)
-    rng = np.random.default_rng(3)
-    chosen = assembler.sample(6, rng)
-    tables, _ = assembler.draws(chosen, AugmentationConfig(colour_permutation=False, rotation=False), rng)
+    segments, assembler, chosen, tables = six_colour_pair_sequences(3)
     offsets = np.array([0, 1, 2, 3, 0, 2])
     tokens = assembler.tokens(chosen, tables, ball_offset=offsets)
     plain = assembler.tokens(chosen, tables)

@@ -318,13 +318,11 @@ def refuse(problems: Sequence[str]) -> None:
                            "or pass --draft to render a draft that says what is lacking")
 
 
-def reading_inputs(params: Params) -> dict[tuple[str, int], tuple[dict | None, dict | None]]:
-    """The reading study's models (``outputs.reading_study_stages``) at each N: (policy metrics,
-    prompt_shift metrics), None where a file is not there (only in a draft: the study's table says which)."""
-    def read(path: Path, key: str) -> dict | None:
-        return read_metrics(path, key) if path.is_file() else None
-
-    return {(stage, n): (read(out.policy_metrics(stage, n), "results"), read(out.shift_metrics(stage, n), "seeds"))
+def reading_inputs(params: Params, shift: dict, shift_policies: dict) -> dict[tuple[str, int], tuple[dict | None, dict | None]]:
+    """The reading study's models (``outputs.reading_study_stages``, models of the shift grid) at each
+    N: (policy metrics, prompt_shift metrics), as :func:`shift_inputs` read them (None: missing,
+    only in a draft; the study's table says which)."""
+    return {(stage, n): (shift_policies.get((stage, n)), shift.get((stage, n)))
             for stage in out.reading_study_stages(params) for n in params.prompt_dtla_reading.n_unlabelled}
 
 
@@ -343,7 +341,7 @@ def main() -> None:
         refuse(problems)
     rows, _ = gather_results(expected_metrics_files(params))
     shift, shift_policies, baselines, baseline_n = shift_inputs(params, draft)
-    reading = reading_inputs(params)
+    reading = reading_inputs(params, shift, shift_policies)
     lams = lam_statistics(params)
     # The per-seed figures show the seeds of seeds (one panel or curve each), the tables every seed.
     counts = {seed: by_env[FIGURE_ENV] for seed, by_env in code_counts_by_seed(params, replicates=(out.BASE,)).items()}
