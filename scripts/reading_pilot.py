@@ -31,17 +31,17 @@ import torch
 import yaml
 
 from dtla.config import READING_VARIANTS, PromptDTLAReadingConfig, load_params
-from dtla.envs import ENV_NAMES, all_tasks, split_tasks
+from dtla.envs import ENV_NAMES, split_tasks
 from dtla.models.transformer import PromptTransformer, TransformerConfig
 from dtla.stages.policy_stage import load_subset
 from dtla.stages.prompt_dtla import label_store, segments
 from dtla.training import evaluation
 from dtla.training.augmentation import HeldoutRooms
-from dtla.training.evaluation import Evaluator, EvaluationPlan, checkpoint_steps, start_poses
+from dtla.training.evaluation import Evaluator, EvaluationPlan, checkpoint_steps, demonstrations_of, start_poses
 from dtla.training.loading import load_decoder, load_lam
 from dtla.training.outputs import prompt_store, train_store
 from dtla.training.prompt_dtla import LabelledTrajectories, PromptDTLAPolicy, ReadingLevers, train_prompt_dtla
-from dtla.training.reading import conflict_bonus, conflict_episodes, pool_of_tasks
+from dtla.training.reading import conflict_bonus, conflict_episodes
 from dtla.training.rollout import cycled_specs, run_episodes, score_episodes
 from dtla.training.shift import PromptPool, WithoutBall, choose_prompts, destination, destination_shares
 
@@ -93,10 +93,7 @@ def main() -> None:
     stores = {env: prompt_store(env, seed) for env in ENV_NAMES}
     pools = {env: segments(stores[env], label_store(lam, stores[env], latent)) for env in ENV_NAMES}
     # Prompts from validation tasks only (demonstrations of the quarter's rooms).
-    new_index = {t: i for i, t in enumerate(all_tasks("GoToDoorNew"))}
-    allowed = {"GoToDoorRandom": pool_of_tasks(stores["GoToDoorRandom"], valid["GoToDoorRandom"]),
-               "GoToDoorNew": np.flatnonzero(np.isin(stores["GoToDoorNew"].task_index,
-                                                     [new_index[t] for t in valid["GoToDoorNew"]]))}
+    allowed = {env: demonstrations_of(env, stores[env], valid[env]) for env in ("GoToDoorRandom", "GoToDoorNew")}
 
     def prompts_for(condition: str, env: str, specs):
         source = "GoToDoorRandom" if condition == "cue_conflict" else env

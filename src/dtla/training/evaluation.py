@@ -81,12 +81,17 @@ def test_tasks(params: Params, env_name: str) -> tuple[Task, ...]:
 test_tasks.__test__ = False  # type: ignore[attr-defined]  # a function of the protocol, not a pytest test
 
 
-def test_demonstrations(params: Params, env_name: str, store: TrajectoryStore) -> TrajectoryStore:
-    """The trajectories of ``store`` (demonstrations of ``env_name``'s tasks, ``task_index`` of
-    :func:`all_tasks`) whose task is a test task, in their order."""
+def demonstrations_of(env_name: str, store: TrajectoryStore, tasks: Sequence[Task]) -> np.ndarray:
+    """The indices of the trajectories of ``store`` (demonstrations of ``env_name``'s tasks,
+    ``task_index`` of :func:`all_tasks`) whose task is one of ``tasks``, in their order."""
     index = {task: i for i, task in enumerate(all_tasks(env_name))}
-    test = np.array([index[task] for task in test_tasks(params, env_name)], dtype=np.int64)
-    return store.select(np.flatnonzero(np.isin(store.task_index, test)))
+    wanted = np.array([index[task] for task in tasks if task in index], dtype=np.int64)
+    return np.flatnonzero(np.isin(store.task_index, wanted))
+
+
+def test_demonstrations(params: Params, env_name: str, store: TrajectoryStore) -> TrajectoryStore:
+    """The trajectories of ``store`` whose task is a test task (:func:`demonstrations_of`)."""
+    return store.select(demonstrations_of(env_name, store, test_tasks(params, env_name)))
 
 
 def episode_seed(params: Params, replicate: int, stream: int) -> int:

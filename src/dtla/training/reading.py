@@ -18,8 +18,8 @@ from typing import Callable, Sequence
 import numpy as np
 
 from dtla.data.trajectories import TrajectoryStore
-from dtla.envs import Task, all_tasks
-from dtla.training.evaluation import start_poses
+from dtla.envs import Task
+from dtla.training.evaluation import demonstrations_of, start_poses
 from dtla.training.rollout import BatchPolicy, EpisodeSpec, run_episodes
 from dtla.training.shift import PromptPool, choose_prompts, destination, destination_shares
 
@@ -44,19 +44,12 @@ class ConflictEpisodes:
                                   self.prompt_target_door)
 
 
-def pool_of_tasks(store: TrajectoryStore, tasks: Sequence[Task]) -> np.ndarray:
-    """The demonstrations of ``store`` (of GoToDoorRandom) made for one of ``tasks``."""
-    index = {task: i for i, task in enumerate(all_tasks("GoToDoorRandom"))}
-    wanted = np.array(sorted({index[t] for t in tasks if t in index}), dtype=np.int64)
-    return np.flatnonzero(np.isin(store.task_index, wanted))
-
-
 def conflict_episodes(specs: Sequence[EpisodeSpec], store: TrajectoryStore, prompt_tasks: Sequence[Task],
                       training_tasks: frozenset[Task], seed: int) -> ConflictEpisodes:
     """The selection episodes ``specs`` that can be prompted under cue conflict from ``store``'s
     demonstrations (GoToDoorRandom's) of ``prompt_tasks`` (the selection's GoToDoorRandom tasks),
     each with its prompt: the same for every checkpoint."""
-    allowed = pool_of_tasks(store, prompt_tasks)
+    allowed = demonstrations_of("GoToDoorRandom", store, prompt_tasks)
     if len(allowed) == 0 or not specs:  # no demonstration to prompt from: no bonus (a tiny split)
         none = np.zeros(0, dtype=np.int64)
         return ConflictEpisodes([], none, none, none)
