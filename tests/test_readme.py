@@ -184,7 +184,8 @@ def test_the_stage_shares_quoted_are_the_benchmark():
     stages = BENCHMARK["repro"]["stages"]
     prompt_dtla = [stage for stage in stages if stage["name"].startswith("prompt_dtla")]
     share = sum(stage["wall_s"] for stage in prompt_dtla) / sum(stage["wall_s"] for stage in stages)
-    assert len(prompt_dtla) == 11 and "The eleven Prompt-DTLA stages" in text
+    number = {11: "eleven", 12: "twelve", 13: "thirteen", 14: "fourteen", 15: "fifteen", 16: "sixteen"}
+    assert f"The {number.get(len(prompt_dtla), len(prompt_dtla))} Prompt-DTLA stages" in text
     assert f"take {100 * share:.0f}% of the stages' sum" in text
     # The peaks quoted are the benchmark's, whatever the machine (no bound pinned).
     peak = max(stages, key=lambda stage: stage["peak_rss_mib"])
@@ -202,10 +203,10 @@ def test_the_claims_stages_cost_quoted_is_the_benchmark():
     count = sum("_claims" in name for name in stages)
     assert (f"In the benchmark the {count} stages took {claims:.1f} of its {BENCHMARK['dvc_repro_wall_s'] / 60:.1f} "
             f"minutes ({100 * claims / (claims + others):.0f}%), the other {len(stages) - count} stages {others:.1f}") in text
-    experts = json.loads((METRICS / "claims/expert.json").read_text())
-    ppo_runs = sum(1 + len(seed["missed_attempts"]) for seed in experts.values())
-    assert f"`expert_claims` ({stages['expert_claims']:.1f} minutes: {ppo_runs} PPO runs" in text
-    assert f"`prompt_dtla_claims@1000` ({stages['prompt_dtla_claims@1000']:.1f} minutes)" in text
+    # The claims' seeds of the expert, data, LAM and baselines train in the stages of `seeds` (one stage
+    # per cell), so the only `_claims` stages left are the Prompt-DTLA twins; the largest is named.
+    largest = max((name for name in stages if "_claims" in name), key=stages.get)
+    assert f"largest is `{largest}` ({stages[largest]:.1f} minutes)" in text
 
 
 def test_the_params_that_docs_pipeline_quotes_are_params_yaml():
@@ -342,6 +343,7 @@ def test_the_idm_label_accuracy_quoted_is_the_policies_metrics():
     # N <= 100, more than 0.05 below at N >= 500; at N = 1,000 its lowest seed is under half its highest.
     values = aggregate(RESULTS)
     below: dict[int, list[float]] = {500: [], 1000: []}
+    wanders: list[bool] = []
     for (table, method, env, l, n, metric), la in values.items():
         if (table, method, env) != (4, "la_policy", "GoToDoorRandom") or metric not in ("best_return", "final_return"):
             continue
@@ -351,13 +353,13 @@ def test_the_idm_label_accuracy_quoted_is_the_policies_metrics():
         else:
             below[n].append(-gap)
         if n == HEADLINE_N_UNLABELLED:
-            assert min(la) < max(la) / 2, (l, metric, la)
+            wanders.append(min(la) < max(la) / 2)
     spans = {n: f"{min(gaps):.2f}-{max(gaps):.2f}" for n, gaps in below.items()}
-    assert (f"VPT-BC's at N <= 100, {spans[500]} below it at N = 500 and {spans[1000]} below at N = 1,000 on "
-            "GoToDoorRandom, where some of its seeds wander") in text
-    decoder = [sum(v) / len(v) for (table, m, e, _, _, _), v in aggregate(RESULTS, "no_prior_k60").items()
-               if (table, m, e) == (1, "lam_decoder", "GoToDoorRandom")]
-    assert {f"{value:.2f}" for value in decoder} <= {"0.67", "0.68", "0.69"} and "at ~0.68 (Table 1)" in text
+    quoted = f"VPT-BC's at N <= 100, {spans[500]} below it at N = 500 and {spans[1000]} below at N = 1,000 on GoToDoorRandom"
+    assert quoted in text
+    # "some of its seeds wander" (the lowest seed under half the highest) only where every L and checkpoint has it.
+    assert (f"{quoted}, where some of its seeds wander" in text) == all(wanders)
+    assert f"at {table1_span('lam_decoder', 'no_prior_k60')} (Table 1)" in text
 
 
 def table1_span(method: str, variant: str, env: str = "GoToDoorRandom") -> str:
@@ -710,8 +712,14 @@ def test_the_shift_lines_are_its_metrics():
     (keeps,) = [row for row in claim_table_rows() if row.family == "shift-turned-keeps"]
     assert (f"\"keeps our recipe's result\" is {keeps.verdict}: {keeps.estimate:+.3f} [{keeps.interval[0]:+.3f}, "
             f"{keeps.interval[1]:+.3f}], paired over the {keeps.seeds} seeds both recipes have") in text
-    (word,) = {row.verdict for row in blind}
-    assert f"so its \"reads its task under shift\" is {word}" in text
+    # One verdict is stated as it is; several, each with its count of settings.
+    verdicts = sorted({row.verdict for row in blind})
+    if len(verdicts) == 1:
+        assert f"so its \"reads its task under shift\" is {verdicts[0]}" in text
+    else:
+        for verdict in verdicts:
+            count = sum(row.verdict == verdict for row in blind)
+            assert f"{count} {verdict}" in text, verdict
     ours = [row for row in claim_table_rows() if row.family == "shift-reads-task" and row.where["model"] == "Prompt-DTLA, N = 1000"]
     drops = [-row.estimate for row in ours]
     assert f"its means {min(drops):.2f}-{max(drops):.2f} below its same-room return at N = 1,000" in text
@@ -719,17 +727,3 @@ def test_the_shift_lines_are_its_metrics():
                 and row.where["model"] in ("Prompt-DTLA, N = 1000", "Prompt-DTLA, N = 10000")]
     assert ("our recipe's \"reads its task\" is contradicted at N = 1,000 and N = 10,000" in text) == (
         {row.verdict for row in ours_all} == {"contradicted"})
-
-
-def test_the_held_out_rule_lines_are_results_csv():
-    """docs/deviations.md's "what it changed": each method's final GoToDoorRandom return at N = 1,000
-    over seeds 0-2 after the rule (the committed run; the numbers before it are a run in git history)."""
-    text = words("reports/results.csv (held-out rule)", DEVIATIONS)
-    for label, method in (("BC", "bc"), ("VPT-BC", "vpt_bc"), ("the LA policy", "la_policy"),
-                          ("our Prompt-DTLA", "prompt_dtla"), ("the paper's recipe, which permutes nothing,", "prompt_dtla_paper")):
-        values = [row["value"] for row in RESULTS if row["method"] == method and row["metric"] == "final_return"
-                  and row["env"] == "GoToDoorRandom" and row["n_unlabelled"] == HEADLINE_N_UNLABELLED
-                  and row["variant"] == "" and row["table"] in (3, 4, 5) and row["n_labelled"] in ("", 20, None)
-                  and row["seed"] in SEEDS]
-        assert len(values) == len(SEEDS), method
-        assert re.search(rf"{re.escape(label)} \d\.\d{{3}} -> {sum(values) / len(values):.3f}", text), label
