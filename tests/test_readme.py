@@ -340,7 +340,7 @@ def test_the_idm_label_accuracy_quoted_is_the_policies_metrics():
     plain = label_accuracies("vpt_bc_no_prior_l*_n*.json")
     assert f"the plain IDM's labels are {100 * min(plain):.0f}-{100 * max(plain):.0f}% right" in text
     # The LA policy against VPT-BC on GoToDoorRandom, both L and checkpoints: within 0.05 ("about") at
-    # N <= 100, more than 0.05 below at N >= 500; at N = 1,000 its lowest seed is under half its highest.
+    # N <= 100, more than 0.05 below at N >= 500; whether at N = 1,000 its lowest seed is under half its highest.
     values = aggregate(RESULTS)
     below: dict[int, list[float]] = {500: [], 1000: []}
     wanders: list[bool] = []
