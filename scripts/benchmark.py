@@ -7,13 +7,14 @@ Run from anywhere; it measures the committed state of a repository (default: thi
     python scripts/benchmark.py --params params-paper.yaml
     python scripts/benchmark.py --stages lam@0           # dvc repro of these targets (and their upstream)
     python scripts/benchmark.py --resume /tmp/dtla-bench-x  # the rest, after a run whose repro finished
+    python scripts/benchmark.py --sweep-in /tmp/dtla-bench-x/repo  # the README's sweeps, after --keep --no-sweep
 
 The repository is ``git clone``d into a scratch folder, whose DVC cache and run-cache are
 empty, and ``dvc repro --force`` runs every stage (``--force`` for the ``cache: false`` outputs
 committed to git, which a fresh clone already holds); the clone imports its own ``src/``
 (``PYTHONPATH``).
 Each measurement lives in a module of ``scripts/benchmarking/``: the repro stage by stage
-(``repro``), the sweep point (``sweep``), timed loops (``throughput``), a Prompt-DTLA update's
+(``repro``), the sweep point and its quick look (``sweep``), timed loops (``throughput``), a Prompt-DTLA update's
 phases (``update``), the machine (``machine``), the projection to more cores (``projection``) and
 the rendering (``render``). ``mean_busy_cores`` is the whole tree's CPU time over the wall-clock.
 
@@ -41,7 +42,7 @@ from benchmarking.projection import committed_projection, markdown  # noqa: E402
 from benchmarking.render import render, rounded  # noqa: E402
 from benchmarking.repro import (JOB_TIMES_ENV, REPRO_RECORD, attribute_job_times, load_repro,  # noqa: E402
                                 measure_repro, training_steps)
-from benchmarking.sweep import SWEEP_EXAMPLE, measure_sweep  # noqa: E402
+from benchmarking.sweep import SWEEP_EXAMPLE, measure_quick_look, measure_sweep  # noqa: E402
 from benchmarking.throughput import micro_benchmarks  # noqa: E402
 from benchmarking.update import (BASELINE_REF, BREAKDOWN_N, breakdown_in, evaluation_breakdown,  # noqa: E402, F401
                                  prompt_dtla_inputs, prompt_model, update_breakdown)
@@ -59,10 +60,13 @@ def main() -> None:
     parser.add_argument("--keep", action="store_true", help="keep the scratch clone (its path is printed)")
     parser.add_argument("--baseline-ref", default=BASELINE_REF,
                         help="the git revision whose Prompt-DTLA update is timed beside this one's ('before')")
-    parser.add_argument("--no-sweep", action="store_true", help="skip the README's sweep point after the run")
+    parser.add_argument("--no-sweep", action="store_true",
+                        help="skip the README's sweep point and its quick look after the run")
     parser.add_argument("--sweep-in", type=Path, metavar="CLONE",
-                        help="only the sweep point, in the repository CLONE of a finished --keep --no-sweep run "
-                             "(brought up to date with `dvc repro` first); adds it to that run's benchmark files")
+                        help="only the sweep point and its quick look, in the repository CLONE of a finished "
+                             "--keep --no-sweep run; adds them to that run's benchmark files")
+    parser.add_argument("--quick-look-in", type=Path, metavar="CLONE",
+                        help="as --sweep-in, the quick look alone (the sweep point's time kept)")
     parser.add_argument("--resume", type=Path, metavar="SCRATCH",
                         help="the measurements after the repro only, in the scratch folder SCRATCH of a run "
                              "that finished its dvc repro (its repro.json) but not the rest")
@@ -79,8 +83,8 @@ def main() -> None:
         print("\n".join(markdown(committed_projection(repo))))
         return None
     out_dir = (args.output_dir or repo / "reports").resolve()
-    if args.sweep_in:
-        return sweep_only(args.sweep_in.resolve(), out_dir)
+    if args.sweep_in or args.quick_look_in:
+        return sweep_only((args.sweep_in or args.quick_look_in).resolve(), out_dir, with_sweep=bool(args.sweep_in))
     params_file = args.params.resolve() if args.params else None
 
     scratch = args.resume.resolve() if args.resume else Path(tempfile.mkdtemp(prefix="dtla-bench-"))
@@ -110,7 +114,7 @@ def main() -> None:
             stage.training_steps = training_steps(stage, params, root)
             if stage.training_steps is not None and stage.wall_s > 0:
                 stage.steps_per_s = stage.training_steps / stage.wall_s
-        breakdowns, evaluation, sweep = {}, {}, None
+        breakdowns, evaluation, sweep, quick_look = {}, {}, None, None
         if prompt_model(root).is_file():
             inputs = scratch / "prompt_dtla_inputs.npz"
             prompt_dtla_inputs(root, inputs)
@@ -125,6 +129,8 @@ def main() -> None:
         # The resumed run's targets are its record's: a sweep after a few stages would run the whole DAG.
         if not args.no_sweep and not repro.targets:
             sweep = measure_sweep(root, env, scratch / "sweep.log")
+            quick_look = measure_quick_look(root, env, scratch / "quick_look.log",
+                                            (scratch / REPRO_RECORD).stat().st_mtime)
         finished = True
     finally:
         if args.keep or args.resume or not finished:
@@ -139,6 +145,7 @@ def main() -> None:
         "dvc_repro_wall_s": round(repro.wall_s, 1),
         "mean_busy_cores": round(repro.cpu_s / repro.wall_s, 2),
         "lam_sweep_wall_s": round(sweep["wall_s"], 1) if sweep else None,
+        "lam_quick_look_wall_s": round(quick_look["wall_s"], 1) if quick_look else None,
         # Core-time per update of prompt_dtla@1000 (wall-clock x cores / updates: evaluation,
         # start-up and idle cores included), and its CPU time per update.
         "prompt_dtla_update_core_ms": round(prompt_stage.wall_s * cores / prompt_stage.training_steps * 1000, 1)
@@ -146,6 +153,7 @@ def main() -> None:
         "prompt_dtla_update_cpu_ms": round(prompt_stage.cpu_s / prompt_stage.training_steps * 1000, 1)
         if prompt_stage and prompt_stage.training_steps else None,
         "sweep": sweep,
+        "quick_look": quick_look,
         "update_breakdown_ms": breakdowns,
         "evaluation_breakdown_s": evaluation,
         "date": time.strftime("%Y-%m-%d"),
@@ -164,9 +172,11 @@ def main() -> None:
           f"wrote {out_dir / 'benchmarks.md'} and {out_dir / 'metrics' / 'benchmark.json'}")
 
 
-def sweep_only(root: Path, out_dir: Path) -> None:
-    """The sweep point in a kept clone whose full run ``out_dir``'s benchmark files already record
-    (``--keep --no-sweep``): e.g. when only the report's code changed after the run started."""
+def sweep_only(root: Path, out_dir: Path, with_sweep: bool = True) -> None:
+    """The sweep point (unless not ``with_sweep``) and its quick look in a kept clone whose full run
+    ``out_dir``'s benchmark files already record (``--keep --no-sweep``): e.g. when only the report's
+    code changed after the run started. The quick look's reference is the run's record, written
+    when its ``dvc repro`` finished."""
     env = {**os.environ, "PYTHONPATH": str(root / "src"), "PYTHONUNBUFFERED": "1", "DVC_NO_ANALYTICS": "1"}
     status = subprocess.run(["dvc", "status", "-q"], cwd=root, env=env)
     if status.returncode != 0:
@@ -175,13 +185,22 @@ def sweep_only(root: Path, out_dir: Path) -> None:
     from dtla.atomic import write_json, write_text
 
     summary = json.loads((out_dir / "metrics" / "benchmark.json").read_text())
-    sweep = measure_sweep(root, env, root.parent / "sweep.log")
-    summary["lam_sweep_wall_s"] = round(sweep["wall_s"], 1)
-    write_text(out_dir / SWEEP_EXAMPLE, sweep.pop("example"))
-    summary["sweep"] = sweep
+    if with_sweep:
+        sweep = measure_sweep(root, env, root.parent / "sweep.log")
+        summary["lam_sweep_wall_s"] = round(sweep["wall_s"], 1)
+        write_text(out_dir / SWEEP_EXAMPLE, sweep.pop("example"))
+        summary["sweep"] = sweep
+        print(f"benchmark: sweep {sweep['wall_s']:.1f} s, {len(sweep['stages_run'])} stages", flush=True)
+    elif not summary.get("sweep"):
+        raise SystemExit(f"{out_dir / 'metrics' / 'benchmark.json'} has no sweep point: use --sweep-in")
+    quick_look = measure_quick_look(root, env, root.parent / "quick_look.log",
+                                    (root.parent / REPRO_RECORD).stat().st_mtime)
+    summary["lam_quick_look_wall_s"] = round(quick_look["wall_s"], 1)
+    summary["quick_look"] = quick_look
     write_json(out_dir / "metrics" / "benchmark.json", rounded(summary))
     write_text(out_dir / "benchmarks.md", render(summary))
-    print(f"benchmark: sweep {sweep['wall_s']:.1f} s, {len(sweep['stages_run'])} stages; wrote {out_dir / 'benchmarks.md'}")
+    print(f"benchmark: quick look {quick_look['wall_s']:.1f} s, {len(quick_look['stages_run'])} stages; "
+          f"wrote {out_dir / 'benchmarks.md'}")
 
 
 if __name__ == "__main__":

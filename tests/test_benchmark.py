@@ -73,3 +73,34 @@ def test_the_evaluation_breakdown_prompts_as_the_stage_does(tmp_path_factory, mo
     seconds = benchmark.evaluation_breakdown(root, n_unlabelled)
     assert set(seconds) == {"checkpoint evaluation (s)", "final evaluation (s)"}
     assert all(value > 0 for value in seconds.values())
+
+
+def test_the_quick_look_runs_what_only_the_sweep_points_run_cache_would_restore(tmp_path):
+    # One stage of one param: after the full run (x = 1) a sweep point (x = 2) leaves its run-cache
+    # entry and its results in the workspace. The quick look at x = 2 must run the stage, as from
+    # the full run alone, not restore it; the full run's own entry stays, and the workspace is the
+    # full run's again afterwards.
+    sys.path.insert(0, str(REPO_ROOT / "scripts"))
+    from benchmarking.sweep import measure_quick_look
+
+    repo = tmp_path / "repo"
+    repo.mkdir()
+    (repo / "params.yaml").write_text("x: 1\n")
+    (repo / "dvc.yaml").write_text(
+        "stages:\n  square:\n    cmd: python -c \"import yaml; x = yaml.safe_load(open('params.yaml'))['x']; "
+        "open('out.txt', 'w').write(str(x * x))\"\n    params: [x]\n    outs: [out.txt]\n")
+    for command in (["git", "init", "-q"], ["git", "config", "user.email", "t@example.com"],
+                    ["git", "config", "user.name", "t"], ["dvc", "init", "-q"], ["dvc", "repro", "-q"],
+                    ["git", "add", "-A"], ["git", "commit", "-qm", "the full run"]):
+        run(command, repo)
+    runs = repo / ".dvc" / "cache" / "runs"
+    full_run_entries = sorted(p for p in runs.rglob("*") if p.is_file())
+    full_run_finished = max(p.stat().st_mtime for p in full_run_entries)
+    assert "Running stage 'square'" in run(["dvc", "exp", "run", "-S", "x=2"], repo).stdout
+    assert (repo / "out.txt").read_text() == "4"  # the sweep point's results applied
+
+    look = measure_quick_look(repo, dict(os.environ), tmp_path / "quick_look.log", full_run_finished, ("-S", "x=2"))
+    assert look["stages_run"] == ["square"] and look["run_cache_entries_removed"] == 1
+    assert look["command"] == "dvc exp run -S x=2" and look["wall_s"] > 0
+    assert (repo / "out.txt").read_text() == "1" and (repo / "params.yaml").read_text() == "x: 1\n"
+    assert all(p.is_file() for p in full_run_entries)

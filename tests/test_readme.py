@@ -146,6 +146,30 @@ def test_the_sweep_example_is_the_benchmarks_capture():
         assert command in block and command.removeprefix("$ ") in README.split(marker, 1)[0], command
 
 
+def test_the_readmes_sweep_times_are_the_benchmarks_for_its_commands():
+    # The quick look and the full sweep point: the commands the README gives are the ones the
+    # benchmark timed, and their minutes are its; a run without them says they are not timed.
+    text = words("reports/metrics/benchmark.json (sweeps)")
+    if BENCHMARK["lam_sweep_wall_s"] is None:
+        assert "not timed" in text
+        return
+    sweep, look = BENCHMARK["sweep"], BENCHMARK["quick_look"]
+    for command, seconds in ((look["command"], look["wall_s"]), (f"dvc exp run -S {sweep['params']}", sweep["wall_s"])):
+        assert f"`{command}`" in text and f"**{seconds / 60:.0f} minutes**" in text, command
+    assert look["command"] in README.split("<!-- from reports/metrics/benchmark.json (sweeps) -->")[0]
+    # docs/performance.md: the same stages' time in the full run beside the sweep's, and the
+    # reading study's share of it (what the earlier estimate left out).
+    text = words("reports/metrics/benchmark.json (sweeps)", PERFORMANCE)
+    stages = {stage["name"]: stage["wall_s"] for stage in BENCHMARK["repro"]["stages"]}
+    in_full_run = sum(stages[name] for name in sweep["stages_run"]) / 60
+    reading = sum(stages[name] for name in sweep["stages_run"] if "reading" in name) / 60
+    assert f"ran {len(sweep['stages_run'])} stages" in text and f"ran {len(look['stages_run'])} stages" in text
+    assert f"the same stages took {in_full_run:.1f} minutes in the full run" in text
+    assert f"reading study's eight stages ({reading:.1f} minutes" in text
+    assert sum("reading" in name for name in sweep["stages_run"]) == 8
+    assert set(look["stages_run"]) == set(sweep["stages_run"]) - {"validate_params"}  # "the same on seeds 0-2 but"
+
+
 def test_the_wall_clock_lines_are_the_benchmark():
     text = block("reports/metrics/benchmark.json", PERFORMANCE)
     assert f"**{BENCHMARK['dvc_repro_wall_s'] / 60:.1f} minutes**" in text
@@ -154,6 +178,7 @@ def test_the_wall_clock_lines_are_the_benchmark():
         assert "The sweep point `dvc exp run -S lam.num_codes=30` was not timed in this run" in text
     else:
         assert f"**{BENCHMARK['lam_sweep_wall_s'] / 60:.1f} minutes**" in text
+        assert f"**{BENCHMARK['lam_quick_look_wall_s'] / 60:.1f} minutes**" in text
     names = [stage["name"] for stage in BENCHMARK["repro"]["stages"]]
     no_prior = sum("no_prior" in name for name in names)
     assert f"({len(names)} stages: {len(names) - no_prior} of the default pipeline, {no_prior} without the prior)" \

@@ -65,6 +65,11 @@ def _bars(summary: dict) -> list[str]:
         lines.append(f"- the README's sweep point, `dvc exp run -S {sweep['params']}` after the full run (same clone "
                      f"and cache): **{sweep['wall_s']:.1f} s** ({sweep['wall_s'] / 60:.1f} min), "
                      f"{len(sweep['stages_run'])} stages: {', '.join(f'`{n}`' for n in sweep['stages_run'])}")
+    if summary.get("quick_look"):
+        look = summary["quick_look"]
+        lines.append(f"- its quick look on the base replicates, `{look['command']}` from the full run (its cache, "
+                     f"the sweep point's run-cache entries removed): **{look['wall_s']:.1f} s** "
+                     f"({look['wall_s'] / 60:.1f} min), {len(look['stages_run'])} stages")
     return lines + [""]
 
 

@@ -1,5 +1,6 @@
 """The README's sweep point, ``dvc exp run -S lam.num_codes=30``, after the full run in the same
-clone and cache, and the README's comparison commands on it (``reports/sweep_example.md``)."""
+clone and cache, and the README's comparison commands on it (``reports/sweep_example.md``); then its
+quick look on the base replicates alone, from the same full run."""
 
 from __future__ import annotations
 
@@ -11,6 +12,9 @@ from pathlib import Path
 from benchmarking.repro import STAGE_START
 
 SWEEP_PARAM = "lam.num_codes=30"  # the README's sweep point
+# README "A quick look on the three replicates of `seeds`": the claims' seeds emptied, the LAM and
+# what is downstream of it rerun (the stages outside that part keep their files).
+QUICK_LOOK_ARGS = ("--downstream", "lam", "-S", "claims.seeds=[]", "-S", SWEEP_PARAM)
 
 
 def measure_sweep(cwd: Path, env: dict[str, str], log_path: Path, where: str = "its clone after dvc repro") -> dict:
@@ -29,8 +33,50 @@ def measure_sweep(cwd: Path, env: dict[str, str], log_path: Path, where: str = "
     log_path.write_text(result.stdout)
     if result.returncode != 0:
         raise SystemExit(f"dvc exp run failed with exit code {result.returncode}; its output is in {log_path}")
-    ran = [line.split("'")[1] for line in result.stdout.splitlines() if STAGE_START.match(line)]
-    return {"params": SWEEP_PARAM, "wall_s": wall, "stages_run": ran, "example": sweep_example(cwd, env, where, result.stdout)}
+    return {"params": SWEEP_PARAM, "wall_s": wall, "stages_run": stages_run(result.stdout),
+            "example": sweep_example(cwd, env, where, result.stdout)}
+
+
+def stages_run(output: str) -> list[str]:
+    """The stages a ``dvc repro`` or ``dvc exp run`` ran, in order, from what it printed."""
+    return [line.split("'")[1] for line in output.splitlines() if STAGE_START.match(line)]
+
+
+def measure_quick_look(cwd: Path, env: dict[str, str], log_path: Path, full_run_finished: float,
+                       args: tuple[str, ...] = QUICK_LOOK_ARGS) -> dict:
+    """The README's quick look, ``dvc exp run`` + ``args``, timed from the full run's state as a user
+    who ran ``dvc repro`` and then this finds it: the workspace is reset to the committed full run,
+    and the run-cache entries written after ``full_run_finished`` (a ``time.time()``: the sweep
+    point's) are removed, or the base replicates' stages at the sweep point would be restored from
+    them instead of run. The workspace is reset again afterwards."""
+    runs = cwd / ".dvc" / "cache" / "runs"
+    removed = [path for path in runs.rglob("*") if path.is_file() and path.stat().st_mtime > full_run_finished]
+    for path in removed:
+        path.unlink()
+    # An entry is runs/<2 chars>/<stage key>/<outputs key>: DVC fails on a stage key left empty.
+    for folder in sorted((p for p in runs.rglob("*") if p.is_dir()), key=lambda p: len(p.parts), reverse=True):
+        if not any(folder.iterdir()):
+            folder.rmdir()
+    reset_to_the_full_run(cwd, env)
+    started = time.perf_counter()
+    result = subprocess.run(["dvc", "exp", "run", *args], cwd=cwd, env=env, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    wall = time.perf_counter() - started
+    log_path.write_text(result.stdout)
+    if result.returncode != 0:
+        raise SystemExit(f"dvc exp run failed with exit code {result.returncode}; its output is in {log_path}")
+    reset_to_the_full_run(cwd, env)
+    return {"command": shlex.join(["dvc", "exp", "run", *args]), "wall_s": wall,
+            "stages_run": stages_run(result.stdout), "run_cache_entries_removed": len(removed)}
+
+
+def reset_to_the_full_run(cwd: Path, env: dict[str, str]) -> None:
+    """The workspace as the committed full run left it (``dvc exp run`` applies its results), checked
+    with ``dvc status``."""
+    subprocess.run(["git", "reset", "-q", "--hard", "HEAD"], cwd=cwd, check=True, capture_output=True)
+    subprocess.run(["dvc", "checkout", "-q", "--force"], cwd=cwd, env=env, check=True, capture_output=True)
+    if subprocess.run(["dvc", "status", "-q"], cwd=cwd, env=env).returncode != 0:
+        raise SystemExit(f"{cwd} is not the full run after a reset: `dvc status` there names what differs")
 
 
 # What README "Change a parameter and compare" shows after the sweep point, as a person types it; captured
