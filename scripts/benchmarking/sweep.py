@@ -47,8 +47,8 @@ def measure_quick_look(cwd: Path, env: dict[str, str], log_path: Path, full_run_
     """The README's quick look, ``dvc exp run`` + ``args``, timed from the full run's state as a user
     who ran ``dvc repro`` and then this finds it: the workspace is reset to the committed full run,
     and the run-cache entries written after ``full_run_finished`` (a ``time.time()``: the sweep
-    point's) are removed, or the base replicates' stages at the sweep point would be restored from
-    them instead of run. The workspace is reset again afterwards."""
+    point's) are removed, or the base replicates' stages at the sweep point that DVC keeps entries for
+    would be restored from them instead of run. The workspace is reset again afterwards."""
     runs = cwd / ".dvc" / "cache" / "runs"
     removed = [path for path in runs.rglob("*") if path.is_file() and path.stat().st_mtime > full_run_finished]
     for path in removed:
