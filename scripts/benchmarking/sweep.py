@@ -26,15 +26,21 @@ def measure_sweep(cwd: Path, env: dict[str, str], log_path: Path, where: str = "
     if staged:  # a kept clone timed before (--sweep-in) holds this commit already
         subprocess.run(["git", "-c", "user.name=benchmark", "-c", "user.email=benchmark@localhost", "commit", "-qm",
                         "benchmark: the full run"], cwd=cwd, check=True, capture_output=True)
+    wall, output = timed_exp_run(cwd, env, ("-S", SWEEP_PARAM), log_path)
+    return {"params": SWEEP_PARAM, "wall_s": wall, "stages_run": stages_run(output),
+            "example": sweep_example(cwd, env, where, output)}
+
+
+def timed_exp_run(cwd: Path, env: dict[str, str], args: tuple[str, ...], log_path: Path) -> tuple[float, str]:
+    """``dvc exp run`` + ``args`` in ``cwd``: its wall-clock and what it printed (also into ``log_path``)."""
     started = time.perf_counter()
-    result = subprocess.run(["dvc", "exp", "run", "-S", SWEEP_PARAM], cwd=cwd, env=env, text=True,
+    result = subprocess.run(["dvc", "exp", "run", *args], cwd=cwd, env=env, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     wall = time.perf_counter() - started
     log_path.write_text(result.stdout)
     if result.returncode != 0:
         raise SystemExit(f"dvc exp run failed with exit code {result.returncode}; its output is in {log_path}")
-    return {"params": SWEEP_PARAM, "wall_s": wall, "stages_run": stages_run(result.stdout),
-            "example": sweep_example(cwd, env, where, result.stdout)}
+    return wall, result.stdout
 
 
 def stages_run(output: str) -> list[str]:
@@ -58,16 +64,10 @@ def measure_quick_look(cwd: Path, env: dict[str, str], log_path: Path, full_run_
         if not any(folder.iterdir()):
             folder.rmdir()
     reset_to_the_full_run(cwd, env)
-    started = time.perf_counter()
-    result = subprocess.run(["dvc", "exp", "run", *args], cwd=cwd, env=env, text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-    wall = time.perf_counter() - started
-    log_path.write_text(result.stdout)
-    if result.returncode != 0:
-        raise SystemExit(f"dvc exp run failed with exit code {result.returncode}; its output is in {log_path}")
+    wall, output = timed_exp_run(cwd, env, args, log_path)
     reset_to_the_full_run(cwd, env)
     return {"command": shlex.join(["dvc", "exp", "run", *args]), "wall_s": wall,
-            "stages_run": stages_run(result.stdout), "run_cache_entries_removed": len(removed)}
+            "stages_run": stages_run(output), "run_cache_entries_removed": len(removed)}
 
 
 def reset_to_the_full_run(cwd: Path, env: dict[str, str]) -> None:
