@@ -128,22 +128,22 @@ def test_prompt_dtla_on_all_the_data_is_its_results():
 
 def test_the_sweep_example_is_the_benchmarks_capture():
     # scripts/benchmark.py writes reports/sweep_example.md (its provenance line, then the console
-    # block) when it times the sweep point, and only then; the README quotes the whole file after
-    # its marker, and the output fits 200 columns. A run without the sweep point has no capture,
-    # and the README quotes none.
+    # block) when it times the sweep point, and only then; docs/performance.md quotes the whole file
+    # after its marker, and the output fits 200 columns. A run without the sweep point has no
+    # capture, and nothing quotes one.
     path = REPO_ROOT / "reports/sweep_example.md"
     marker = "<!-- from reports/sweep_example.md -->\n"
-    assert path.is_file() == (BENCHMARK["lam_sweep_wall_s"] is not None) == (marker in README)
+    assert path.is_file() == (BENCHMARK["lam_sweep_wall_s"] is not None) == (marker in PERFORMANCE)
     if not path.is_file():
         assert "`python scripts/benchmark.py --sweep-in <clone>`" in README
         return
     capture = path.read_text()
-    quoted = README.split(marker, 1)[1]
-    assert quoted.startswith(capture), "README's sweep example is not reports/sweep_example.md"
+    quoted = PERFORMANCE.split(marker, 1)[1]
+    assert quoted.startswith(capture), "docs/performance.md's sweep example is not reports/sweep_example.md"
     block = capture.split("```console\n", 1)[1].split("```", 1)[0]
     assert max(map(len, block.splitlines())) <= 200
     for command in ("$ dvc exp show --only-changed --drop '^(data|reports)/'", "$ dvc metrics diff", "$ dvc params diff"):
-        assert command in block and command.removeprefix("$ ") in README.split(marker, 1)[0], command
+        assert command in block and command.removeprefix("$ ") in README, command
 
 
 def test_the_readmes_sweep_times_are_the_benchmarks_for_its_commands():
